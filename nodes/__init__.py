@@ -1,0 +1,45 @@
+"""cuegraph's node types. ``register_all`` registers every artifact type and node type."""
+
+from __future__ import annotations
+
+import importlib
+
+NODE_MODULES = [
+    "nodes.io",
+    "nodes.synth",
+    "nodes.poseio",
+    "nodes.snake",
+    "nodes.track",
+    "nodes.pivots",
+    "nodes.doll",
+    "nodes.signal",
+    "nodes.anticipation",
+    "nodes.cartoon",
+    "nodes.caricature",
+    "nodes.gait",
+    "nodes.plot",
+    "nodes.background",
+    "nodes.render",
+    "nodes.augment",
+    "nodes.deform",
+    "nodes.futurist",
+]
+
+_registered = False
+
+
+def register_all() -> None:
+    """Import the node modules; their ``@node`` decorators fill engine.registry.REGISTRY."""
+    global _registered
+    if _registered:
+        return
+    from nodes.types import register_types
+
+    register_types()
+    for name in NODE_MODULES:
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as exc:  # TODO(lead): remove once every module has landed
+            if exc.name != name:
+                raise
+    _registered = True
