@@ -19,7 +19,6 @@ pipeline file, not part of the key's content).
 
 from __future__ import annotations
 
-import hashlib
 import inspect
 import sys
 from collections.abc import Callable
@@ -84,20 +83,40 @@ class NodeType:
         """Param name -> 'input' | 'output' for every path-valued param."""
         roles: dict[str, str] = {}
         for name, info in self.params.model_fields.items():
-            for meta in info.metadata:
-                if isinstance(meta, PathRole):
-                    roles[name] = meta.role
+            role = _path_role(info.metadata) or _path_role_in(info.annotation)
+            if role is not None:
+                roles[name] = role
         return roles
 
 
+def _path_role(metadata: Any) -> str | None:
+    for meta in metadata or ():
+        if isinstance(meta, PathRole):
+            return meta.role
+    return None
+
+
+def _path_role_in(annotation: Any) -> str | None:
+    """PathRole anywhere inside an annotation (``InputFile | None``, ``list[InputFile]``)."""
+    import typing
+
+    if annotation is None:
+        return None
+    role = _path_role(getattr(annotation, "__metadata__", None))
+    if role is not None:
+        return role
+    for arg in typing.get_args(annotation):
+        role = _path_role_in(arg)
+        if role is not None:
+            return role
+    return None
+
+
 def module_code_hash(module_name: str) -> str:
-    """sha256 of the source file of a module (the node's algorithm lives there)."""
-    module = sys.modules[module_name]
-    try:
-        source = inspect.getsource(module)
-    except (OSError, TypeError):
-        source = repr(module)
-    return hashlib.sha256(source.encode()).hexdigest()
+    """sha256 of a module's source plus the same-package modules it imports (see engine.codehash)."""
+    from engine.codehash import code_hash
+
+    return code_hash(module_name)
 
 
 class Registry:
@@ -120,8 +139,18 @@ class Registry:
         return sorted(self._nodes)
 
     def code_hash(self, type_id: str) -> str:
+        """Hash of the node's module source and the same-package modules it imports (cached)."""
         node_type = self._nodes[type_id]
         return module_code_hash(node_type.module) if node_type.module in sys.modules else ""
+
+    def remove(self, type_id: str) -> None:
+        self._nodes.pop(type_id, None)
+
+    def __iter__(self):
+        return iter(self.ids())
+
+    def __len__(self) -> int:
+        return len(self._nodes)
 
 
 REGISTRY = Registry()

@@ -1,0 +1,177 @@
+"""Code hash of a node type: its module's source plus the same-package modules it imports.
+
+Imports are found by scanning the AST of each source file (``import a.b``, ``from a import b``,
+``from .b import c``, also inside functions), never by importing, so hashing has no side effects and
+costs no heavy imports. Only modules of the node module's own top-level package are followed
+(``nodes.anticipation`` -> ``nodes.kinematics``): editing a shared helper re-runs the nodes that use
+it, while editing an unrelated node module re-runs nothing else. Package ``__init__`` files are not
+added implicitly (``nodes/__init__.py`` imports every node module in ``register_all``); they count only
+when a name is imported from the package itself (``from nodes import helper_function``).
+
+Hashes are cached per process and per file (mtime_ns, size), so a pipeline of 200 nodes from 10
+modules reads and parses each module once.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import os
+import sys
+import threading
+from pathlib import Path
+
+_lock = threading.Lock()
+_imports_cache: dict[str, tuple[tuple[int, int], bytes, list[tuple[str, tuple[str, ...]]]]] = {}
+_hash_cache: dict[str, str] = {}
+
+
+def _read(path: str) -> tuple[bytes, list[tuple[str, tuple[str, ...]]]]:
+    """Source bytes and raw imports ``(absolute module name or relative spec, names)`` of a file."""
+    st = os.stat(path)
+    stamp = (st.st_mtime_ns, st.st_size)
+    cached = _imports_cache.get(path)
+    if cached is not None and cached[0] == stamp:
+        return cached[1], cached[2]
+    with open(path, "rb") as fh:
+        source = fh.read()
+    imports: list[tuple[str, tuple[str, ...]]] = []
+    try:
+        tree = ast.parse(source, filename=path)
+    except SyntaxError:
+        tree = None
+    if tree is not None:
+        for item in ast.walk(tree):
+            if isinstance(item, ast.Import):
+                for alias in item.names:
+                    imports.append((alias.name, ()))
+            elif isinstance(item, ast.ImportFrom):
+                names = tuple(alias.name for alias in item.names)
+                imports.append(("." * item.level + (item.module or ""), names))
+    _imports_cache[path] = (stamp, source, imports)
+    return source, imports
+
+
+def _module_file(root: Path, top: str, module: str) -> str | None:
+    """File of ``module`` (dotted, inside package ``top`` rooted at ``root``), or None."""
+    parts = module.split(".")
+    if parts[0] != top:
+        return None
+    base = root.joinpath(*parts[1:]) if len(parts) > 1 else root
+    init = base / "__init__.py"
+    if init.is_file():
+        return str(init)
+    if len(parts) > 1:
+        mod = base.with_suffix(".py")
+        if mod.is_file():
+            return str(mod)
+    return None
+
+
+def _package_of(module: str, path: str) -> str:
+    return module if path.endswith("__init__.py") else module.rpartition(".")[0]
+
+
+def _resolve(module: str, path: str, spec: str, names: tuple[str, ...], root: Path, top: str) -> list[str]:
+    """Files inside package ``top`` that an import statement in ``module`` refers to."""
+    if spec.startswith("."):
+        level = len(spec) - len(spec.lstrip("."))
+        package = _package_of(module, path)
+        for _ in range(level - 1):
+            package = package.rpartition(".")[0]
+        rest = spec[level:]
+        target = f"{package}.{rest}" if rest and package else (rest or package)
+    else:
+        target = spec
+    if not target or target.split(".")[0] != top:
+        return []
+    found: list[str] = []
+    if names:  # from target import a, b: each may be a submodule or a name defined in target
+        for name in names:
+            sub = _module_file(root, top, f"{target}.{name}") if name != "*" else None
+            if sub is not None:
+                found.append(sub)
+            else:
+                own = _module_file(root, top, target)
+                if own is not None:
+                    found.append(own)
+    else:  # import a.b.c: a.b.c itself (its parents' __init__ are not followed, see module doc)
+        own = _module_file(root, top, target)
+        if own is not None:
+            found.append(own)
+    return found
+
+
+def _module_name_of(path: str, root: Path, top: str) -> str:
+    rel = Path(path).relative_to(root).with_suffix("")
+    parts = [top, *rel.parts]
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def source_files(module: str) -> list[str]:
+    """The module's source file plus every same-package module it imports, transitively (sorted)."""
+    mod = sys.modules.get(module)
+    path = getattr(mod, "__file__", None) if mod is not None else None
+    if path is None:
+        import importlib.util
+
+        spec = importlib.util.find_spec(module)
+        path = spec.origin if spec is not None else None
+    if path is None or not os.path.isfile(path):
+        return []
+    path = os.path.abspath(path)
+    top = module.split(".")[0]
+    if "." in module or path.endswith("__init__.py"):
+        top_mod = sys.modules.get(top)
+        top_file = getattr(top_mod, "__file__", None)
+        if top_file:
+            root = Path(top_file).resolve().parent
+        else:  # walk up from the module file
+            depth = module.count(".") + (0 if not path.endswith("__init__.py") else 1)
+            root = Path(path).resolve().parent
+            for _ in range(depth - 1):
+                root = root.parent
+    else:  # a top-level single-file module: only itself
+        _read(path)
+        return [path]
+    seen: set[str] = set()
+    stack = [(module, str(Path(path).resolve()))]
+    while stack:
+        name, file = stack.pop()
+        if file in seen:
+            continue
+        seen.add(file)
+        _source, imports = _read(file)
+        for spec, names in imports:
+            for dep in _resolve(name, file, spec, names, root, top):
+                if dep not in seen:
+                    stack.append((_module_name_of(dep, root, top), dep))
+    return sorted(seen)
+
+
+def code_hash(module: str) -> str:
+    """sha256 over (relative name, source) of :func:`source_files`; cached per process."""
+    with _lock:
+        cached = _hash_cache.get(module)
+        if cached is not None:
+            return cached
+        files = source_files(module)
+        digest = hashlib.sha256()
+        if not files:
+            digest.update(f"<no source: {module}>".encode())
+        for file in files:
+            source, _ = _read(file)
+            digest.update(os.path.basename(file).encode() + b"\0")
+            digest.update(hashlib.sha256(source).digest())
+        value = digest.hexdigest()
+        _hash_cache[module] = value
+        return value
+
+
+def clear_cache() -> None:
+    """Forget cached hashes (tests that edit a module in-process call this)."""
+    with _lock:
+        _hash_cache.clear()
+        _imports_cache.clear()
