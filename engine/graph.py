@@ -482,6 +482,8 @@ def _find_cycle(ids: list[str], preds: dict[str, list[str]]) -> list[str] | None
                     loop = path[path.index(dep) :]
                     # path follows preds (consumer -> producer); print data-flow order
                     flow = list(reversed(loop))
+                    first = min(range(len(flow)), key=lambda k: ids.index(flow[k]))
+                    flow = flow[first:] + flow[:first]  # start at the node first in the file
                     return [*flow, flow[0]]
                 if dep not in state and dep in preds:
                     stack.append((dep, 0))
