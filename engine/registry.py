@@ -173,7 +173,7 @@ def node(
     """
 
     def decorate(fn: Callable[..., dict[str, Any]]) -> Callable[..., dict[str, Any]]:
-        (registry or REGISTRY).add(
+        (registry if registry is not None else REGISTRY).add(
             NodeType(
                 id=type_id,
                 version=version,
