@@ -1,0 +1,360 @@
+"""doll.build and doll.save: the articulated doll and its pose trajectory from tracks and pivots.
+
+Coordinates: image pixels (x right, y down), radians; nodes/kinematics.py's conventions. Every part's
+local axes are the image axes at the first frame, so every first-frame angle is 0; a part's local
+origin is its joint with its parent (the root's: its first-frame area centroid c, or its world pivot
+when it hangs from the world).
+
+Structure (docs/pivots.md):
+- tree: the maximum-score spanning tree (networkx) of the accepted part-part pivot edges; then a part
+  whose joint is shared with its grandparent (both thighs on one hip) hangs from the grandparent;
+- root (``root: auto``): the part that turns least in the world (RMS of its world angle since the first
+  frame), ties (within 0.5 deg) broken by the most pivot edges; it hangs from the world when it has an
+  accepted world pivot;
+- depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
+  broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from engine.registry import NodeError, OutputFile, node
+from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
+from nodes.pivots import (
+    WORLD,
+    apply_transforms,
+    polygon_centroid,
+    tracked_frames,
+    transform_angles,
+)
+from nodes.types import PartTracks, PivotGraph
+
+
+class DollParams(BaseModel):
+    """Parameters of doll.build."""
+
+    root: str = Field(
+        "auto",
+        description="the root part's name, or auto: the part turning least in the world",
+        json_schema_extra={"unit": ""},
+    )
+    shared_joint_px: float = Field(
+        6.0,
+        ge=0,
+        le=100,
+        description="a part hangs from its grandparent when their joints are this close (a shared "
+        "hip)",
+        json_schema_extra={"unit": "px"},
+    )
+
+
+# --- structure ---------------------------------------------------------------------------------
+def world_rotation_rms(tracks: PartTracks, name: str) -> float:
+    """RMS (rad) of a part's world angle since the first frame, over its tracked frames."""
+    valid = tracked_frames(tracks, name)
+    if not valid.any():
+        return np.inf
+    phi = transform_angles(tracks.transforms[name][valid])
+    return float(np.sqrt(np.mean((phi - phi[0]) ** 2)))
+
+
+def choose_root(tracks: PartTracks, edges: list[dict], requested: str = "auto") -> str:
+    """The root part: ``requested`` if it names a part, else the least world-turning part."""
+    names = list(tracks.names)
+    if requested != "auto":
+        if requested not in names:
+            raise NodeError(
+                f"doll.build: root {requested!r} is not a tracked part (parts: {names})"
+            )
+        return requested
+    degree = {
+        n: sum(1 for e in edges if n in (e["a"], e["b"]) and WORLD not in (e["a"], e["b"]))
+        for n in names
+    }
+    rms = {n: world_rotation_rms(tracks, n) for n in names}
+    tie = np.radians(0.5)
+    least = min(rms.values())
+    candidates = [n for n in names if rms[n] <= least + tie]
+    return max(candidates, key=lambda n: (degree[n], -rms[n]))
+
+
+def spanning_parents(names: list[str], edges: list[dict], root: str) -> dict[str, str | None]:
+    """Parent of every part in the maximum-score spanning tree of ``edges``, directed from ``root``.
+
+    Raises NodeError when the accepted edges do not connect every part.
+    """
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(names)
+    for e in edges:
+        if WORLD in (e["a"], e["b"]):
+            continue
+        old = graph.get_edge_data(e["a"], e["b"])
+        if old is None or old["score"] < e["score"]:
+            graph.add_edge(e["a"], e["b"], score=e["score"], edge=e)
+    components = list(nx.connected_components(graph))
+    if len(components) > 1:
+        groups = "; ".join(
+            "{" + ", ".join(sorted(c)) + "}" for c in sorted(components, key=lambda c: -len(c))
+        )
+        raise NodeError(
+            f"doll.build: the accepted pivots do not join all parts into one doll: separate groups "
+            f"{groups}. See pivot.detect's messages for why each missing joint was rejected"
+        )
+    tree = nx.maximum_spanning_tree(graph, weight="score")
+    parents: dict[str, str | None] = {root: None}
+    for u, v in nx.bfs_edges(tree, root):
+        parents[v] = u
+    return parents
+
+
+def _joint(edge: dict, parent: str) -> np.ndarray:
+    """The joint's first-frame position as estimated with ``parent`` held still."""
+    return np.asarray(edge["pivot_in"][parent], dtype=np.float64)
+
+
+def hang_shared_joints(
+    parents: dict[str, str | None], edges: dict[frozenset, dict], tolerance_px: float
+) -> dict[str, str | None]:
+    """Move a part up to its grandparent while they share its joint (two thighs on one hip)."""
+    parents = dict(parents)
+    changed = True
+    while changed:
+        changed = False
+        for child, parent in list(parents.items()):
+            if parent is None or parents[parent] is None:
+                continue
+            grand = parents[parent]
+            direct = edges.get(frozenset((grand, child)))
+            if direct is None:
+                continue
+            here = _joint(edges[frozenset((parent, child))], parent)
+            there = _joint(direct, grand)
+            if np.linalg.norm(here - there) <= tolerance_px:
+                parents[child] = grand
+                changed = True
+    return parents
+
+
+def topological_parts(parents: dict[str, str | None], order: list[str]) -> list[str]:
+    """Parts with every parent before its children (root first), siblings in ``order``."""
+    out: list[str] = []
+    frontier = [n for n in order if parents[n] is None]
+    while frontier:
+        n = frontier.pop(0)
+        out.append(n)
+        frontier += [c for c in order if parents[c] == n]
+    return out
+
+
+def depth_ranks(names: list[str], occlusion: np.ndarray) -> dict[str, int]:
+    """0 = nearest: topological order of the majority "i in front of j" votes.
+
+    Cycles are broken at their weakest vote margin; ties go to the part with fewer "behind" votes,
+    then to the first-listed part.
+    """
+    import networkx as nx
+
+    occ = np.asarray(occlusion, dtype=np.float64)
+    n = len(names)
+    graph = nx.DiGraph()
+    graph.add_nodes_from(range(n))
+    for i in range(n):
+        for j in range(n):
+            margin = occ[i, j] - occ[j, i]
+            if margin > 0:
+                graph.add_edge(i, j, margin=margin)
+    while True:
+        try:
+            cycle = nx.find_cycle(graph)
+        except nx.NetworkXNoCycle:
+            break
+        weakest = min(cycle, key=lambda e: graph.edges[e[0], e[1]]["margin"])
+        graph.remove_edge(weakest[0], weakest[1])
+    behind = occ.sum(0)
+    order = list(nx.lexicographical_topological_sort(graph, key=lambda i: (behind[i], i)))
+    return {names[i]: rank for rank, i in enumerate(order)}
+
+
+# --- pose ----------------------------------------------------------------------------------------
+def fill_lost(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Linear interpolation over untracked frames (held at the ends), per column of (T, D)."""
+    if valid.all():
+        return values
+    t = np.arange(len(values))
+    out = values.copy()
+    for d in range(values.shape[1]):
+        out[:, d] = np.interp(t, t[valid], values[valid, d])
+    return out
+
+
+def build_doll(
+    tracks: PartTracks, pivots: PivotGraph, params: DollParams
+) -> tuple[Doll, PoseTrajectory, dict]:
+    """The doll (local polygons, pivots, depth), p(t), and a report (fk residual, choices)."""
+    names = list(tracks.names)
+    if not names:
+        raise NodeError("doll.build: the tracks hold no parts")
+    accepted = [e for e in pivots.edges if e["accepted"]]
+    root = choose_root(tracks, accepted, params.root)
+    part_edges = {frozenset((e["a"], e["b"])): e for e in accepted if WORLD not in (e["a"], e["b"])}
+    if len(names) > 1:
+        try:
+            parents = spanning_parents(names, accepted, root)
+        except NodeError as exc:
+            why = "; ".join(pivots.messages[:12])
+            raise NodeError(f"{exc}: {why}" if why else str(exc)) from None
+        parents = hang_shared_joints(parents, part_edges, params.shared_joint_px)
+    else:
+        parents = {root: None}
+    world_edge = next((e for e in accepted if e["a"] == WORLD and e["b"] == root), None)
+    depth = depth_ranks(names, tracks.occlusion)
+    order = topological_parts(parents, names)
+
+    T = len(tracks)
+    valid = {n: tracked_frames(tracks, n) for n in names}
+    ref = {n: np.asarray(tracks.reference[n], float) for n in names}
+    interpolated = {n: int(T - valid[n].sum()) for n in names if not valid[n].all()}
+    if any(not v.any() for v in valid.values()):
+        raise NodeError(
+            f"doll.build: part(s) {[n for n in names if not valid[n].any()]} are never tracked"
+        )
+
+    # joint (first-frame image px) of every part with its parent; the root's local origin
+    if world_edge is not None:
+        origin0 = _joint(world_edge, WORLD)
+    else:
+        origin0 = polygon_centroid(ref[root])
+    joint0 = {root: origin0}
+    for n in order[1:]:
+        joint0[n] = _joint(part_edges[frozenset((parents[n], n))], parents[n])
+
+    parts = []
+    for n in order:
+        p = parents[n]
+        if p is None:
+            pivot = None if world_edge is None else origin0
+        else:
+            pivot = joint0[n] - joint0[p]
+        parts.append(Part(n, p, ref[n] - joint0[n], pivot, depth[n]))
+
+    # world angles since the first frame, unwrapped; lost frames interpolated
+    phi = {}
+    for n in names:
+        a = np.zeros(T)
+        a[valid[n]] = transform_angles(tracks.transforms[n][valid[n]])
+        phi[n] = fill_lost(a[:, None], valid[n])[:, 0]
+        phi[n] = phi[n] - phi[n][np.argmax(valid[n])]
+    A_root = np.where(np.isfinite(tracks.transforms[root]), tracks.transforms[root], 0.0)
+    if world_edge is not None:
+        c = np.tile(origin0, (T, 1))
+    else:
+        c = fill_lost(apply_transforms(A_root, origin0)[:, 0], valid[root])
+    columns = ["root.x", "root.y"]
+    cols = [c[:, 0], c[:, 1]]
+    for n in order:
+        columns.append(f"{n}.theta")
+        rel = phi[n] if parents[n] is None else phi[n] - phi[parents[n]]
+        cols.append(np.unwrap(rel))
+    pose = PoseTrajectory(columns, np.stack(cols, 1), tracks.fps, tracks.start_frame)
+
+    doll = Doll(parts, tracks.fps, meta={})
+    fk = forward_kinematics(doll, pose)
+    per_part = {}
+    sq, worst = [], 0.0
+    for n in names:
+        err = np.linalg.norm(fk[n][valid[n]] - tracks.polygons(n)[valid[n]], axis=-1)
+        per_part[n] = {"rms": float(np.sqrt(np.mean(err**2))), "max": float(err.max())}
+        sq.append(err.ravel() ** 2)
+        worst = max(worst, float(err.max()))
+    residual = {
+        "rms": float(np.sqrt(np.mean(np.concatenate(sq)))),
+        "max": worst,
+        "per_part": per_part,
+    }
+    doll.meta.update(
+        fk_residual_px=residual,
+        root_rule="requested" if params.root != "auto" else "least world rotation",
+        origin_frame0=[float(origin0[0]), float(origin0[1])],
+        hung_from_world=world_edge is not None,
+        interpolated_frames=interpolated,
+        start_frame=int(tracks.start_frame),
+    )
+    report = {
+        "root": root,
+        "parents": parents,
+        "depth": depth,
+        "fk_residual_px": residual,
+        "interpolated_frames": interpolated,
+    }
+    return doll, pose, report
+
+
+def first_frame_pose(doll: Doll) -> PoseTrajectory:
+    """The one-row pose of the first frame: root at its origin, every angle 0 (module doc)."""
+    origin = doll.meta.get("origin_frame0")
+    if origin is None:
+        raise NodeError("doll.save: the doll has no first-frame origin; connect its pose")
+    values = np.zeros((1, len(doll.parts) + 2))
+    values[0, :2] = origin
+    return PoseTrajectory(doll.pose_columns(), values, doll.fps)
+
+
+def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
+    """DESIGN.md's doll JSON: parents, depth, pivots and polygons in first-frame image coordinates."""
+    return doll.to_exchange(pose if pose is not None else first_frame_pose(doll), frame=0)
+
+
+# --- node wrappers -------------------------------------------------------------------------------
+@node(
+    "doll.build",
+    version=1,
+    params=DollParams,
+    inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
+    outputs={"doll": "Doll", "pose": "PoseTrajectory"},
+)
+def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGraph) -> dict:
+    """Spanning tree of the best pivots, root, depth from occlusion, and p(t)."""
+    doll, pose, report = build_doll(tracks, pivots, params)
+    tree = ", ".join(f"{p.name}<-{p.parent}" for p in doll.parts[1:]) or "single part"
+    hung = " (hung from the world)" if doll.hung_from_world() else ""
+    ctx.log(f"root {report['root']!r}{hung}; {tree}")
+    fk = report["fk_residual_px"]
+    ctx.log(f"FK reproduces the tracked polygons to {fk['rms']:.2f} px RMS, {fk['max']:.2f} px max")
+    for n, k in report["interpolated_frames"].items():
+        ctx.log(f"part {n!r}: {k} untracked frames interpolated in the pose")
+    return {"doll": doll, "pose": pose}
+
+
+class DollSaveParams(BaseModel):
+    """Parameters of doll.save."""
+
+    path: OutputFile = Field(
+        "doll.json",
+        description="where to write the doll JSON (DESIGN.md exchange format)",
+        json_schema_extra={"unit": ""},
+    )
+
+
+@node(
+    "doll.save",
+    version=1,
+    params=DollSaveParams,
+    inputs={"doll": "Doll", "pose": "PoseTrajectory"},
+    outputs={},
+    optional_inputs=("pose",),
+)
+def run_doll_save(ctx, params: DollSaveParams, doll: Doll, pose: PoseTrajectory | None = None):
+    """Write the doll JSON: parents, depth, pivots and polygons in first-frame image coordinates."""
+    import json
+
+    from engine.fsutil import atomic_output
+
+    data = doll_exchange(doll, pose)
+    with atomic_output(params.path) as tmp:
+        tmp.write_text(json.dumps(data, indent=1) + "\n")
+    ctx.log(f"wrote {params.path}: {len(data['parts'])} parts")
+    return {}

@@ -1,0 +1,557 @@
+"""pivot.detect: joints between tracked rigid parts (paper eq. 5-10) and the ``world`` pseudo-part.
+
+Coordinates: first-frame image pixels (x right, y down). A part's transform A(t) (PartTracks) maps
+first-frame image coordinates to frame t. A joint between parts a and b is a first-frame point j that
+both carry to the same place at every frame: A_a(t) j = A_b(t) j. ``world`` is a pseudo-part whose
+transform is the identity, so a pendulum's pivot (outside the frame, its string invisible) is the
+first-frame point about which the bob turns in the image.
+
+Two estimators (docs/pivots.md has the benchmark):
+- ``svd`` (the paper): for each instant t, b's points expressed in a's frame at t and t + dt give the
+  rows of eq. 9; the right-singular vector of the smallest singular value gives R, u and the fixed
+  point f = (I - R)^-1 u (eq. 10). Points are centred and scaled first (Hartley). Done for both roles
+  (a held still, b held still); the per-instant estimates are combined by a weighted median.
+- ``global``: least squares over all frames of A_a(t) f_a = A_b(t) f_b (four unknowns, Huber-weighted),
+  far better conditioned because it uses the rotation since frame 0, not the small one over dt.
+Neither estimates pivot and translation together (the paper's ambiguity, §2): the pivot is fixed in
+both parts' frames by construction.
+
+A candidate is accepted when the roles agree within ``tolerance_px``, the joint keeps the two parts
+together (median separation |A_a(t) j - A_b(t) j| within ``tolerance_px``), and j lies inside both
+parts' polygons grown by ``margin_px`` in nearly all frames. For world edges the inside test is
+replaced by a circle test: the part's centroid keeps a constant distance to the pivot.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from engine.registry import node
+from nodes.types import PartTracks, PivotGraph
+
+WORLD = "world"
+
+
+# --- transform algebra on stacks of 2x3 matrices (T, 2, 3) --------------------------------------
+def invert_transforms(A: np.ndarray) -> np.ndarray:
+    """Inverse of every 2x3 transform in a (T, 2, 3) stack."""
+    L = np.linalg.inv(A[:, :, :2])
+    out = np.empty_like(A)
+    out[:, :, :2] = L
+    out[:, :, 2] = -np.einsum("tij,tj->ti", L, A[:, :, 2])
+    return out
+
+
+def compose_transforms(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """x -> A(B(x)) for every t of two (T, 2, 3) stacks."""
+    out = np.empty_like(B)
+    out[:, :, :2] = A[:, :, :2] @ B[:, :, :2]
+    out[:, :, 2] = np.einsum("tij,tj->ti", A[:, :, :2], B[:, :, 2]) + A[:, :, 2]
+    return out
+
+
+def apply_transforms(A: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points (N, 2) under every transform of a (T, 2, 3) stack: (T, N, 2)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return np.einsum("tij,nj->tni", A[:, :, :2], points) + A[:, None, :, 2]
+
+
+def transform_angles(A: np.ndarray) -> np.ndarray:
+    """Rotation (rad) of every transform in a (T, 2, 3) stack, unwrapped over t."""
+    return np.unwrap(np.arctan2(A[:, 1, 0], A[:, 0, 0]))
+
+
+def identity_transforms(T: int) -> np.ndarray:
+    A = np.zeros((T, 2, 3))
+    A[:, 0, 0] = A[:, 1, 1] = 1.0
+    return A
+
+
+# --- polygon geometry ----------------------------------------------------------------------------
+def polygon_area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def polygon_centroid(poly: np.ndarray) -> np.ndarray:
+    """Area centroid of a simple polygon (K, 2); the vertex mean if it is degenerate."""
+    poly = np.asarray(poly, dtype=np.float64)
+    x, y = poly[:, 0], poly[:, 1]
+    cross = x * np.roll(y, -1) - np.roll(x, -1) * y
+    area = cross.sum() / 2
+    if abs(area) < 1e-9:
+        return poly.mean(0)
+    cx = ((x + np.roll(x, -1)) * cross).sum() / (6 * area)
+    cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * area)
+    return np.array([cx, cy])
+
+
+def signed_distance(polygons: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Signed distance (px, negative inside) of point t to polygon t: polygons (T, K, 2), points (T, 2)."""
+    a = polygons
+    b = np.roll(polygons, -1, axis=1)
+    ab = b - a
+    ap = points[:, None, :] - a
+    denom = np.maximum((ab**2).sum(-1), 1e-12)
+    u = np.clip((ap * ab).sum(-1) / denom, 0, 1)
+    dist = np.linalg.norm(ap - u[..., None] * ab, axis=-1).min(1)
+    py = points[:, None, 1]
+    px = points[:, None, 0]
+    crosses = (a[..., 1] > py) != (b[..., 1] > py)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = a[..., 0] + (py - a[..., 1]) * ab[..., 0] / ab[..., 1]
+    inside = (crosses & (px < x_at)).sum(1) % 2 == 1
+    return np.where(inside, -dist, dist)
+
+
+def interior_points(poly: np.ndarray, count: int = 40) -> np.ndarray:
+    """The polygon's vertices plus about ``count`` grid points inside it (first-frame px)."""
+    poly = np.asarray(poly, dtype=np.float64)
+    lo, hi = poly.min(0), poly.max(0)
+    area = max(abs(polygon_area(poly)), 1.0)
+    step = max(np.sqrt(area / count), 0.5)
+    xs = np.arange(lo[0] + step / 2, hi[0], step)
+    ys = np.arange(lo[1] + step / 2, hi[1], step)
+    grid = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    if len(grid):
+        d = signed_distance(np.broadcast_to(poly, (len(grid),) + poly.shape), grid)
+        grid = grid[d < 0]
+    return np.concatenate([poly, grid])
+
+
+# --- the paper's estimator (eq. 9-10) -------------------------------------------------------------
+def fixed_points_svd(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per instant, the fixed point f of the motion x -> y (eq. 9-10), Hartley-normalised.
+
+    x, y: (T, N, 2) the same points at t and t + dt, in the held-still part's first-frame frame.
+    Returns f (T, 2) px, R (T, 2, 2) (the paper's sign convention undone: y = R x + u), ok (T,) bool
+    (False where the solution is degenerate: no seventh component or I - R singular).
+    """
+    both = np.concatenate([x, y], axis=1)
+    m = both.mean(1)  # (T, 2)
+    scale = np.sqrt(2) / np.maximum(np.linalg.norm(both - m[:, None], axis=-1).mean(1), 1e-9)
+    xn = (x - m[:, None]) * scale[:, None, None]
+    yn = (y - m[:, None]) * scale[:, None, None]
+    T, N, _ = x.shape
+    M = np.zeros((T, 2 * N, 7))
+    M[:, 0::2, 0] = xn[..., 0]
+    M[:, 0::2, 1] = -xn[..., 1]
+    M[:, 0::2, 4] = 1.0
+    M[:, 0::2, 6] = -yn[..., 0]
+    M[:, 1::2, 2] = xn[..., 0]
+    M[:, 1::2, 3] = -xn[..., 1]
+    M[:, 1::2, 5] = 1.0
+    M[:, 1::2, 6] = -yn[..., 1]
+    _, _, vt = np.linalg.svd(M, full_matrices=False)
+    v = vt[:, -1, :]
+    ok = np.abs(v[:, 6]) > 1e-12
+    v = v / np.where(ok, v[:, 6], 1.0)[:, None]
+    R = np.stack([np.stack([v[:, 0], -v[:, 1]], -1), np.stack([v[:, 2], -v[:, 3]], -1)], -2)
+    u = v[:, 4:6]
+    I_R = np.eye(2) - R
+    det = np.linalg.det(I_R)
+    ok &= np.abs(det) > 1e-12
+    I_R[~ok] = np.eye(2)
+    fn = np.linalg.solve(I_R, u[..., None])[..., 0]
+    f = m + fn / scale[:, None]
+    return f, R, ok
+
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values)
+    cw = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cw, cw[-1] / 2)])
+
+
+def pivot_svd_role(
+    A_fixed: np.ndarray,
+    A_moving: np.ndarray,
+    moving_points: np.ndarray,
+    valid: np.ndarray,
+    dt: int,
+    min_rotation: float,
+) -> dict:
+    """The paper's estimate with one part held still.
+
+    A_fixed, A_moving: (T, 2, 3); moving_points (N, 2) first-frame px of the moving part; valid (T,)
+    frames where both are tracked; min_rotation in rad. Returns {"pivot" (2,) or None (first-frame px,
+    the fixed part's frame), "instants" (t used), "estimates" (n, 2), "spread_px", "max_step_rad"}.
+    """
+    T = A_fixed.shape[0]
+    rel = compose_transforms(invert_transforms(A_fixed), A_moving)
+    t0 = np.arange(max(T - dt, 0))
+    t1 = t0 + dt
+    keep = valid[t0] & valid[t1]
+    t0, t1 = t0[keep], t1[keep]
+    step = compose_transforms(rel[t1], invert_transforms(rel[t0])) if len(t0) else rel[:0]
+    rot = np.abs(np.arctan2(step[:, 1, 0], step[:, 0, 0]))
+    max_step = float(rot.max()) if len(rot) else 0.0
+    big = rot >= min_rotation
+    t0, t1, rot = t0[big], t1[big], rot[big]
+    out = {
+        "pivot": None,
+        "instants": t0,
+        "estimates": np.zeros((0, 2)),
+        "spread_px": np.inf,
+        "max_step_rad": max_step,
+    }
+    if len(t0) == 0:
+        return out
+    x = apply_transforms(rel[t0], moving_points)
+    y = apply_transforms(rel[t1], moving_points)
+    f, _, ok = fixed_points_svd(x, y)
+    f, rot, t0 = f[ok], rot[ok], t0[ok]
+    if len(f) == 0:
+        return out
+    w = rot**2  # the fixed point's error scales as noise / rotation
+    pivot = np.array([weighted_median(f[:, 0], w), weighted_median(f[:, 1], w)])
+    out.update(
+        pivot=pivot,
+        instants=t0,
+        estimates=f,
+        spread_px=float(np.median(np.linalg.norm(f - pivot, axis=1))),
+    )
+    return out
+
+
+# --- global least squares -------------------------------------------------------------------------
+def pivot_global(
+    A_a: np.ndarray, A_b: np.ndarray, valid: np.ndarray, huber_px: float = 2.0, iterations: int = 4
+) -> tuple[np.ndarray, np.ndarray]:
+    """First-frame points (f_a, f_b) minimising sum_t rho(|A_a(t) f_a - A_b(t) f_b|), Huber rho.
+
+    f_a is the joint as part a carries it, f_b as part b does (equal for a perfect joint). Rank
+    deficient without relative rotation: the caller checks the rotation first.
+    """
+    La, ta = A_a[valid, :, :2], A_a[valid, :, 2]
+    Lb, tb = A_b[valid, :, :2], A_b[valid, :, 2]
+    n = len(La)
+    M = np.concatenate([La, -Lb], axis=2).reshape(2 * n, 4)
+    rhs = (tb - ta).reshape(2 * n)
+    w = np.ones(n)
+    sol = np.zeros(4)
+    for _ in range(iterations):
+        sw = np.repeat(np.sqrt(w), 2)
+        sol = np.linalg.lstsq(M * sw[:, None], rhs * sw, rcond=None)[0]
+        r = np.linalg.norm((M @ sol - rhs).reshape(n, 2), axis=1)
+        w = np.where(r <= huber_px, 1.0, huber_px / np.maximum(r, 1e-12))
+    return sol[:2], sol[2:]
+
+
+# --- one candidate edge ---------------------------------------------------------------------------
+class PivotParams(BaseModel):
+    """Parameters of pivot.detect."""
+
+    method: Literal["global", "svd"] = Field(
+        "global",
+        description="global: least-squares joint over all frames (better conditioned, default); "
+        "svd: the paper's per-instant SVD over both roles (eq. 9-10)",
+        json_schema_extra={"unit": ""},
+    )
+    dt: int = Field(
+        3,
+        ge=1,
+        le=120,
+        description="svd: frame interval of each instant's motion",
+        json_schema_extra={"unit": "frames"},
+    )
+    min_rotation: float = Field(
+        2.0,
+        ge=0.01,
+        le=90,
+        description="rotation below which there is no pivot to see: per instant "
+        "(svd, over dt frames) and over the whole clip (both methods)",
+        json_schema_extra={"unit": "deg"},
+    )
+    tolerance_px: float = Field(
+        5.0,
+        ge=0.1,
+        le=200,
+        description="roles must agree, and the joint must hold the parts "
+        "together (median separation), within this",
+        json_schema_extra={"unit": "px"},
+    )
+    margin_px: float = Field(
+        6.0,
+        ge=0,
+        le=200,
+        description="parts' polygons are grown by this for the inside test",
+        json_schema_extra={"unit": "px"},
+    )
+    min_inside: float = Field(
+        0.9,
+        ge=0,
+        le=1,
+        description="fraction of frames the joint must lie inside both grown polygons",
+        json_schema_extra={"unit": "1"},
+    )
+    world: bool = Field(
+        True,
+        description="also test each part against the world (a pivot fixed in the image)",
+        json_schema_extra={"unit": ""},
+    )
+    circle_tolerance: float = Field(
+        0.03,
+        ge=0.001,
+        le=0.5,
+        description="world pivots: the part's centroid keeps its distance to "
+        "the pivot within this fraction (std / mean)",
+        json_schema_extra={"unit": "1"},
+    )
+    min_frames: int = Field(
+        5,
+        ge=2,
+        le=10000,
+        description="fewest frames (svd: instants) a pair needs for a pivot",
+        json_schema_extra={"unit": "frames"},
+    )
+
+
+def _names(a: str, b: str) -> str:
+    return f"part {b!r} and the world" if a == WORLD else f"parts {a!r}, {b!r}"
+
+
+def evaluate_pair(
+    a: str,
+    b: str,
+    A_a: np.ndarray,
+    A_b: np.ndarray,
+    ref_a: np.ndarray | None,
+    ref_b: np.ndarray,
+    valid: np.ndarray,
+    params: PivotParams,
+) -> dict:
+    """Estimate and test the joint between a (or ``world``, ref_a None) and b. Returns an edge dict."""
+    T = len(valid)
+    used = int(valid.sum())
+    is_world = a == WORLD
+    edge = {
+        "a": a,
+        "b": b,
+        "method": params.method,
+        "pivot": None,
+        "pivot_in": {},
+        "frames_used": used,
+        "frames_total": T,
+        "rotation_range_deg": 0.0,
+        "residual_px": None,
+        "agreement_px": None,
+        "spread_px": None,
+        "inside_fraction": None,
+        "radius_px": None,
+        "radius_spread": None,
+        "score": 0.0,
+        "accepted": False,
+        "why": "",
+        "barely_rotate": False,
+    }
+    if used < params.min_frames:
+        edge["why"] = (
+            f"no pivot: {_names(a, b)} are both tracked in only {used} of {T} frames "
+            f"(min_frames {params.min_frames})"
+        )
+        return edge
+    rel = compose_transforms(invert_transforms(A_a[valid]), A_b[valid])
+    phi = transform_angles(rel)
+    rng = float(np.degrees(phi.max() - phi.min()))
+    edge["rotation_range_deg"] = rng
+    min_rot = np.radians(params.min_rotation)
+    if rng < params.min_rotation:
+        edge["barely_rotate"] = True
+        edge["why"] = (
+            f"no pivot: {_names(a, b)} rotate by at most {rng:.1f} deg relative to each "
+            f"other over the clip (min_rotation {params.min_rotation:g} deg)"
+        )
+        if not is_world and ref_a is not None and _overlap_fraction(ref_a, ref_b) > 0.5:
+            edge["why"] += "; they overlap: the same rigid part outlined twice?"
+        return edge
+
+    if params.method == "svd":
+        pts_b = interior_points(ref_b)
+        pts_a = pts_b if is_world else interior_points(ref_a)
+        role_a = pivot_svd_role(A_a, A_b, pts_b, valid, params.dt, min_rot)
+        role_b = pivot_svd_role(A_b, A_a, pts_a, valid, params.dt, min_rot)
+        n_inst = min(len(role_a["instants"]), len(role_b["instants"]))
+        if role_a["pivot"] is None or role_b["pivot"] is None or n_inst < params.min_frames:
+            step = np.degrees(max(role_a["max_step_rad"], role_b["max_step_rad"]))
+            edge["why"] = (
+                f"no pivot: {_names(a, b)} turn by at most {step:.1f} deg over dt="
+                f"{params.dt} frames: {n_inst} instants reach min_rotation "
+                f"{params.min_rotation:g} deg (need {params.min_frames}; raise dt)"
+            )
+            return edge
+        f_a, f_b = role_a["pivot"], role_b["pivot"]
+        edge["spread_px"] = max(role_a["spread_px"], role_b["spread_px"])
+        edge["instants"] = n_inst
+    else:
+        f_a, f_b = pivot_global(A_a, A_b, valid, huber_px=max(params.tolerance_px / 2, 0.5))
+    edge["pivot_in"] = {a: f_a.tolist(), b: f_b.tolist()}
+    pivot = (f_a + f_b) / 2
+    edge["pivot"] = pivot.tolist()
+    agreement = float(np.linalg.norm(f_a - f_b))
+    # world positions of the joint as carried by each part, on tracked frames
+    ja = apply_transforms(A_a[valid], f_a[None])[:, 0]
+    jb = apply_transforms(A_b[valid], f_b[None])[:, 0]
+    residual = float(np.median(np.linalg.norm(ja - jb, axis=1)))
+    edge["agreement_px"], edge["residual_px"] = agreement, residual
+    tol = params.tolerance_px
+    reasons = []
+    if is_world:
+        centre = polygon_centroid(ref_b)
+        c_t = apply_transforms(A_b[valid], centre[None])[:, 0]
+        r = np.linalg.norm(c_t - pivot, axis=1)
+        radius = float(r.mean())
+        spread = float(r.std() / max(radius, 1e-9))
+        edge["radius_px"], edge["radius_spread"] = radius, spread
+        # far pivots magnify angular noise: the tolerance grows with the radius
+        tol = max(tol, params.circle_tolerance * radius / 3)
+        quality = max(0.0, 1 - spread / params.circle_tolerance)
+        if spread > params.circle_tolerance:
+            reasons.append(
+                f"its centroid's distance to the pivot varies by {100 * spread:.1f}% "
+                f"(circle_tolerance {100 * params.circle_tolerance:g}%)"
+            )
+    else:
+        pa = apply_transforms(A_a[valid], ref_a)
+        pb = apply_transforms(A_b[valid], ref_b)
+        mid = (ja + jb) / 2
+        grown = (signed_distance(pa, mid) <= params.margin_px) & (
+            signed_distance(pb, mid) <= params.margin_px
+        )
+        inside = float(grown.mean())
+        edge["inside_fraction"] = inside
+        quality = inside
+        if inside < params.min_inside:
+            reasons.append(
+                f"the joint lies inside both parts (grown by {params.margin_px:g} px) in "
+                f"only {100 * inside:.0f}% of frames (min_inside "
+                f"{100 * params.min_inside:g}%)"
+            )
+    if agreement > tol:
+        reasons.append(
+            f"the two roles' estimates differ by {agreement:.1f} px (tolerance {tol:.1f})"
+        )
+    if residual > tol:
+        reasons.append(
+            f"the joint does not hold them together: median separation {residual:.1f} px "
+            f"(tolerance {tol:.1f})"
+        )
+    edge["score"] = float(quality / (1 + residual / tol + agreement / tol))
+    if reasons:
+        edge["why"] = f"no pivot: {_names(a, b)}: " + "; ".join(reasons)
+    else:
+        edge["accepted"] = True
+        where = "outside the frame " if is_world and not _in_frame(pivot, None) else ""
+        edge["why"] = (
+            f"pivot {where}at ({pivot[0]:.1f}, {pivot[1]:.1f}) px, separation "
+            f"{residual:.2f} px, roles agree within {agreement:.2f} px"
+        )
+    if used < T:
+        edge["why"] += f" [used {used} of {T} frames where both are tracked]"
+    return edge
+
+
+def _in_frame(point: np.ndarray, size: tuple[int, int] | None) -> bool:
+    if size is None:
+        return True
+    return 0 <= point[0] < size[0] and 0 <= point[1] < size[1]
+
+
+def _overlap_fraction(p: np.ndarray, q: np.ndarray) -> float:
+    """Fraction of the smaller polygon's interior points inside the other (first frame)."""
+    small, big = (p, q) if abs(polygon_area(p)) < abs(polygon_area(q)) else (q, p)
+    pts = interior_points(small)
+    d = signed_distance(np.broadcast_to(big, (len(pts),) + big.shape), pts)
+    return float((d < 0).mean())
+
+
+def _adjacent(p: np.ndarray, q: np.ndarray, margin: float) -> bool:
+    """Do the first-frame polygons touch (within margin)?"""
+    dp = signed_distance(np.broadcast_to(q, (len(p),) + q.shape), p)
+    dq = signed_distance(np.broadcast_to(p, (len(q),) + p.shape), q)
+    return bool(min(dp.min(), dq.min()) <= margin)
+
+
+def tracked_frames(tracks: PartTracks, name: str) -> np.ndarray:
+    """(T,) bool: frames where the part is tracked (not lost, finite transform)."""
+    A = tracks.transforms[name]
+    ok = np.isfinite(A).all(axis=(1, 2))
+    lost = tracks.lost.get(name)
+    if lost is not None:
+        ok &= ~np.asarray(lost, bool)
+    return ok
+
+
+def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
+    """Every pair of parts (and each part with the world): estimate, test, explain."""
+    names = list(tracks.names)
+    T = len(tracks)
+    valid = {n: tracked_frames(tracks, n) for n in names}
+    A = {n: np.where(np.isfinite(tracks.transforms[n]), tracks.transforms[n], 0.0) for n in names}
+    ref = {n: np.asarray(tracks.reference[n], float) for n in names}
+    edges: list[dict] = []
+    messages: list[str] = []
+    for n in names:
+        lost = T - int(valid[n].sum())
+        if lost:
+            messages.append(
+                f"part {n!r}: lost in {lost} of {T} frames; pairs use only frames where "
+                f"both parts are tracked"
+            )
+    pairs = [(names[i], names[j]) for i in range(len(names)) for j in range(i + 1, len(names))]
+    if params.world:
+        pairs += [(WORLD, n) for n in names]
+    for a, b in pairs:
+        if a == WORLD:
+            A_a, ref_a, v = identity_transforms(T), None, valid[b]
+        else:
+            A_a, ref_a, v = A[a], ref[a], valid[a] & valid[b]
+        edge = evaluate_pair(a, b, A_a, A[b], ref_a, ref[b], v, params)
+        if edge["accepted"] and a == WORLD:
+            edge["outside_frame"] = not _in_frame(np.array(edge["pivot"]), tuple(tracks.size))
+            if edge["outside_frame"]:
+                edge["why"] = edge["why"].replace("pivot at", "pivot outside the frame at")
+        edges.append(edge)
+        near = a == WORLD or _adjacent(ref[a], ref[b], params.margin_px)
+        if not edge["accepted"] and near and (a != WORLD or len(names) == 1):
+            messages.append(edge["why"])
+    for n in names:
+        mine = [e for e in edges if n in (e["a"], e["b"])]
+        if not any(e["accepted"] for e in mine):
+            if mine and all(e["barely_rotate"] for e in mine):
+                messages.append(
+                    f"part {n!r}: no pivot claimed: it rotates by at most "
+                    f"{max(e['rotation_range_deg'] for e in mine):.1f} deg relative to "
+                    f"every other part{' and the world' if params.world else ''} "
+                    f"(min_rotation {params.min_rotation:g} deg)"
+                )
+            else:
+                messages.append(
+                    f"part {n!r}: no pivot with any part{' or the world' if params.world else ''}"
+                )
+    accepted = [e for e in edges if e["accepted"]]
+    if not accepted:
+        messages.append("no pivot claimed anywhere in the clip")
+    return PivotGraph(names=names, edges=edges, messages=messages)
+
+
+# --- node wrapper ------------------------------------------------------------------------------
+@node(
+    "pivot.detect",
+    version=1,
+    params=PivotParams,
+    inputs={"tracks": "PartTracks"},
+    outputs={"pivots": "PivotGraph"},
+)
+def run_pivot_detect(ctx, params: PivotParams, tracks: PartTracks) -> dict:
+    """Joints between tracked parts and the world: the paper's SVD method or a global fit."""
+    graph = detect_pivots(tracks, params)
+    for e in graph.edges:
+        if e["accepted"]:
+            ctx.log(f"{e['a']} - {e['b']}: {e['why']}")
+    for m in graph.messages:
+        ctx.log(m)
+    return {"pivots": graph}
