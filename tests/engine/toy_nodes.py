@@ -40,7 +40,8 @@ def _save_blob(value, directory: Path) -> None:
     chunks = 20
     with open(directory / "blob.bin", "wb") as fh:
         for i in range(chunks):
-            fh.write(bytes([i % 251]) * (size // chunks))
+            n = size // chunks + (size % chunks if i == chunks - 1 else 0)
+            fh.write(bytes([(i + size) % 251]) * n)
             fh.flush()
             time.sleep(seconds / chunks)
 
