@@ -1,0 +1,217 @@
+"""doll.build / doll.save: hierarchy, root, depth order, pose, FK residual, the doll JSON; and the
+recovery end to end on rendered synth.figure clips (640x480, noise sigma 3, H.264) through
+track.parts.
+
+Bounds (issue 4): every part's parent and the depth order of every overlapping pair exactly right;
+pivot position vs truth, median over frames, <= max(2 px, 2% of the child's length); pendulum pivot
+outside the frame within 3% of the pendulum's length.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from doll_truth import child_length, overlapping_pairs, truth_and_tracks
+
+from engine.registry import NodeError
+from nodes.doll import (
+    DollParams,
+    DollSaveParams,
+    build_doll,
+    depth_ranks,
+    run_doll_build,
+    run_doll_save,
+)
+from nodes.kinematics import forward_kinematics, world_pivots
+from nodes.pivots import PivotParams, detect_pivots
+from nodes.types import PartTracks
+
+FIGURES = ["metronome", "pendulum", "contraption", "lamp", "walker"]
+
+
+def check_recovery(truth, tracks, method: str = "global") -> dict:
+    """Build the doll and assert the issue's bounds; returns the measured numbers."""
+    graph = detect_pivots(tracks, PivotParams(method=method))
+    doll, pose, report = build_doll(tracks, graph, DollParams())
+    true_parent = {p.name: p.parent for p in truth.doll.parts}
+    assert report["parents"] == true_parent, f"parents {report['parents']} != {true_parent}"
+    true_depth = {p.name: p.depth for p in truth.doll.parts}
+    for a, b in overlapping_pairs(truth):
+        got = np.sign(report["depth"][a] - report["depth"][b])
+        assert got == np.sign(true_depth[a] - true_depth[b]), f"depth of {a} vs {b}"
+    assert doll.hung_from_world() == truth.doll.hung_from_world()
+    est = world_pivots(doll, pose)
+    errors = {}
+    for name, true in truth.world_pivots.items():
+        err = float(np.median(np.linalg.norm(est[name] - true, axis=1)))
+        bound = max(2.0, 0.02 * child_length(truth, name))
+        assert err <= bound, f"pivot of {name}: {err:.2f} px > {bound:.2f}"
+        errors[name] = err
+    return {"pivot_err_px": errors, "fk": report["fk_residual_px"], "doll": doll, "pose": pose}
+
+
+@pytest.fixture(scope="module")
+def figure_tracks():
+    return {fig: truth_and_tracks(fig, frames=120, noise_px=0.5, seed=5) for fig in FIGURES}
+
+
+@pytest.mark.parametrize("figure", FIGURES)
+def test_doll_from_truth_tracks_matches_truth(figure_tracks, figure):
+    truth, tracks = figure_tracks[figure]
+    out = check_recovery(truth, tracks)
+    # FK reproduces the tracked polygons to about the tracks' own noise
+    assert out["fk"]["rms"] < 1.5 and out["fk"]["max"] < 5.0
+    assert out["doll"].meta["fk_residual_px"] == out["fk"]
+
+
+@pytest.mark.parametrize("figure", ["lamp", "walker"])
+def test_svd_method_builds_the_same_doll(figure_tracks, figure):
+    truth, tracks = figure_tracks[figure]
+    check_recovery(truth, tracks, method="svd")
+
+
+def test_pose_follows_the_kinematics_conventions(figure_tracks):
+    truth, tracks = figure_tracks["contraption"]
+    graph = detect_pivots(tracks, PivotParams())
+    doll, pose, _ = build_doll(tracks, graph, DollParams())
+    assert pose.columns == ["root.x", "root.y"] + [f"{p.name}.theta" for p in doll.parts]
+    assert np.abs(pose.values[0, 2:]).max() < 1e-9  # first-frame angles are 0 by construction
+    # relative angles: the change since frame 0 equals the truth's, within a degree
+    for p in doll.parts:
+        got = pose.column(f"{p.name}.theta")
+        true = truth.pose.column(f"{p.name}.theta")
+        err = np.degrees(np.abs((got - got[0]) - (true - true[0])))
+        assert np.sqrt(np.mean(err**2)) < 1.0, p.name
+    # the root's origin is its first-frame centroid, carried along
+    c = pose.values[:, :2]
+    true_c = truth.pose.values[:, :2]
+    assert np.median(np.linalg.norm(c - true_c, axis=1)) < 1.5
+
+
+def test_requested_root_reverses_the_chain(figure_tracks):
+    truth, tracks = figure_tracks["metronome"]
+    graph = detect_pivots(tracks, PivotParams())
+    doll, pose, report = build_doll(tracks, graph, DollParams(root="beater"))
+    assert report["parents"] == {"beater": None, "base": "beater"}
+    assert doll.meta["fk_residual_px"]["rms"] < 1.5
+    with pytest.raises(NodeError, match="'plinth' is not a tracked part"):
+        build_doll(tracks, graph, DollParams(root="plinth"))
+
+
+def test_depth_ranks_are_a_total_order_even_with_a_vote_cycle():
+    names = ["a", "b", "c", "d"]
+    occ = np.zeros((4, 4))
+    occ[0, 1], occ[1, 2], occ[2, 0] = 30, 25, 3  # a>b>c, weak c>a: the weak vote is dropped
+    occ[3, 0], occ[0, 3] = 2, 1
+    ranks = depth_ranks(names, occ)
+    assert sorted(ranks.values()) == [0, 1, 2, 3]
+    assert ranks["d"] < ranks["a"] < ranks["b"] < ranks["c"]
+
+
+def test_parts_without_joints_fail_with_the_groups_named():
+    T = 40
+    rng = np.random.default_rng(0)
+
+    def spin(centre, speed):
+        th = speed * np.sin(np.arange(T) / 5)
+        c, s = np.cos(th), np.sin(th)
+        A = np.zeros((T, 2, 3))
+        A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1] = c, -s, s, c
+        A[:, :, 2] = centre - np.einsum("tij,j->ti", A[:, :, :2], centre)
+        A[:, :, 2] += rng.normal(0, 0.1, (T, 2))
+        return A
+
+    left = np.array([[50, 50], [90, 50], [90, 200], [50, 200]], float)
+    right = left + [400, 0]
+    tracks = PartTracks(
+        names=["left", "right"],
+        reference={"left": left, "right": right},
+        transforms={
+            "left": spin(np.array([70.0, 60]), 0.4),
+            "right": spin(np.array([470, 190.0]), 0.6),
+        },
+        inliers={n: np.full(T, 30) for n in ("left", "right")},
+        confidence={n: np.ones(T) for n in ("left", "right")},
+        lost={n: np.zeros(T, bool) for n in ("left", "right")},
+        occlusion=np.zeros((2, 2)),
+        fps=30.0,
+        size=(640, 480),
+    )
+    graph = detect_pivots(tracks, PivotParams(world=False))
+    with pytest.raises(NodeError, match=r"separate groups \{left\}; \{right\}"):
+        build_doll(tracks, graph, DollParams())
+
+
+def test_lost_frames_interpolated_in_pose_and_reported(figure_tracks, ctx):
+    truth, tracks = figure_tracks["lamp"]
+    T = len(tracks)
+    lost = {n: np.zeros(T, bool) for n in tracks.names}
+    lost["shade"][50:60] = True
+    A = dict(tracks.transforms)
+    A["shade"] = A["shade"].copy()
+    A["shade"][50:60] = np.nan
+    broken = PartTracks(**{**tracks.__dict__, "transforms": A, "lost": lost})
+    graph = detect_pivots(broken, PivotParams())
+    out = run_doll_build(ctx, DollParams(), tracks=broken, pivots=graph)
+    doll, pose = out["doll"], out["pose"]
+    assert np.isfinite(pose.values).all()
+    assert doll.meta["interpolated_frames"] == {"shade": 10}
+    assert any("10 untracked frames interpolated" in line for line in ctx.logs)
+    assert any("FK reproduces" in line for line in ctx.logs)
+    fk = forward_kinematics(doll, pose)["shade"]
+    err = np.linalg.norm(fk - truth.world_polygons["shade"], axis=-1)
+    assert np.sqrt(np.mean(err[50:60] ** 2)) < 6.0  # interpolated over a third of a second
+
+
+@pytest.mark.parametrize("figure", ["lamp", "pendulum"])
+def test_doll_save_writes_exchange_json_in_first_frame_image_coordinates(
+    figure_tracks, figure, ctx, tmp_path
+):
+    truth, tracks = figure_tracks[figure]
+    graph = detect_pivots(tracks, PivotParams())
+    doll, pose, _ = build_doll(tracks, graph, DollParams())
+    target = tmp_path / "out" / "doll.json"
+    for p in (pose, None):  # the pose is optional: the doll knows its first-frame origin
+        run_doll_save(ctx, DollSaveParams(path=str(target)), doll=doll, pose=p)
+        data = json.loads(target.read_text())
+        assert data["fps"] == tracks.fps
+        by_name = {d["name"]: d for d in data["parts"]}
+        assert set(by_name) == set(truth.doll.names)
+        for part in truth.doll.parts:
+            d = by_name[part.name]
+            assert d["parent"] == part.parent
+            assert np.abs(np.array(d["polygon"]) - tracks.reference[part.name]).max() < 1e-3
+            if part.parent is None and part.pivot is None:
+                assert d["pivot"] is None
+            else:
+                err = np.linalg.norm(np.array(d["pivot"]) - truth.world_pivots[part.name][0])
+                assert err <= max(2.0, 0.02 * child_length(truth, part.name))
+    assert not [f for f in target.parent.iterdir() if f.name != "doll.json"]  # no temp files left
+
+
+# --- end to end: rendered clips through the tracker -------------------------------------------
+E2E_FRAMES = {"metronome": 45, "pendulum": 45, "contraption": 45, "lamp": 45, "walker": 45}
+
+
+WALKER_TRACKING = pytest.mark.xfail(
+    strict=True,
+    reason="track.parts loses the far leg (thigh_far lost in 35 of 45 frames; shin_far tracked ~100 px "
+    "off without being flagged lost), so no doll can be joined; remove when the tracker holds it",
+)
+
+
+@pytest.mark.parametrize(
+    "figure", [f if f != "walker" else pytest.param(f, marks=WALKER_TRACKING) for f in FIGURES]
+)
+def test_end_to_end_on_rendered_clip(figure, tmp_path):
+    from nodes.synth import SynthParams, synthesize
+    from nodes.track import TrackParams, track_parts
+
+    params = SynthParams(figure=figure, frames=E2E_FRAMES[figure], noise_sigma=3.0)
+    video, _, truth = synthesize(params, tmp_path)
+    start = {n: truth.world_polygons[n][0] for n in truth.doll.names}
+    tracks = track_parts(video.frames(), start, TrackParams(), fps=video.fps)
+    out = check_recovery(truth, tracks)
+    assert out["fk"]["rms"] < 2.5
