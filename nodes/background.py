@@ -1,7 +1,7 @@
-"""Clean background plate and part sprites: what lies behind the parts, and what the parts look like.
+"""Clean background plate and part sprites: what lies behind the parts, and what they look like.
 
-``background.plate``: per pixel, the temporal median over a bounded sample of frames of the pixels no
-part covers (part outlines dilated by a margin); pixels no sampled frame uncovers are inpainted.
+``background.plate``: per pixel, the temporal median over a bounded sample of frames of the pixels
+no part covers (part outlines dilated by a margin); pixels no sampled frame uncovers are inpainted.
 ``sprites.extract``: each part's texture and alpha in its local frame (nodes/kinematics.py): texels
 are taken from the frame where nearer parts hide the least of it, and texels hidden there are filled
 from the next best frames.

@@ -1,17 +1,17 @@
 """The compositor: re-render a clip with its parts at a new pose, deformations and overlays.
 
-Every output frame starts from the source frame. Parts whose pose (and deformation) differ from the
-source pose are *changed*: where they were (outline dilated by ``erase_margin_px``, feathered) the
-clean plate shows; then, inside one region of interest around everything that changed, every part is
-drawn back to front (largest depth first) at the new pose, with overlay strokes drawn just before the
-part of their depth so nearer parts hide them. Changed parts come from their sprites (bent, then
-affine-deformed in local coordinates: the Deformation contract in nodes/types.py); unchanged parts keep
-their own source pixels except where a changed nearer part hid them (there: sprite). Outside the region
-of interest the source frame passes through untouched, so a pose equal to the source pose reproduces
-the input exactly and the cost is proportional to what changed.
+Every output frame starts from the source frame. Parts whose pose (and deformation) differ from
+the source pose are *changed*: where they were (outline dilated by ``erase_margin_px``, feathered)
+the clean plate shows; then, inside one region of interest around everything that changed, every
+part is drawn back to front (largest depth first) at the new pose, with overlay strokes drawn just
+before the part of their depth so nearer parts hide them. Changed parts come from their sprites
+(bent, then affine-deformed in local coordinates: the Deformation contract in nodes/types.py);
+unchanged parts keep their own source pixels except where a changed nearer part hid them (there:
+sprite). Outside the region of interest the source frame passes through untouched, so a pose equal
+to the source pose reproduces the input exactly and the cost is proportional to what changed.
 
-Deformation (local coordinates of the part, axis a from the pivot, lateral n = a turned by +90 deg in
-the kinematics convention, n = (-a_y, a_x)): a point at s = x.a along the axis moves by
+Deformation (local coordinates of the part, axis a from the pivot, lateral n = a turned by +90 deg
+in the kinematics convention, n = (-a_y, a_x)): a point at s = x.a along the axis moves by
 ``bend * (s / length)^2`` along n, then ``affine`` (2x3) applies. Both are exactly invertible, so
 sprites are sampled with an inverse map (cv2.remap); a rigid part uses cv2.warpAffine.
 
@@ -175,6 +175,20 @@ def strokes_by_frame(overlays: list, start_frame: int) -> dict[int, list[Stroke]
     return out
 
 
+def _subdivide(
+    points: np.ndarray, width: np.ndarray, alpha: np.ndarray, step_px: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Polyline resampled so no piece is longer than ``step_px``; width/alpha interpolated."""
+    if len(points) < 2:
+        return points, width, alpha
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    n = np.maximum(1, np.ceil(seg / step_px).astype(int))
+    t = np.concatenate([i + np.arange(k) / k for i, k in enumerate(n)] + [[len(points) - 1]])
+    idx = np.arange(len(points))
+    out = np.stack([np.interp(t, idx, points[:, 0]), np.interp(t, idx, points[:, 1])], 1)
+    return out, np.interp(t, idx, width), np.interp(t, idx, alpha)
+
+
 def stroke_coverage(stroke: Stroke, x0: int, y0: int, w: int, h: int) -> np.ndarray:
     """float32 (h, w) alpha of one anti-aliased stroke in the box at (x0, y0): per-point width and
     alpha, round joins; overlapping pieces do not add up (cv2 AA drawing paints, never sums)."""
@@ -189,10 +203,13 @@ def stroke_coverage(stroke: Stroke, x0: int, y0: int, w: int, h: int) -> np.ndar
                 canvas, [np.round(pts).astype(np.int32)], value, cv2.LINE_AA, SUBPIXEL_SHIFT
             )
         return canvas.astype(np.float32) / 255.0
-    widths = np.maximum(stroke.width, 1e-3)
+    pts, widths, alphas = _subdivide(pts / SUBPIXEL, stroke.width, stroke.alpha, 3.0)
+    pts = pts * SUBPIXEL
+    widths = np.maximum(widths, 1e-3)
     # sub-pixel widths: draw 1 px wide, fainter in proportion
-    values = 255 * stroke.alpha * np.minimum(widths, 1.0)
-    radii = np.maximum(widths, 1.0) / 2
+    values = 255 * alphas * np.minimum(widths, 1.0)
+    # cv2 fills inclusive of the outline's pixel centres (about 1 px fatter): draw 0.5 px inside
+    radii = np.maximum(np.maximum(widths, 1.0) / 2 - 0.5, 0.0)
     for i in range(len(pts) - 1):
         p, q = pts[i], pts[i + 1]
         d = q - p

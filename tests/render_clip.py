@@ -80,7 +80,7 @@ def arm_texture(local: np.ndarray, sentinel: bool) -> np.ndarray:
 def render_truth_frame(
     doll: Doll, pose: PoseTrajectory, row: int, bg: np.ndarray, sentinel: bool = False
 ) -> np.ndarray:
-    """Composite background, body, arm at pose row ``row`` with anti-aliased (4x4 supersampled) edges."""
+    """Composite background, body, arm at pose row ``row`` with anti-aliased edges."""
     import cv2
 
     H, W = bg.shape[:2]

@@ -1,0 +1,165 @@
+"""background.plate and sprites.extract against the exact truth of a rendered two-part clip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.registry import NodeError
+from nodes.background import (
+    choose_plate_rows,
+    cover_mask,
+    extract_sprites,
+    fill_polygons,
+    masked_median,
+    plate_from_polygons,
+    run_plate,
+    run_sprites,
+)
+from nodes.kinematics import forward_kinematics, world_transforms
+from nodes.types import PartTracks
+from tests.render_clip import ARM, BODY, arm_texture, body_texture, make_clip
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return make_clip(tmp_path_factory.mktemp("clip"), frames=30)
+
+
+def test_masked_median_is_the_median_of_valid_samples():
+    rng = np.random.default_rng(0)
+    samples = rng.integers(0, 256, (9, 7, 5, 3), dtype=np.uint8)
+    valid = rng.random((9, 7, 5)) < 0.6
+    valid[:, 0, 0] = False
+    median, count = masked_median(samples, valid)
+    assert (count == valid.sum(0)).all()
+    for y in range(7):
+        for x in range(5):
+            vals = samples[valid[:, y, x], y, x]
+            if len(vals) == 0:
+                assert (median[y, x] == 0).all()
+                continue
+            expect = np.sort(vals, axis=0)[(len(vals) - 1) // 2]
+            assert (median[y, x] == expect).all()
+
+
+def test_overlapping_polygons_fill_as_a_union():
+    a = np.array([[2, 2], [12, 2], [12, 12], [2, 12]], float)
+    mask = fill_polygons((20, 20), [a, a + 4])
+    assert mask[8, 8] == 255  # inside both: a single fillPoly call would leave a hole here
+    assert (mask > 0).sum() == 11 * 11 * 2 - 7 * 7
+
+
+def test_plate_matches_the_true_background_where_it_is_ever_seen(clip):
+    video, doll, pose, bg = clip
+    polygons = forward_kinematics(doll, pose)
+    plate, info = plate_from_polygons(video, polygons, 0, margin_px=3)
+    shape = bg.shape[:2]
+    seen = np.zeros(shape, bool)
+    for r in range(len(pose)):
+        seen |= ~cover_mask(shape, polygons, r, 3)
+    err = np.abs(plate.astype(float) - bg.astype(float)).max(2)
+    # the codec alone (H.264, yuv420p) is this far from the true background on one frame
+    free0 = ~cover_mask(shape, polygons, 0, 3)
+    codec = np.abs(video.frame(0).astype(float) - bg.astype(float)).max(2)[free0].mean()
+    assert err[seen].mean() < codec + 0.5, (err[seen].mean(), codec)
+    assert np.percentile(err[seen], 99.5) < 12
+    # and against the decoded pixels themselves the plate is nearly exact
+    decoded = np.abs(plate.astype(float) - video.frame(0).astype(float)).max(2)
+    assert decoded[free0].mean() < 1.0
+    # the static body is never uncovered: that area (and only about that) is inpainted
+    body_area = cv2_area(BODY)
+    assert info["inpainted_fraction"] * bg.shape[0] * bg.shape[1] < 1.3 * body_area + 2000
+    # inpainted pixels stay plausible: within the range of the background's colours
+    never = ~seen
+    assert never.any()
+    lo, hi = bg.reshape(-1, 3).min(0), bg.reshape(-1, 3).max(0)
+    assert ((plate[never] >= lo - 5) & (plate[never] <= hi + 5)).all()
+
+
+def cv2_area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
+
+
+def test_extra_plate_frames_uncover_what_the_even_sample_misses():
+    # a part that sits still except for a brief excursion the even sample skips
+    T = 50
+    square = np.array([[40, 40], [80, 40], [80, 80], [40, 80]], float)
+    poly = np.repeat(square[None], T, 0)
+    poly[23] += 60
+    rows = choose_plate_rows({"p": poly}, (120, 160), max_frames=5, extra_frames=3, margin_px=2)
+    assert 23 in rows
+
+
+def test_sprites_match_the_part_textures(clip):
+    video, doll, pose, _ = clip
+    sprites, info = extract_sprites(video, doll, pose)
+    assert info["arm"]["coverage"] == 1.0
+    assert info["body"]["coverage"] > 0.9  # the arm always hides the pivot area
+    for name, poly, tex in (
+        ("arm", ARM, lambda loc: arm_texture(loc, False)),
+        ("body", BODY, body_texture),
+    ):
+        s = sprites[name]
+        rgba, origin = s["rgba"], np.array(s["origin"])
+        h, w = rgba.shape[:2]
+        uu, vv = np.meshgrid(np.arange(w), np.arange(h))
+        local = np.stack([uu - origin[0], vv - origin[1]], -1).astype(float)
+        # texels well inside the outline, away from the checker's edges (compression blurs them)
+        inner = fill_polygons((h, w), [poly + origin]) > 0
+        from nodes.background import dilate
+
+        inner &= ~(dilate((~inner).astype(np.uint8) * 255, 2) > 0)
+        if name == "arm":  # and 2 px from the checker's colour edges (yuv420p halves chroma)
+            edge = np.minimum(local % 6, 6 - local % 6).min(-1)
+            inner &= edge >= 2
+        err = np.abs(rgba[..., :3].astype(float) - tex(local)).max(2)
+        assert np.median(err[inner]) < 6, (name, np.median(err[inner]))
+        assert rgba[..., 3][inner].min() == 255
+        assert rgba[0, 0, 3] == 0  # outside the outline: transparent
+
+
+def test_plate_node_accepts_tracks_or_doll_and_pose(clip, ctx):
+    video, doll, pose, _ = clip
+    from nodes.background import PlateParams
+
+    via_doll = run_plate(ctx, PlateParams(), video, doll=doll, pose=pose)["image"].pixels
+    world = world_transforms(doll, pose.values, pose.columns)
+    transforms = {}
+    for part in doll.parts:
+        R, t = world[part.name]
+        R0inv = R[0].T
+        A = np.zeros((len(pose), 2, 3))
+        A[:, :, :2] = R @ R0inv
+        A[:, :, 2] = t - np.einsum("tij,j->ti", R @ R0inv, t[0])
+        transforms[part.name] = A
+    polys = forward_kinematics(doll, pose)
+    T = len(pose)
+    tracks = PartTracks(
+        names=doll.names,
+        reference={n: polys[n][0] for n in doll.names},
+        transforms=transforms,
+        inliers={n: np.full(T, 50) for n in doll.names},
+        confidence={n: np.ones(T) for n in doll.names},
+        lost={n: np.zeros(T, bool) for n in doll.names},
+        occlusion=np.array([[0, 0], [10, 0]]),
+        fps=pose.fps,
+        size=(video.width, video.height),
+    )
+    via_tracks = run_plate(ctx, PlateParams(), video, tracks=tracks)["image"].pixels
+    assert np.abs(via_doll.astype(int) - via_tracks.astype(int)).max() <= 1
+    with pytest.raises(NodeError, match="wire either"):
+        run_plate(ctx, PlateParams(), video)
+
+
+def test_sprite_node_rejects_a_pose_longer_than_the_clip(clip, ctx):
+    video, doll, pose, _ = clip
+    from nodes.background import SpriteParams
+
+    longer = pose.with_values(np.vstack([pose.values, pose.values]))
+    with pytest.raises(NodeError, match="has 30 frames"):
+        run_sprites(ctx, SpriteParams(), video, doll, longer)
+    out = run_sprites(ctx, SpriteParams(), video, doll, pose)["sprites"]
+    assert set(out.parts) == {"body", "arm"}
+    assert out.meta["parts"]["arm"]["coverage"] == 1.0

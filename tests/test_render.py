@@ -1,0 +1,250 @@
+"""render.video: identity fidelity, no gaps, strokes by depth, deformation, node outputs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.registry import NodeError
+from nodes.background import dilate, extract_sprites, fill_polygons, plate_from_polygons
+from nodes.kinematics import forward_kinematics, world_points
+from nodes.render import PartDeformation, RenderParams, render_clip, run_render
+from nodes.types import Deformation, Image, Overlay, Sprites
+from nodes.video import Video, probe
+from tests.render_clip import SENTINEL_BGR, make_clip
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2)
+    return float(10 * np.log10(255.0**2 / max(mse, 1e-12)))
+
+
+def open_video(path: Path) -> Video:
+    fps, w, h, n = probe(path)
+    return Video(Path(path), fps, w, h, n)
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    return make_clip(tmp_path_factory.mktemp("clip"), frames=24)
+
+
+@pytest.fixture(scope="module")
+def sentinel_clip(tmp_path_factory):
+    return make_clip(tmp_path_factory.mktemp("sentinel"), frames=24, sentinel=True)
+
+
+def moved_pose(pose):
+    """The arm swung the other way and further: it leaves every place it was in the source."""
+    values = pose.values.copy()
+    values[:, 3] = -1.3 * pose.values[:, 3] + 0.35
+    return pose.with_values(values)
+
+
+@pytest.mark.parametrize("full_redraw", [False, True])
+def test_unchanged_pose_reproduces_the_input_on_every_frame(clip, tmp_path, full_redraw):
+    video, doll, pose, _ = clip
+    out = tmp_path / "same.mp4"
+    stats = render_clip(video, doll, pose, pose, out, full_redraw=full_redraw)
+    rendered = open_video(out)
+    assert rendered.frame_count == video.frame_count
+    scores = [psnr(a, b) for a, b in zip(video.frames(), rendered.frames(), strict=True)]
+    assert min(scores) >= 30.0, scores
+    if full_redraw:  # every part redrawn from its sprite over the plate
+        assert stats["rerendered_frames"] == len(pose)
+    else:
+        assert stats["rerendered_frames"] == 0
+
+
+def test_a_moved_part_leaves_no_gap_and_no_trace(sentinel_clip, tmp_path):
+    video, doll, pose, bg = sentinel_clip
+    new = moved_pose(pose)
+    out = tmp_path / "moved.mp4"
+    render_clip(video, doll, new, pose, out, crf=12)
+    rendered = open_video(out)
+    new_polys = forward_kinematics(doll, new)
+    old_polys = forward_kinematics(doll, pose)
+    shape = (video.height, video.width)
+    worst_outside, worst_black, inside_fraction = 0, 0, []
+    for r, frame in enumerate(rendered.frames()):
+        f = frame.astype(int)
+        magenta = (f[..., 0] > 180) & (f[..., 1] < 90) & (f[..., 2] > 180)
+        arm_now = fill_polygons(shape, [new_polys["arm"][r]])
+        outside = ~(dilate(arm_now, 2) > 0)
+        worst_outside = max(worst_outside, int((magenta & outside).sum()))
+        worst_black = max(worst_black, int((f.max(2) < 30).sum()))
+        core = ~(dilate(255 - arm_now, 2) > 0)
+        inside_fraction.append(magenta[core].mean())
+        # where the arm was and is no longer, the plate / body shows (not the sentinel)
+        was = fill_polygons(shape, [old_polys["arm"][r]]) > 0
+        assert not (magenta & was & outside).any()
+    assert worst_outside == 0, f"{worst_outside} sentinel pixels left outside the moved arm"
+    assert worst_black == 0, f"{worst_black} black (hole) pixels"
+    assert min(inside_fraction) > 0.97
+
+
+def test_moved_part_pixels_match_truth_rendering(clip, tmp_path):
+    """The arm drawn at the new pose matches the same clip rendered at that pose directly."""
+    from tests.render_clip import render_truth_frame
+
+    video, doll, pose, bg = clip
+    new = moved_pose(pose)
+    out = tmp_path / "moved.mp4"
+    render_clip(video, doll, new, pose, out, crf=12)
+    scores = [
+        psnr(frame, render_truth_frame(doll, new, r, bg))
+        for r, frame in enumerate(open_video(out).frames())
+    ]
+    # away from the parts the plate is the codec-level copy of the background; the body under
+    # the old arm and the moved arm come from sprites
+    assert min(scores) >= 28.0, scores
+
+
+def stroke_overlay(points: np.ndarray, depth: int, frames: int, color=(0, 255, 0)) -> Overlay:
+    n = len(points)
+    return Overlay(
+        kind="test",
+        points=np.tile(points, (frames, 1)),
+        offsets=np.arange(frames + 1) * n,
+        frame=np.arange(frames),
+        depth=np.full(frames, depth),
+        width=np.full(frames * n, 5.0),
+        alpha=np.ones(frames * n),
+        color=np.tile(np.array(color, float), (frames, 1)),
+        filled=np.zeros(frames, bool),
+        meta={"start_frame": 0},
+    )
+
+
+def test_strokes_are_hidden_by_nearer_parts_only(clip, tmp_path):
+    video, doll, pose, _ = clip
+    polys = forward_kinematics(doll, pose)
+    # a horizontal stroke across the body and arm at the arm's depth: drawn just before the arm
+    # (so over the farther body, under the arm)
+    y = float(world_points(doll, pose, "arm", np.array([[0.0, 40.0]]))[0, 0, 1])
+    line = np.array([[20.0, y], [300.0, y]])
+    out = tmp_path / "stroke.mp4"
+    render_clip(video, doll, pose, pose, out, overlays=[stroke_overlay(line, 0, len(pose))], crf=12)
+    shape = (video.height, video.width)
+    for r, frame in enumerate(open_video(out).frames()):
+        f = frame.astype(int)
+        arm = fill_polygons(shape, [polys["arm"][r]])
+        arm_core = ~(dilate(255 - arm, 2) > 0)
+        row = np.zeros(shape, bool)
+        row[int(round(y)) - 1 : int(round(y)) + 2, 25:295] = True
+        green = (f[..., 1] > 200) & (f[..., 0] < 80) & (f[..., 2] < 80)
+        assert green[row & ~(dilate(arm, 3) > 0)].mean() > 0.95  # drawn over background and body
+        assert not green[row & arm_core].any()  # hidden behind the nearer arm
+    # at the body's depth the body hides it too; in front of everything (depth -1) it crosses
+    # the arm
+    out1 = tmp_path / "behind.mp4"
+    render_clip(video, doll, pose, pose, out1, overlays=[stroke_overlay(line, 1, len(pose))])
+    f = open_video(out1).frame(5).astype(int)
+    body = fill_polygons(shape, [polys["body"][5]])
+    body_core = ~(dilate(255 - body, 2) > 0)
+    row = np.zeros(shape, bool)
+    row[int(round(y)), 25:295] = True
+    green = (f[..., 1] > 200) & (f[..., 0] < 80) & (f[..., 2] < 80)
+    assert not green[row & body_core].any()
+    assert green[row & ~(dilate(body, 3) > 0)].mean() > 0.95
+    out2 = tmp_path / "front.mp4"
+    render_clip(video, doll, pose, pose, out2, overlays=[stroke_overlay(line, -1, len(pose))])
+    f = open_video(out2).frame(5).astype(int)
+    arm = fill_polygons(shape, [polys["arm"][5]])
+    arm_core = ~(dilate(255 - arm, 2) > 0)
+    row = np.zeros(shape, bool)
+    row[int(round(y)), :] = True
+    green = (f[..., 1] > 200) & (f[..., 0] < 80) & (f[..., 2] < 80)
+    assert green[row & arm_core].mean() > 0.9
+
+
+def test_stroke_width_and_alpha_follow_the_points(tmp_path):
+    from nodes.render import Stroke, stroke_coverage
+
+    pts = np.array([[10.0, 20.0], [110.0, 20.0]])
+    s = Stroke(pts, np.array([2.0, 10.0]), np.array([1.0, 0.5]), np.zeros(3), False, 0)
+    cov = stroke_coverage(s, 0, 0, 120, 40)
+    near, far = cov[:, 15], cov[:, 105]
+    assert 1.5 < near.sum() < 3.5  # ~2 px wide at full alpha
+    assert near.max() > 0.95
+    assert 8 * 0.45 < far.sum() < 10.5 * 0.6  # ~10 px wide at ~half alpha
+    assert 0.45 < far.max() < 0.65
+
+
+def test_bend_moves_the_tip_by_the_bend_amount(sentinel_clip, tmp_path):
+    video, doll, pose, _ = sentinel_clip
+    T = len(pose)
+    bend = 12.0
+    deformation = Deformation(
+        parts={
+            "arm": {
+                "axis": np.array([0.0, 1.0]),
+                "length": 100.0,
+                "bend": np.full(T, bend),
+                "affine": np.tile(np.array([[1.0, 0, 0], [0, 1.0, 0]]), (T, 1, 1)),
+            }
+        }
+    )
+    out = tmp_path / "bent.mp4"
+    render_clip(video, doll, pose, pose, out, deformation=deformation, crf=12)
+    r = 0  # arm hangs straight down at row 0: the normal (-a_y, a_x) = (-1, 0) points left
+    frame = open_video(out).frame(r).astype(int)
+    magenta = (frame[..., 0] > 180) & (frame[..., 1] < 90) & (frame[..., 2] > 180)
+    tip = world_points(doll, pose, "arm", np.array([[0.0, 100.0]]))[r, 0]
+    pivot = world_points(doll, pose, "arm", np.array([[0.0, 0.0]]))[r, 0]
+    for s, expect in ((100.0, bend), (50.0, bend / 4)):
+        y = int(round(pivot[1] + s))
+        xs = np.nonzero(magenta[y])[0]
+        centre = 0.5 * (xs.min() + xs.max())
+        assert abs((tip[0] - centre) - expect) < 1.0, (s, tip[0] - centre, expect)
+    d = PartDeformation(np.array([0.0, 1.0]), 100.0, bend, np.array([[1.1, 0.2, 3], [0, 0.9, -2]]))
+    p = np.random.default_rng(1).uniform(-50, 50, (20, 2))
+    assert np.abs(d.inverse(d.forward(p)) - p).max() < 1e-9
+
+
+def test_render_node_writes_every_output(clip, ctx, tmp_path):
+    video, doll, pose, _ = clip
+    polys = forward_kinematics(doll, pose)
+    plate, _ = plate_from_polygons(video, polys, 0)
+    sprites, info = extract_sprites(video, doll, pose)
+    params = RenderParams(
+        path=str(tmp_path / "out" / "render.mp4"),
+        side_by_side=str(tmp_path / "out" / "sbs.mp4"),
+        contact_sheet=str(tmp_path / "out" / "sheet.png"),
+        contact_frames=6,
+    )
+    result = run_render(
+        ctx,
+        params,
+        video,
+        doll,
+        moved_pose(pose),
+        pose,
+        plate=Image(plate),
+        sprites=Sprites(sprites, {"parts": info}),
+    )["video"]
+    assert result.owned and result.path.parent == ctx.workdir
+    assert result.frame_count == len(pose)
+    user = open_video(Path(params.path))
+    assert (user.width, user.height, user.frame_count) == (video.width, video.height, len(pose))
+    sbs = open_video(Path(params.side_by_side))
+    assert (sbs.width, sbs.height) == (2 * video.width, video.height)
+    import cv2
+
+    sheet = cv2.imread(params.contact_sheet)
+    assert sheet is not None and sheet.shape[1] > 4 * min(320, video.width)
+    leftovers = [p.name for p in (tmp_path / "out").iterdir() if p.name.startswith(".cuegraph")]
+    assert not leftovers
+
+
+def test_render_rejects_poses_outside_the_clip(clip, tmp_path):
+    video, doll, pose, _ = clip
+    longer = pose.with_values(np.vstack([pose.values, pose.values]))
+    with pytest.raises(NodeError, match="has 24 frames"):
+        render_clip(video, doll, longer, pose, tmp_path / "x.mp4")
+    short_source = pose.with_values(pose.values[:10])
+    with pytest.raises(NodeError, match="source_pose"):
+        render_clip(video, doll, moved_pose(pose), short_source, tmp_path / "y.mp4")
+    assert SENTINEL_BGR == (255, 0, 255)
