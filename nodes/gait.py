@@ -1,0 +1,340 @@
+"""gait.phases: on/off-floor intervals per foot (paper §3.3, ALGORITHMS.md "gait.phases").
+
+Two independent estimates per foot, compared:
+- quadrature: the foot's angle (its own pose column, relative to the shin) and the shin's world angle
+  are roughly in quadrature, so their turning points (stability sieve, nodes/signal.py) alternate
+  every quarter cycle; the off-floor interval runs from a turning point of one kind (say a foot
+  maximum) to the next turning point of another kind (say a shin minimum). Which kinds open and close
+  the off-floor interval depends on the walking direction and the doll's angle conventions, so it is
+  chosen as the pair of kinds nearest (median frames) to the FK lift-offs and touch-downs.
+- FK contact: the foot's lowest polygon vertex is within ``height_tolerance`` legs of the floor line
+  (image y, down) and that vertex moves slower than ``speed_tolerance`` legs per second.
+The phase records come from ``source`` (default ``fk``: it measures the floor directly, and the
+sieve cannot place turning points within about a quarter cycle of the clip's ends); each boundary
+says whether the other estimate confirms it within ``agree_frames``, every boundary where they differ
+by more is reported as a ``disagreement`` record, and the quadrature's own intervals are output as
+``quadrature_phase`` records. Measured agreement of the two: docs/cues.md.
+Frames are trajectory rows; intervals are [start, end) (nodes/types.py Events conventions).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from engine.registry import NodeError, node
+from nodes.kinematics import Doll, PoseTrajectory, world_transforms
+
+
+class GaitParams(BaseModel):
+    feet: list[str] = Field(
+        default_factory=list,
+        description="foot parts; empty = every part whose name starts with 'foot'",
+        json_schema_extra={"unit": "part names"},
+    )
+    floor_y: float | None = Field(
+        None,
+        ge=-1e6,
+        le=1e6,
+        description="image y of the floor line; empty = the 95th percentile of the feet's lowest points",
+        json_schema_extra={"unit": "px"},
+    )
+    height_tolerance: float = Field(
+        0.03,
+        ge=0.0,
+        le=1.0,
+        description="on the floor when the foot's lowest point is this close to the floor line",
+        json_schema_extra={"unit": "leg lengths"},
+    )
+    speed_tolerance: float = Field(
+        0.5,
+        ge=0.0,
+        le=100.0,
+        description="... and that point moves slower than this",
+        json_schema_extra={"unit": "leg lengths/s"},
+    )
+    agree_frames: int = Field(
+        2,
+        ge=0,
+        le=1000,
+        description="boundaries further apart than this are reported as disagreements",
+        json_schema_extra={"unit": "frames"},
+    )
+    source: Literal["fk", "quadrature"] = Field(
+        "fk",
+        description="which estimate the phase records come from (the other one checks it)",
+        json_schema_extra={"unit": ""},
+    )
+
+
+def chain_to(doll: Doll, part: str) -> list[str]:
+    """Parts from the root's child down to ``part`` (inclusive), root excluded."""
+    chain = []
+    while doll.part(part).parent is not None:
+        chain.append(part)
+        part = doll.part(part).parent
+    return chain[::-1]
+
+
+def leg_length(doll: Doll, foot: str) -> float:
+    """Pivot-to-pivot length (px) of the chain from the hip to the foot, plus the foot's reach."""
+    chain = chain_to(doll, foot)
+    length = sum(float(np.linalg.norm(doll.part(p).pivot)) for p in chain[1:])
+    reach = float(np.max(np.linalg.norm(doll.part(foot).polygon, axis=1)))
+    return max(length + reach, 1e-9)
+
+
+def world_angle(doll: Doll, pose: PoseTrajectory, part: str) -> np.ndarray:
+    """World orientation (rad, unwrapped) of a part over the trajectory."""
+    R = world_transforms(doll, pose.values, pose.columns)[part][0]
+    return np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+
+
+def lowest_points(doll: Doll, pose: PoseTrajectory, foot: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame: image y of the foot's lowest vertex (px) and that vertex's velocity (T, 2) px/s."""
+    R, t = world_transforms(doll, pose.values, pose.columns)[foot]
+    poly = np.einsum("tij,kj->tki", R, doll.part(foot).polygon) + t[:, None]
+    low_index = np.argmax(poly[:, :, 1], axis=1)
+    rows = np.arange(len(poly))
+    velocity = np.gradient(poly, axis=0) * pose.fps if len(poly) > 1 else np.zeros_like(poly)
+    return poly[rows, low_index, 1], velocity[rows, low_index]
+
+
+def fk_contact(
+    doll: Doll, pose: PoseTrajectory, feet: list[str], p: GaitParams
+) -> tuple[dict[str, np.ndarray], float]:
+    """FK contact per foot (T,) bool, and the floor line used (image y, px).
+
+    The floor may slide in the image (a panning camera): its velocity is taken as the median
+    velocity of the feet's lowest points over the frames where they touch the floor line (planted
+    feet are most of those), and foot speeds are measured relative to it.
+    """
+    lows = {f: lowest_points(doll, pose, f) for f in feet}
+    floor_y = p.floor_y
+    if floor_y is None:
+        floor_y = float(np.percentile(np.concatenate([v[0] for v in lows.values()]), 95))
+    low_enough = {
+        f: low > floor_y - p.height_tolerance * leg_length(doll, f) for f, (low, _) in lows.items()
+    }
+    touching = np.concatenate([lows[f][1][low_enough[f]] for f in feet])
+    ground = np.median(touching, axis=0) if len(touching) else np.zeros(2)
+    contact = {}
+    for f, (_, velocity) in lows.items():
+        speed = np.linalg.norm(velocity - ground, axis=1)
+        contact[f] = low_enough[f] & (speed < p.speed_tolerance * leg_length(doll, f))
+    return contact, floor_y
+
+
+def runs(state: np.ndarray) -> list[tuple[bool, int, int]]:
+    """Runs (value, start, end) of a bool array, end exclusive."""
+    state = np.asarray(state, bool)
+    change = np.flatnonzero(state[1:] != state[:-1]) + 1
+    bounds = np.concatenate([[0], change, [len(state)]])
+    return [(bool(state[a]), int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+
+
+def transitions(contact: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lift-off frames (first frame off the floor) and touch-down frames (first frame on it)."""
+    c = np.asarray(contact, bool).astype(np.int8)
+    d = np.diff(c)
+    return np.flatnonzero(d == -1) + 1, np.flatnonzero(d == 1) + 1
+
+
+def quadrature_events(doll: Doll, pose: PoseTrajectory, foot: str) -> dict[str, np.ndarray]:
+    """Turning-point frames of the foot's own angle and the shin's world angle, by kind."""
+    from nodes.signal import stability_sieve
+
+    shin = doll.part(foot).parent
+    foot_angle = pose.column(f"{foot}.theta")
+    shin_angle = world_angle(doll, pose, shin)
+    events = {}
+    for label, z in (("foot", foot_angle), ("shin", shin_angle)):
+        tp = stability_sieve(z)
+        events[f"{label}_max"] = tp.maxima
+        events[f"{label}_min"] = tp.minima
+    return events
+
+
+def _nearest_distance(frames: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    if len(frames) == 0:
+        return np.full(len(targets), np.inf)
+    return np.min(np.abs(frames[None, :] - targets[:, None]), axis=1)
+
+
+def choose_kinds(
+    events: dict[str, np.ndarray], liftoffs: np.ndarray, touchdowns: np.ndarray
+) -> tuple[str, str] | None:
+    """The (opening, closing) turning-point kinds nearest (median frames) to the FK lift-offs and
+    touch-downs; two different kinds."""
+    if len(liftoffs) == 0 or len(touchdowns) == 0:
+        return None
+    kinds = sorted(events)
+    best, best_score = None, np.inf
+    for a in kinds:
+        for b in kinds:
+            if a == b:
+                continue
+            score = float(
+                np.median(
+                    np.concatenate(
+                        [
+                            _nearest_distance(events[a], liftoffs),
+                            _nearest_distance(events[b], touchdowns),
+                        ]
+                    )
+                )
+            )
+            if score < best_score:
+                best, best_score = (a, b), score
+    return best
+
+
+def contact_from_boundaries(n: int, liftoffs: np.ndarray, touchdowns: np.ndarray) -> np.ndarray:
+    """On-floor state (n,) from lift-off/touch-down frames (state before the first one inferred)."""
+    marks = sorted([(int(f), False) for f in liftoffs] + [(int(f), True) for f in touchdowns])
+    state = np.zeros(n, bool)
+    current = not marks[0][1] if marks else True
+    last = 0
+    for frame, on in marks:
+        frame = min(max(frame, 0), n)
+        state[last:frame] = current
+        current, last = on, frame
+    state[last:] = current
+    return state
+
+
+def quadrature_contact(
+    n: int, events: dict[str, np.ndarray], start_kind: str, end_kind: str
+) -> np.ndarray:
+    """On-floor state from the quadrature: off from each opening event to the next closing one
+    (an opening event with no closing one before the next opening is ignored)."""
+    opens, closes = np.sort(events[start_kind]), np.sort(events[end_kind])
+    lifts, downs = [], []
+    for i, a in enumerate(opens):
+        nxt = opens[i + 1] if i + 1 < len(opens) else n
+        after = closes[(closes > a) & (closes <= nxt)]
+        if len(after):
+            lifts.append(a)
+            downs.append(after[0])
+    if len(closes) and (not len(opens) or closes[0] < opens[0]):
+        downs.insert(0, closes[0])  # the clip starts off the floor
+    return contact_from_boundaries(n, np.array(lifts, int), np.array(downs, int))
+
+
+def disagreements(foot: str, boundary: str, quad: np.ndarray, fk: np.ndarray, limit: int) -> list:
+    """Records of boundaries where quadrature and FK differ by more than ``limit`` frames."""
+    out = []
+    for f in fk:
+        d = _nearest_distance(quad, np.array([f]))[0]
+        if d > limit:
+            q = None if not np.isfinite(d) else int(quad[np.argmin(np.abs(quad - f))])
+            out.append(
+                {
+                    "kind": "disagreement",
+                    "foot": foot,
+                    "boundary": boundary,
+                    "fk": int(f),
+                    "quadrature": q,
+                    "frames": None if q is None else q - int(f),
+                }
+            )
+    for q in quad:
+        if _nearest_distance(fk, np.array([q]))[0] > limit:
+            if not any(r["quadrature"] == int(q) for r in out):
+                out.append(
+                    {
+                        "kind": "disagreement",
+                        "foot": foot,
+                        "boundary": boundary,
+                        "fk": None,
+                        "quadrature": int(q),
+                        "frames": None,
+                    }
+                )
+    return out
+
+
+def _confirmed(frame: int, other: np.ndarray, p: GaitParams, n: int = -1) -> bool | None:
+    """None at the clip's edges (no boundary there); else whether ``other`` has one nearby."""
+    if frame in (0, n):
+        return None
+    return bool(len(other)) and bool(
+        _nearest_distance(other, np.array([frame]))[0] <= p.agree_frames
+    )
+
+
+def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, list[dict], dict]:
+    """Per foot: on-floor state (T,) bool; the phase and disagreement records; diagnostics."""
+    feet = p.feet or [q.name for q in doll.parts if q.name.startswith("foot")]
+    if not feet:
+        raise NodeError(f"gait.phases: no foot parts in the doll (parts: {doll.names}); set feet")
+    for f in feet:
+        if f not in doll.names:
+            raise NodeError(f"gait.phases: parameter 'feet': no part {f!r} (parts: {doll.names})")
+        if doll.part(f).parent is None:
+            raise NodeError(f"gait.phases: foot {f!r} is the root; it needs a shin above it")
+    n = len(pose)
+    fk, floor_y = fk_contact(doll, pose, feet, p)
+    states, records, info = {}, [], {"floor_y": floor_y, "kinds": {}}
+    for foot in feet:
+        lift_fk, down_fk = transitions(fk[foot])
+        events = quadrature_events(doll, pose, foot)
+        kinds = choose_kinds(events, lift_fk, down_fk)
+        info["kinds"][foot] = kinds
+        if kinds is None:
+            quad_state = fk[foot].copy()  # no step in the clip: nothing to calibrate against
+        else:
+            quad_state = quadrature_contact(n, events, *kinds)
+        lift_q, down_q = transitions(quad_state)
+        records += disagreements(foot, "liftoff", lift_q, lift_fk, p.agree_frames)
+        records += disagreements(foot, "touchdown", down_q, down_fk, p.agree_frames)
+        state = quad_state if p.source == "quadrature" else fk[foot]
+        states[foot] = state
+        lift_q, down_q = transitions(quad_state)
+        for on, a, b in runs(state):
+            records.append(
+                {
+                    "kind": "phase",
+                    "foot": foot,
+                    "state": "on" if on else "off",
+                    "start": a,
+                    "end": b,
+                    "source": p.source,
+                    # does the other estimate have the same boundary (within agree_frames)?
+                    "confirmed_start": _confirmed(a, lift_q if on is False else down_q, p),
+                    "confirmed_end": _confirmed(b, down_q if on is False else lift_q, p, n),
+                }
+            )
+        for on, a, b in runs(quad_state):
+            records.append(
+                {
+                    "kind": "quadrature_phase",
+                    "foot": foot,
+                    "state": "on" if on else "off",
+                    "start": a,
+                    "end": b,
+                }
+            )
+    return states, records, info
+
+
+@node(
+    "gait.phases",
+    version=1,
+    params=GaitParams,
+    inputs={"pose": "PoseTrajectory", "doll": "Doll"},
+    outputs={"events": "Events"},
+)
+def run_gait_phases(ctx, params: GaitParams, pose, doll):
+    """On/off-floor phases per foot from foot/shin turning points, checked against FK contact."""
+    from nodes.types import Events
+
+    missing = [c for c in doll.pose_columns() if c not in pose.columns]
+    if missing:
+        raise NodeError(f"gait.phases: the pose has no column {missing[0]!r} that the doll needs")
+    _, records, info = gait_phases(doll, pose, params)
+    n_dis = sum(r["kind"] == "disagreement" for r in records)
+    ctx.log(f"gait.phases: {n_dis} boundaries where quadrature and FK contact disagree")
+    return {"events": Events(records, meta={"fps": float(pose.fps), **info})}

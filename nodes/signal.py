@@ -1,0 +1,181 @@
+"""signal.turning_points: the stability sieve (paper §3.3, eq. 15; ALGORITHMS.md).
+
+s(t, tau) = 1 where z(t) is the maximum of z over [t - tau, t + tau] (window clipped at the ends);
+r(t, tau) likewise for minima; tau = 1 .. floor(N/2). The tau axis is cut into classes over which the
+selected maxima do not change, likewise for minima; the two partitions are intersected and the longest
+interval is picked (ties: the smaller tau), ignoring intervals where fewer than two maxima or two
+minima survive. tau0 is that interval's smallest tau; the extrema of s(., tau0), r(., tau0) are the
+turning points. No linear filter is applied, so a turning point is always a sample of z itself.
+
+Computed without building the (N, N/2) tables: z(t) stays a maximum for exactly the taus below the
+distance d(t) to the nearest strictly greater sample (infinite if none), so the maxima change between
+tau and tau + 1 exactly where some d(t) = tau + 1.
+
+Choices beyond ALGORITHMS.md (docs/cues.md):
+- Ties: a run of adjacent equal samples that is selected counts as one turning point, reported at the
+  run's first frame (a clean signal sampled symmetrically about its peak has two equal top samples).
+- The first and last samples are never reported (a turning point needs a sample on each side); they
+  still take part in the sieve, with clipped windows, as eq. 15 says.
+Times are trajectory rows (frames); values in the column's own units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from engine.registry import NodeError, node
+
+
+@dataclass
+class TurningPoints:
+    """Result of the sieve on one signal: tau0 (frames) and frame indices of maxima and minima."""
+
+    tau0: int
+    maxima: np.ndarray
+    minima: np.ndarray
+    interval: tuple[int, int]  # the selected stable tau interval, inclusive
+
+
+def survival_distance(z: np.ndarray) -> np.ndarray:
+    """Per sample: distance (frames) to the nearest strictly greater sample; inf when none exists.
+
+    z(t) is the maximum of its clipped window of half-width tau exactly when tau < distance.
+    """
+    z = np.asarray(z, dtype=np.float64)
+    n = len(z)
+    left = np.full(n, np.inf)
+    right = np.full(n, np.inf)
+    stack: list[int] = []
+    for t in range(n):  # nearest strictly greater to the left (monotonic stack)
+        while stack and z[stack[-1]] <= z[t]:
+            stack.pop()
+        if stack:
+            left[t] = t - stack[-1]
+        stack.append(t)
+    stack = []
+    for t in range(n - 1, -1, -1):
+        while stack and z[stack[-1]] <= z[t]:
+            stack.pop()
+        if stack:
+            right[t] = stack[-1] - t
+        stack.append(t)
+    return np.minimum(left, right)
+
+
+def _selected(distance: np.ndarray, tau: int) -> np.ndarray:
+    return np.flatnonzero(distance > tau)
+
+
+def _merge_ties(z: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """Collapse runs of adjacent selected frames with equal values to the run's first frame."""
+    if len(frames) == 0:
+        return frames
+    keep = [frames[0]]
+    for f in frames[1:]:
+        if f == keep[-1] + 1 and z[f] == z[keep[-1]]:
+            continue
+        keep.append(f)
+    return np.asarray(keep, dtype=np.int64)
+
+
+def _alternate(maxima: np.ndarray, minima: np.ndarray) -> bool:
+    """True when maxima and minima interleave (never two maxima without a minimum between)."""
+    frames = np.concatenate([maxima, minima])
+    kinds = np.concatenate([np.ones(len(maxima)), -np.ones(len(minima))])[
+        np.argsort(frames, kind="stable")
+    ]
+    return bool(np.all(kinds[1:] != kinds[:-1]))
+
+
+def stability_sieve(z: np.ndarray) -> TurningPoints:
+    """Turning points of a 1D signal by the stability sieve (eq. 15), see the module docstring."""
+    z = np.asarray(z, dtype=np.float64)
+    n = len(z)
+    if n < 5 or not np.all(np.isfinite(z)):
+        raise ValueError(f"the sieve needs at least 5 finite samples, got {n}")
+    tau_max = n // 2
+    # the end samples bound their neighbours' clipped windows but are never turning points
+    # themselves (no sample beyond them), so they neither select nor cut
+    d_max = survival_distance(z)
+    d_min = survival_distance(-z)
+    d_max[[0, -1]] = 0
+    d_min[[0, -1]] = 0
+    # class boundaries: the selection changes between tau and tau + 1 where some d = tau + 1
+    cuts = set((d_max[np.isfinite(d_max)] - 1).astype(int)) | set(
+        (d_min[np.isfinite(d_min)] - 1).astype(int)
+    )
+    cuts = sorted(c for c in cuts if 1 <= c < tau_max)
+    starts = [1] + [c + 1 for c in cuts]
+    ends = cuts + [tau_max]
+    # admissible classes: >= 2 maxima and >= 2 minima survive, and they interleave (a surviving
+    # noise satellite leaves two maxima with no minimum between, or the reverse)
+    best: tuple[int, int] | None = None
+    for lo, hi in zip(starts, ends, strict=True):
+        if lo > hi:
+            continue
+        maxima, minima = _selected(d_max, lo), _selected(d_min, lo)  # constant over [lo, hi]
+        if len(maxima) < 2 or len(minima) < 2 or not _alternate(maxima, minima):
+            continue
+        # longest on a log-tau axis (scale-invariant); ties: the larger tau
+        if best is None or (hi + 1) / lo >= (best[1] + 1) / best[0]:
+            best = (int(lo), int(hi))
+    if best is None:
+        best = (1, 1)
+    tau0 = 0.5 * (best[0] + best[1])
+    guard = max(1, int(tau0) // 2)
+    inner = slice(guard, n - guard)
+
+    def report(distance: np.ndarray, values: np.ndarray) -> np.ndarray:
+        frames = _selected(distance, best[0])
+        frames = frames[(frames >= inner.start) & (frames < inner.stop)]
+        return _merge_ties(values, frames)
+
+    return TurningPoints(tau0, report(d_max, z), report(d_min, -z), best)
+
+
+# --- node -------------------------------------------------------------------------------------
+class TurningPointsParams(BaseModel):
+    columns: list[str] = Field(
+        default_factory=list,
+        description="pose columns to sieve; empty = every angle column",
+        json_schema_extra={"unit": "column names"},
+    )
+
+
+@node(
+    "signal.turning_points",
+    version=1,
+    params=TurningPointsParams,
+    inputs={"pose": "PoseTrajectory"},
+    outputs={"events": "Events"},
+)
+def run_turning_points(ctx, params: TurningPointsParams, pose):
+    """Turning points (maxima, minima) and the stable half-width tau0 of each chosen pose column."""
+    from nodes.types import Events
+
+    columns = params.columns or pose.angle_columns()
+    items = []
+    for i, name in enumerate(columns):
+        try:
+            z = pose.column(name)
+        except KeyError as exc:
+            raise NodeError(f"parameter 'columns': {exc.args[0]}") from None
+        try:
+            tp = stability_sieve(z)
+        except ValueError as exc:
+            raise NodeError(f"column {name!r}: {exc}") from None
+        items.append(
+            {
+                "kind": "turning_points",
+                "column": name,
+                "tau0": int(tp.tau0),
+                "stable_interval": [int(tp.interval[0]), int(tp.interval[1])],
+                "maxima": [int(f) for f in tp.maxima],
+                "minima": [int(f) for f in tp.minima],
+            }
+        )
+        ctx.progress(i + 1, len(columns), name)
+    return {"events": Events(items, meta={"fps": float(pose.fps)})}
