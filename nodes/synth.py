@@ -228,18 +228,18 @@ def _fig_metronome(t: np.ndarray, amp: float, speed: float) -> tuple:
     # rod with a sliding weight, one simple polygon
     beater_poly = np.array(
         [
-            [-4, 12],
-            [4, 12],
-            [4, -135],
-            [16, -139],
-            [16, -167],
-            [4, -171],
-            [3, -195],
-            [-3, -195],
-            [-4, -171],
-            [-16, -167],
-            [-16, -139],
-            [-4, -135],
+            [-4, 10],
+            [4, 10],
+            [4, -130],
+            [16, -134],
+            [16, -162],
+            [4, -166],
+            [3, -188],
+            [-3, -188],
+            [-4, -166],
+            [-16, -162],
+            [-16, -134],
+            [-4, -130],
         ],
         float,
     )
@@ -359,7 +359,7 @@ def _walker_parts(s: float) -> tuple[list[Part], dict]:
     shoulder_local = np.array([2.0 * s, -110.0 * s])
     torso, c = _root_part("torso", torso_poly, depth=5)
     foot_poly = (
-        np.array([[-10, -6], [6, -8], [30, 4], [38, 9], [38, 13], [-12, 13], [-14, 4]], float) * s
+        np.array([[-10, -6], [6, -8], [34, 3], [44, 8], [45, 13], [-13, 13], [-15, 4]], float) * s
     )
     parts = [
         torso,
@@ -449,9 +449,7 @@ def _gait(
         stance = u < duty
         sw = np.clip((u - duty) / (1 - duty), 0, 1)
         ease = 0.5 - 0.5 * np.cos(np.pi * sw)
-        lift = (0.16 * l2 * amp + np.maximum(0, y0 - y1) * 0 + np.abs(y1 - y0) * 0.6) * np.sin(
-            np.pi * sw
-        )
+        lift = (0.2 * l2 * (0.5 + 0.5 * amp) + np.abs(y1 - y0) * 0.6) * np.sin(np.pi * sw)
         ax = np.where(stance, x0, x0 + (x1 - x0) * ease)
         ay = np.where(stance, y0, y0 + (y1 - y0) * ease - lift)
         ankles[name] = np.stack([ax, ay], 1)
@@ -496,7 +494,7 @@ def _fig_walker(t: np.ndarray, amp: float, speed: float, duration: float) -> tup
     period = 1.1 / speed
     travel = 2 * step / period * duration
     x_start = 320.0 - travel / 2 - step * 0.6
-    meta = {"floor_y": floor_y}
+    meta = {"floor_y": floor_y, "far_parts": ["thigh_far", "shin_far", "foot_far"]}
     return _gait(t, s, amp, speed, step, x_start, lambda j: floor_y - 13.0 * s, meta)
 
 
@@ -525,7 +523,7 @@ def _fig_stairs(t: np.ndarray, amp: float, speed: float, duration: float) -> tup
         return top + r * (j + 1) - ah
 
     # landing j is on tread j + 1 (tread 0 is the top landing), ankle a little behind its middle
-    meta = {"stairs": geo, "floor_y": top}
+    meta = {"stairs": geo, "floor_y": top, "far_parts": ["thigh_far", "shin_far", "foot_far"]}
     x_start = x0 + d * (1 + 0.4) - d * 0.62
     return _gait(t, s, amp, speed, d, x_start, landing_y, meta)
 
@@ -803,22 +801,28 @@ def render_frames(params: SynthParams, truth: GroundTruth) -> Iterator[np.ndarra
     pan_range = (float(pan.min()), float(pan.max())) if len(pan) else (0.0, 0.0)
     extra = int(math.ceil(pan_range[1] - pan_range[0])) + 2
     background = _background(params, W + extra, H, truth.meta)
-    far_names = {p.name for p in doll.parts if p.name.endswith("_far") or p.name.endswith("_L")}
+    far_names = set(truth.meta.get("far_parts", []))
     sprites = {
         p.name: _part_sprite(
             p,
             i,
             params.texture,
             params.seed,
-            dark=p.name in far_names and truth.meta.get("far_side_dark", True),
+            dark=p.name in far_names,
         )
         for i, p in enumerate(doll.parts)
     }
     order = sorted(doll.parts, key=lambda p: -p.depth)
     world = world_transforms(doll, pose.values, pose.columns)
     for i in range(len(pose)):
-        x_bg = int(round(pan[i] - pan_range[0])) if len(pan) else 0
-        frame = background[:, x_bg : x_bg + W].copy()
+        shift = float(pan[i] - pan_range[0])
+        if shift == 0.0:
+            frame = background[:, :W].copy()
+        else:  # sub-pixel pan, so a planted foot and the floor under it move together
+            M_pan = np.array([[1.0, 0.0, shift], [0.0, 1.0, 0.0]])
+            frame = cv2.warpAffine(
+                background, M_pan, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+            )
         for p in order:
             img, alpha, origin = sprites[p.name]
             R, t = world[p.name][0][i], world[p.name][1][i]
