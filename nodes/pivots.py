@@ -145,8 +145,10 @@ def fixed_points_svd(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     M[:, 1::2, 3] = -xn[..., 1]
     M[:, 1::2, 5] = 1.0
     M[:, 1::2, 6] = -yn[..., 1]
-    _, _, vt = np.linalg.svd(M, full_matrices=False)
-    v = vt[:, -1, :]
+    # the right-singular vector of M's smallest singular value = the eigenvector of M^T M's smallest
+    # eigenvalue (7x7 per instant: far cheaper than the SVD of M; conditioned by the normalisation)
+    _, vecs = np.linalg.eigh(np.einsum("tki,tkj->tij", M, M))
+    v = vecs[:, :, 0]
     ok = np.abs(v[:, 6]) > 1e-12
     v = v / np.where(ok, v[:, 6], 1.0)[:, None]
     R = np.stack([np.stack([v[:, 0], -v[:, 1]], -1), np.stack([v[:, 2], -v[:, 3]], -1)], -2)
