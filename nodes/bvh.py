@@ -41,7 +41,10 @@ class BvhMotion:
 
     @property
     def fps(self) -> float:
-        return 1.0 / self.frame_time
+        """Frames per second; 1 / frame time, snapped to a whole number when within 0.01% of one
+        (files print 0.0333333 for 30 fps)."""
+        fps = 1.0 / self.frame_time
+        return float(round(fps)) if abs(fps - round(fps)) < 1e-4 * fps else fps
 
     def index(self, name: str) -> int:
         for i, j in enumerate(self.joints):
