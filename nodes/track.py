@@ -55,6 +55,14 @@ class TrackParams(BaseModel):
         description="Harris response threshold, as a fraction of the part's strongest corner",
         json_schema_extra={"unit": "1"},
     )
+    min_corner_strength: float = Field(
+        5e-4,
+        ge=0.0,
+        le=1.0,
+        description="absolute floor on a corner's Shi-Tomasi strength (cv2.cornerMinEigenVal, 5x5 "
+        "block, grey scaled to [0, 1]); sensor noise on a flat region stays below 2e-4",
+        json_schema_extra={"unit": "1"},
+    )
     corner_spacing: float = Field(
         4.0,
         ge=1,
@@ -144,6 +152,21 @@ class TrackParams(BaseModel):
         description="two outlines overlapping more than this (IoU) are the same part: an error",
         json_schema_extra={"unit": "1"},
     )
+    max_photometric: float = Field(
+        3.0,
+        ge=1.0,
+        le=100.0,
+        description="a fit whose mean grey error exceeds this many times the part's usual error "
+        "(plus 4 grey levels) is not the part: lost",
+        json_schema_extra={"unit": "1"},
+    )
+    jump_px: float = Field(
+        4.0,
+        gt=0,
+        le=500,
+        description="a result this far from the Kalman prediction is cross-checked against it",
+        json_schema_extra={"unit": "px"},
+    )
     kalman_jerk: float = Field(
         2.0,
         gt=0,
@@ -221,6 +244,111 @@ def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int])
     return out
 
 
+PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
+
+
+def boundary_contrast(
+    smooth: np.ndarray,
+    poly: np.ndarray,
+    other: np.ndarray,
+    offset: float = 3.0,
+    spacing: float = 2.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Colour contrast across ``poly``'s outline where it runs inside ``other`` (and across a line
+    ``2 * offset`` px further inside ``poly``, as the texture's own baseline).
+
+    ``smooth`` is a box-filtered BGR float image. Returns (edge, baseline) contrasts per sample (grey
+    levels). If ``poly`` is in front of ``other``, its outline separates two different textures there;
+    if it is behind, the outline is invisible and the edge contrast is no stronger than the baseline.
+    """
+    import cv2
+
+    h, w = smooth.shape[:2]
+    pts, normals = [], []
+    sign = 1.0 if _signed_area(poly) > 0 else -1.0  # outward normal direction for either winding
+    for a, b in zip(poly, np.roll(poly, -1, 0), strict=True):
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < 1e-6:
+            continue
+        k = max(int(length / spacing), 1)
+        u = (np.arange(k) + 0.5) / k
+        pts.append(a + u[:, None] * d)
+        n = np.array([d[1], -d[0]]) / length * sign
+        normals.append(np.broadcast_to(n, (k, 2)))
+    if not pts:
+        return np.zeros(0), np.zeros(0)
+    p = np.vstack(pts)
+    n = np.vstack(normals)
+    contour = other.astype(np.float32).reshape(-1, 1, 2)
+    depth = np.array([cv2.pointPolygonTest(contour, (float(x), float(y)), True) for x, y in p])
+    margin = 2 * offset + 2
+    ok = depth > margin
+    ok &= (p[:, 0] > margin + 3 * offset) & (p[:, 0] < w - margin - 3 * offset)
+    ok &= (p[:, 1] > margin + 3 * offset) & (p[:, 1] < h - margin - 3 * offset)
+    p, n = p[ok], n[ok]
+    if len(p) == 0:
+        return np.zeros(0), np.zeros(0)
+
+    def sample(q: np.ndarray) -> np.ndarray:
+        ix = np.clip(np.round(q[:, 0]).astype(int), 0, w - 1)
+        iy = np.clip(np.round(q[:, 1]).astype(int), 0, h - 1)
+        return smooth[iy, ix]
+
+    outside, inside1, inside2 = (
+        sample(p + offset * n),
+        sample(p - offset * n),
+        sample(p - 3 * offset * n),
+    )
+    edge = np.linalg.norm(outside - inside1, axis=1)
+    baseline = np.linalg.norm(inside1 - inside2, axis=1)
+    return edge, baseline
+
+
+def _signed_area(poly: np.ndarray) -> float:
+    x, y = poly[:, 0], poly[:, 1]
+    # image coords (y down): positive for clockwise-on-screen polygons, whose outward normal is (dy, -dx)
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def first_frame_depth(
+    frame: np.ndarray, polygons: dict[str, np.ndarray], names: list[str], min_samples: int = 6
+) -> np.ndarray:
+    """Frame-0 depth guess per overlapping pair from which outline is visible inside the overlap.
+
+    Returns (n, n) int: prior[i, j] = 1 when part i looks in front of part j on the first frame.
+    """
+    import cv2
+
+    smooth = cv2.blur(frame.astype(np.float32), (5, 5))
+    n = len(names)
+    prior = np.zeros((n, n), np.int64)
+    for i, a in enumerate(names):
+        for j in range(i + 1, n):
+            b = names[j]
+            pa, pb = polygons[a], polygons[b]
+            if np.any(np.minimum(pa.max(0), pb.max(0)) - np.maximum(pa.min(0), pb.min(0)) < 4):
+                continue
+            score = []
+            for poly, other in ((pa, pb), (pb, pa)):
+                edge, baseline = boundary_contrast(smooth, poly, other)
+                if len(edge) < min_samples:
+                    score.append(None)
+                else:
+                    score.append(float(np.median(edge)) / (float(np.median(baseline)) + 2.0))
+            sa, sb = score
+            if sa is not None and sb is not None:
+                if max(sa, sb) > 1.2 * min(sa, sb):
+                    prior[(i, j) if sa > sb else (j, i)] = 1
+            elif sa is not None or sb is not None:
+                k, other_k, s_k = (i, j, sa) if sa is not None else (j, i, sb)
+                if s_k > 1.5:
+                    prior[k, other_k] = 1
+                elif s_k < 0.8:
+                    prior[other_k, k] = 1
+    return prior
+
+
 # --- Kalman filter: constant acceleration per pose parameter (paper eq. 2) ----------------------
 @dataclass
 class PoseKalman:
@@ -272,6 +400,7 @@ class PartState:
     lost_since: int = -1
     prev_points: np.ndarray | None = None  # Harris corners of the previous frame (image coords)
     noise: float = 4.0  # typical |current - warped reference| over the part (grey levels)
+    mask_cache: dict = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
 
 
@@ -294,7 +423,12 @@ def harris_corners(
     )
     if pts is None:
         return np.zeros((0, 2), np.float32)
-    return pts.reshape(-1, 2) + np.array([x0, y0], np.float32)
+    pts = pts.reshape(-1, 2)
+    # an absolute floor: in a flat region the relative threshold alone would keep noise "corners"
+    strength = cv2.cornerMinEigenVal(gray[y0:y1, x0:x1], 5, 3)
+    ix, iy = np.round(pts).astype(int).T
+    pts = pts[strength[iy, ix] >= params.min_corner_strength]
+    return pts + np.array([x0, y0], np.float32)
 
 
 def lucas_kanade(
@@ -340,7 +474,9 @@ class Tracker:
         self.votes = np.zeros((n, n), np.int64)
         self.frame = 0
         self._check_outlines(polygons)
-        self.exclusive = self._exclusive_masks(polygons)
+        self.prior = first_frame_depth(
+            first, {k: np.asarray(v, float).reshape(-1, 2) for k, v in polygons.items()}, self.names
+        )
         self.parts: dict[str, PartState] = {}
         for name in self.names:
             poly = np.asarray(polygons[name], np.float64).reshape(-1, 2)
@@ -397,29 +533,16 @@ class Tracker:
                         f"{iou:.2f} > same_part_iou {self.params.same_part_iou}); remove one of them"
                     )
 
-    def _exclusive_masks(self, polygons: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Frame-0 mask per part of the pixels no other outline covers (certainly its own), full frame."""
-        import cv2
-
-        w, h = self.size
-        full = (0, 0, w, h)
-        out = {}
-        for name in self.names:
-            own = raster([np.asarray(polygons[name], float)], full)
-            others = [np.asarray(polygons[o], float) for o in self.names if o != name]
-            if others:
-                own[raster(others, full) > 0] = 0
-            out[name] = cv2.erode(own, np.ones((3, 3), np.uint8))
-        return out
-
     # --- depth belief ------------------------------------------------------------------------------
     def in_front(self, a: str, b: str) -> bool:
         i, j = self.names.index(a), self.names.index(b)
-        return self.votes[i, j] > self.votes[j, i]
+        belief = self.votes + PRIOR_WEIGHT * self.prior
+        return belief[i, j] > belief[j, i]
 
     def order(self) -> list[str]:
         """Parts nearest first by the current majority of votes."""
-        wins = (self.votes > self.votes.T).sum(1)
+        belief = self.votes + PRIOR_WEIGHT * self.prior
+        wins = (belief > belief.T).sum(1)
         return [self.names[i] for i in sorted(range(len(self.names)), key=lambda i: (-wins[i], i))]
 
     # --- per frame ---------------------------------------------------------------------------------
@@ -453,7 +576,9 @@ class Tracker:
                 if not state.lost:
                     state.lost = True
                     state.lost_since = self.frame
-                A = state.last_good  # hold the last good pose: never a silent jump
+                # report the coasting prediction, flagged lost: never a silent jump
+                A = similarity_from_params(state.kalman.x[:, 0], state.centre)
+                state.A = A
             current[name] = apply(state.A, state.polygon)
             self.transforms[name].append(A.copy())
             self.inliers[name].append(int(n_inl))
@@ -479,35 +604,55 @@ class Tracker:
     def _track_part(
         self, state: PartState, gray: np.ndarray, nearer: list[np.ndarray]
     ) -> tuple[bool, np.ndarray, int, float]:
+        """Find the part in this frame: (found, transform, inliers, confidence)."""
         p = self.params
-        pred_params = state.kalman.predict()
         if state.lost:
-            candidates = [state.last_good] + self._search(state, gray)
+            # coast: no acceleration, decaying velocity, so the prediction never runs away
+            state.kalman.x[:, 2] = 0.0
+            state.kalman.x[:, 1] *= 0.8
+        A_pred = similarity_from_params(state.kalman.predict(), state.centre)
+        if state.lost:
+            candidates = [A_pred, state.last_good] + self._search(state, gray)
         else:
-            A_pred = similarity_from_params(pred_params, state.centre)
             A_ff = self._interframe(state, gray, A_pred)
             candidates = [A_ff if A_ff is not None else A_pred]
-        best = (False, state.A, 0, 0.0)
-        for A in candidates:
-            result = self._refine(state, gray, A, nearer)
-            if result is None:
-                continue
-            A_ref, n_inl, n_used, resid, noise, visible = result
-            frac = n_inl / max(n_used, 1)
-            found = (
-                n_inl >= p.min_inliers
-                and frac >= p.min_inlier_fraction
-                and visible >= p.min_visible
-            )
-            conf = float(
-                np.clip(frac * min(1.0, visible / 0.5) * np.exp(-((resid / 1.0) ** 2)), 0, 1)
-            )
-            if found and (not best[0] or conf > best[3]):
-                state.noise = 0.9 * state.noise + 0.1 * noise if noise > 0 else state.noise
-                best = (True, A_ref, n_inl, conf)
-            elif not best[0] and n_inl > best[2]:
-                best = (False, state.A, n_inl, conf)
-        return best
+        best: tuple | None = None
+        tried = 0
+        while tried < len(candidates):
+            result = self._refine(state, gray, candidates[tried], nearer)
+            tried += 1
+            if result is not None:
+                A_ref, n_inl, n_used, resid, photo, visible = result
+                frac = n_inl / max(n_used, 1)
+                found = n_inl >= p.min_inliers and frac >= p.min_inlier_fraction
+                found = found and visible >= p.min_visible
+                # the warped reference must look like the pixels (to within the part's usual error);
+                # a part coming back must match clearly: no recovery onto a look-alike
+                strict = 2.0 if state.lost else 1.0
+                found = found and photo <= p.max_photometric * state.noise / strict + 4.0
+                if state.lost:
+                    found = found and frac >= 0.5 and visible >= 0.5
+                conf = frac * min(1.0, visible / 0.5) * np.exp(-(resid**2))
+                key = (found, -photo if found else n_inl)
+                if best is None or key > best[0]:
+                    best = (key, found, A_ref, n_inl, float(np.clip(conf, 0, 1)), photo)
+            if tried == 1 and not state.lost:
+                # a jump away from the prediction, or a poor photometric fit, may be a false match
+                # (periodic texture, a passing part): also try the prediction and the last pose
+                suspicious = best is None or not best[1] or best[5] > 1.5 * state.noise + 2.0
+                if best is not None and best[1]:
+                    jump = np.abs(
+                        apply(best[2], state.polygon) - apply(A_pred, state.polygon)
+                    ).max()
+                    suspicious = suspicious or jump > p.jump_px
+                if suspicious:
+                    candidates += [A_pred, state.A]
+        if best is None:
+            return False, state.A, 0, 0.0
+        _key, found, A_ref, n_inl, conf, photo = best
+        if found:
+            state.noise = 0.9 * state.noise + 0.1 * photo
+        return found, A_ref, n_inl, conf
 
     def _interframe(
         self, state: PartState, gray: np.ndarray, A_pred: np.ndarray
@@ -538,48 +683,67 @@ class Tracker:
             return None
         return compose(M, state.A)
 
+    def _reference_mask(self, state: PartState) -> tuple[np.ndarray, tuple, np.ndarray]:
+        """The part's own frame-0 pixels (outline minus parts now believed in front of it).
+
+        Returns (uint8 mask over box0, box0, (N, 2) Harris corners of frame 0 inside that mask).
+        Cached per set of parts in front.
+        """
+        import cv2
+
+        front = tuple(o for o in self.names if o != state.name and self.in_front(o, state.name))
+        cached = state.mask_cache.get(front)
+        if cached is not None:
+            return cached
+        box0 = bbox(state.polygon, 2, self.size)
+        mask = raster([state.polygon], box0)
+        points = state.ref_points
+        if front:
+            cover = raster([self.parts[o].polygon for o in front], box0)
+            mask[cover > 0] = 0
+            eroded = cv2.erode(mask, np.ones((5, 5), np.uint8))
+            points = harris_corners(self.ref_gray, eroded, box0, self.params).astype(np.float64)
+        state.mask_cache[front] = (mask, box0, points)
+        return mask, box0, points
+
+    def _warp_reference(
+        self, A: np.ndarray, box: tuple, ref_mask: np.ndarray, box0: tuple
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Frame-0 grey and own-mask warped by A into ``box`` of the current frame; A in box coords."""
+        import cv2
+
+        x0, y0, x1, y1 = box
+        A_box = A.copy()
+        A_box[:, 2] -= [x0, y0]
+        warped = cv2.warpAffine(self.ref_gray, A_box, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR)
+        A_mask = A_box.copy()
+        A_mask[:, 2] += A[:, :2] @ np.array(box0[:2], np.float64)
+        own = cv2.warpAffine(ref_mask, A_mask, (x1 - x0, y1 - y0), flags=cv2.INTER_NEAREST)
+        return warped, own, A_box
+
     def _refine(
         self, state: PartState, gray: np.ndarray, A: np.ndarray, nearer: list[np.ndarray]
     ) -> tuple[np.ndarray, int, int, float, float, float] | None:
-        """Align the part's frame-0 appearance, warped by A, to this frame; refit frame 0 -> t."""
+        """Align the part's frame-0 appearance, warped by A, to this frame; refit frame 0 -> t.
+
+        Returns (A, inliers, usable corners, RMS residual px, photometric error grey levels, visible
+        fraction) or None when the part's region is outside the frame.
+        """
         import cv2
 
         p = self.params
-        w, h = self.size
-        ref_pts = state.ref_points
-        n_total = len(ref_pts)
-        # the part's own reference pixels: outline minus what parts believed in front covered on frame 0
-        front0 = [
-            self.parts[o].polygon
-            for o in self.names
-            if o != state.name and self.in_front(o, state.name)
-        ]
-        keep = np.ones(n_total, bool)
-        if front0:
-            box0 = bbox(state.polygon, 0, self.size)
-            keep &= ~inside(
-                ref_pts, cv2.dilate(raster(front0, box0), np.ones((5, 5), np.uint8)), box0
-            )
-        n_inl, n_used, resid, noise, visible = 0, 0, 99.0, 0.0, 0.0
+        ref_mask, box0, ref_pts = self._reference_mask(state)
+        n_keep = max(len(ref_pts), 1)
+        keep = np.ones(len(ref_pts), bool)
+        n_inl, resid = 0, 99.0
         for _ in range(max(p.refine_passes, 1)):
-            poly_now = apply(A, state.polygon)
-            box = bbox(poly_now, p.margin, self.size)
+            box = bbox(apply(A, state.polygon), p.margin, self.size)
             x0, y0, x1, y1 = box
-            if x1 - x0 < p.window or y1 - y0 < p.window:
-                return None
             bw, bh = x1 - x0, y1 - y0
-            A_box = A.copy()
-            A_box[:, 2] -= [x0, y0]
+            if bw < p.window or bh < p.window:
+                return None
             cur = gray[y0:y1, x0:x1]
-            warped = cv2.warpAffine(self.ref_gray, A_box, (bw, bh), flags=cv2.INTER_LINEAR)
-            own = raster([poly_now], box)
-            if front0:
-                own[
-                    cv2.warpAffine(
-                        raster(front0, (0, 0, w, h)), A_box, (bw, bh), flags=cv2.INTER_NEAREST
-                    )
-                    > 0
-                ] = 0
+            warped, own, A_box = self._warp_reference(A, box, ref_mask, box0)
             occl = raster(nearer, box) if nearer else None
             if occl is not None:
                 own[occl > 0] = 0
@@ -587,29 +751,41 @@ class Tracker:
             # frame itself, so LK windows straddling the outline are not pulled by stale background
             template = np.where(own > 0, warped, cur)
             q = apply(A_box, ref_pts)
-            usable = (
-                keep & (q[:, 0] >= 2) & (q[:, 1] >= 2) & (q[:, 0] < bw - 3) & (q[:, 1] < bh - 3)
-            )
+            usable = keep & (q[:, 0] >= 2) & (q[:, 1] >= 2) & (q[:, 0] < bw - 3)
+            usable &= q[:, 1] < bh - 3
             if occl is not None:
                 usable &= ~inside(q + [x0, y0], cv2.dilate(occl, np.ones((5, 5), np.uint8)), box)
-            visible = usable.sum() / max(keep.sum(), 1)
+            visible = float(usable.sum()) / n_keep
             n_used = int(usable.sum())
             if n_used < 3:
-                return A, 0, n_used, 99.0, 0.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible
             q1, ok = lucas_kanade(template, cur, q[usable], q[usable], p, 1)
             src = ref_pts[usable][ok]
             dst = q1[ok] + [x0, y0]
             if len(src) < 3:
-                return A, 0, n_used, 99.0, 0.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible
             A_new, inl = ransac_similarity(src, dst, p.refine_px, p.allow_scale)
             if A_new is None:
-                return A, 0, n_used, 99.0, 0.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible
             A = A_new
             n_inl = int(inl.sum())
             resid = float(np.sqrt(np.mean(np.sum((apply(A, src[inl]) - dst[inl]) ** 2, 1))))
-            m = own > 0
-            noise = float(np.mean(np.abs(cur[m].astype(np.int16) - warped[m]))) if m.any() else 0.0
-        return A, n_inl, n_used, resid, noise, float(visible)
+        # photometric error of the final pose over the visible part (every second pixel)
+        box = bbox(apply(A, state.polygon), 0, self.size)
+        x0, y0, x1, y1 = box
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return A, n_inl, n_used, resid, 255.0, visible
+        warped, own, _ = self._warp_reference(A, box, ref_mask, box0)
+        if nearer:
+            own[raster(nearer, box) > 0] = 0
+        m = own[::2, ::2] > 0
+        cur = gray[y0:y1:2, x0:x1:2]
+        photo = (
+            float(np.mean(np.abs(cur[m].astype(np.int16) - warped[::2, ::2][m])))
+            if m.any()
+            else 255.0
+        )
+        return A, n_inl, n_used, resid, photo, visible
 
     def _search(self, state: PartState, gray: np.ndarray) -> list[np.ndarray]:
         """Re-detection of a lost part: its reference, at the last pose's rotation, over the whole frame."""
@@ -644,7 +820,12 @@ class Tracker:
         return [found]
 
     def _vote_depth(self, gray: np.ndarray, current: dict[str, np.ndarray]) -> None:
-        """Where two found parts overlap, the one whose warped reference matches the pixels is in front."""
+        """Where two found parts overlap, the one whose warped reference matches the pixels is in front.
+
+        Only overlap pixels that the two parts' motions since frame 0 map to different frame-0
+        positions (more than 1.5 px apart) are informative: there the front part's reference matches
+        the current pixels and the hidden part's does not, whatever the depth order was on frame 0.
+        """
         import cv2
 
         names = [n for n in self.names if not self.parts[n].lost]
@@ -658,40 +839,35 @@ class Tracker:
                 box = bbox(np.array([lo, hi]), 1, self.size)
                 x0, y0, x1, y1 = box
                 bw, bh = x1 - x0, y1 - y0
-                if bw < 2 or bh < 2:
+                if bw < 3 or bh < 3:
                     continue
-                overlap = (raster([pa], box) > 0) & (raster([pb], box) > 0)
+                kernel = np.ones((3, 3), np.uint8)
+                overlap = (cv2.erode(raster([pa], box), kernel) > 0) & (
+                    cv2.erode(raster([pb], box), kernel) > 0
+                )
                 if np.count_nonzero(overlap) < self.params.min_overlap:
                     continue
-                cur = gray[y0:y1, x0:x1].astype(np.float32)
-                err, valid = {}, {}
-                for name in (a, b):
-                    A_box = self.parts[name].A.copy()
-                    A_box[:, 2] -= [x0, y0]
-                    warped = cv2.warpAffine(self.ref_gray, A_box, (bw, bh), flags=cv2.INTER_LINEAR)
-                    vmask = cv2.warpAffine(
-                        self.exclusive[name], A_box, (bw, bh), flags=cv2.INTER_NEAREST
-                    )
-                    err[name] = np.abs(cur - warped)
-                    valid[name] = overlap & (vmask > 0)
-                both = valid[a] & valid[b]
-                winner = None
-                if np.count_nonzero(both) >= self.params.min_overlap:
-                    ea, eb = float(err[a][both].mean()), float(err[b][both].mean())
-                    if abs(ea - eb) > max(2.0, 0.25 * max(ea, eb)):
-                        winner = (a, b) if ea < eb else (b, a)
-                else:
-                    for name, other in ((a, b), (b, a)):
-                        if np.count_nonzero(valid[name]) >= self.params.min_overlap:
-                            e = float(err[name][valid[name]].mean())
-                            noise = self.parts[name].noise
-                            if e < 1.5 * noise + 2.0:
-                                winner = (name, other)
-                            elif e > 2.5 * noise + 6.0:
-                                winner = (other, name)
-                            break
-                if winner is not None:
-                    self.votes[self.names.index(winner[0]), self.names.index(winner[1])] += 1
+                ys, xs = np.nonzero(overlap)
+                pix = np.stack([xs + x0, ys + y0], 1).astype(np.float64)
+                back_a = apply(invert(self.parts[a].A), pix)
+                back_b = apply(invert(self.parts[b].A), pix)
+                informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
+                if np.count_nonzero(informative) < self.params.min_overlap:
+                    continue
+                cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
+                errors = []
+                for back in (back_a[informative], back_b[informative]):
+                    mx = back[:, 0].astype(np.float32).reshape(1, -1)
+                    my = back[:, 1].astype(np.float32).reshape(1, -1)
+                    ref = cv2.remap(self.ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
+                    errors.append(float(np.mean(np.abs(cur - ref.astype(np.float32)))))
+                ea, eb = errors
+                if abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
+                    i, j = self.names.index(a), self.names.index(b)
+                    if ea < eb:
+                        self.votes[i, j] += 1
+                    else:
+                        self.votes[j, i] += 1
 
     def result(self, fps: float, start_frame: int) -> PartTracks:
         events = [e for s in self.parts.values() for e in s.events]
@@ -707,7 +883,7 @@ class Tracker:
             inliers={k: np.asarray(v, np.int64) for k, v in self.inliers.items()},
             confidence={k: np.asarray(v, np.float64) for k, v in self.confidence.items()},
             lost={k: np.asarray(v, bool) for k, v in self.lost.items()},
-            occlusion=self.votes.copy(),
+            occlusion=self.votes + self.prior,
             fps=float(fps),
             size=self.size,
             start_frame=int(start_frame),

@@ -1,0 +1,267 @@
+"""track.parts and the rigid fits: accuracy against exact truth, drift, depth votes, bad input.
+
+Tracking alone is measured: the tracker is fed the TRUE frame-0 polygons, so snake error is not in
+these numbers. Vertex error = RMS distance of the tracked polygon's vertices to the true ones; angle
+error = tracked rotation since frame 0 minus the true rotation since frame 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.registry import NodeError
+from nodes.rigid import apply, fit_similarity, ransac_similarity, rotation_angle
+from nodes.synth import SynthParams, synthesize
+from nodes.track import PoseKalman, TrackParams, first_frame_depth, run_track_parts, track_parts
+from nodes.types import Contours
+from tests.track_clips import (
+    ClipPart,
+    metronome_parts,
+    rect,
+    render_clip,
+    rotation_about,
+    transformed_polygons,
+)
+
+
+def errors(tracks, truth_polygons: dict[str, np.ndarray], use: str = "found"):
+    """Per part: (vertex error per frame px, angle error per frame deg), over frames not lost."""
+    out = {}
+    for name in tracks.names:
+        tp = truth_polygons[name]
+        poly = tracks.polygons(name)
+        verr = np.sqrt(np.mean(np.sum((poly - tp) ** 2, -1), -1))
+        ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
+        true = np.unwrap(
+            [
+                rotation_angle(fit_similarity(tp[0], tp[t], allow_scale=False))
+                for t in range(len(tp))
+            ]
+        )
+        aerr = np.rad2deg(ang - true)
+        keep = ~tracks.lost[name] if use == "found" else np.ones(len(verr), bool)
+        out[name] = (verr[keep], aerr[keep])
+    return out
+
+
+def rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+# --- rigid fits --------------------------------------------------------------------------------
+def test_fit_similarity_recovers_three_point_motion_exactly():
+    rng = np.random.default_rng(1)
+    src = rng.uniform(0, 100, (3, 2))
+    A = rotation_about(np.array([40.0, 30.0]), 0.7, (5.0, -3.0))
+    A[:, :2] *= 1.1
+    fit = fit_similarity(src, apply(A, src))
+    assert np.abs(fit - A).max() < 1e-9
+    rigid = fit_similarity(src, apply(rotation_about([0, 0], -0.3, (2, 2)), src), allow_scale=False)
+    assert abs(rotation_angle(rigid) + 0.3) < 1e-9
+
+
+def test_ransac_similarity_ignores_outliers():
+    rng = np.random.default_rng(2)
+    src = rng.uniform(0, 200, (60, 2))
+    A = rotation_about(np.array([100.0, 100.0]), 0.2, (3.0, 1.0))
+    dst = apply(A, src) + rng.normal(0, 0.2, src.shape)
+    dst[:20] += rng.uniform(-40, 40, (20, 2))  # a third are wrong matches
+    fit, inliers = ransac_similarity(src, dst, 1.0)
+    assert inliers[20:].mean() > 0.95 and inliers[:20].mean() < 0.2
+    assert np.abs(apply(fit, src) - apply(A, src)).max() < 0.3
+
+
+def test_kalman_predicts_constant_acceleration():
+    kalman = PoseKalman(np.full(4, 0.01), np.full(4, 0.01))
+    kalman.reset(np.zeros(4))
+    for t in range(1, 30):
+        kalman.predict()
+        kalman.update(np.array([0.5 * 0.2 * t * t, 3.0 * t, 0.01 * t, 0.0]))
+    predicted = kalman.predict()
+    t = 30
+    assert abs(predicted[0] - 0.5 * 0.2 * t * t) < 0.05
+    assert abs(predicted[1] - 3.0 * t) < 0.05
+
+
+# --- accuracy on our own clip (independent of synth.figure) ------------------------------------
+def test_metronome_clip_accuracy_and_depth(tmp_path):
+    parts = metronome_parts()
+    video, contours, truth = render_clip(tmp_path / "m.mp4", parts, 90)
+    tracks = track_parts(video.frames(), contours.parts, TrackParams(), fps=video.fps)
+    truth_polys = {p.name: transformed_polygons(p.polygon, truth[p.name]) for p in parts}
+    err = errors(tracks, truth_polys, use="all")
+    for name, (verr, aerr) in err.items():
+        assert rms(verr) <= 1.0, (name, rms(verr))
+        assert rms(aerr) <= 0.5, (name, rms(aerr))
+        assert not tracks.lost[name].any()
+    b, f = tracks.names.index("beater"), tracks.names.index("base")
+    assert tracks.occlusion[b, f] > 10 * max(tracks.occlusion[f, b], 1)
+    assert tracks.transforms["beater"].shape == (90, 2, 3)
+
+
+# --- accuracy on synth.figure: 640x480, noise sigma 3, h264 -------------------------------------
+SYNTH_BOUNDS = {  # figure: (frames, angle RMS deg, vertex RMS px)
+    "metronome": (120, 0.5, 1.0),
+    "contraption": (120, 0.5, 1.0),
+    "lamp": (120, 0.5, 1.0),
+    "walker": (90, 1.5, 2.5),
+}
+
+
+@pytest.fixture(scope="module")
+def synth_tracks(tmp_path_factory):
+    cache: dict[str, tuple] = {}
+
+    def get(figure: str):
+        if figure not in cache:
+            frames = SYNTH_BOUNDS[figure][0]
+            params = SynthParams(
+                figure=figure,
+                width=640,
+                height=480,
+                frames=frames,
+                noise_sigma=3.0,
+                compression="h264",
+            )
+            video, _rough, truth = synthesize(params, tmp_path_factory.mktemp(figure))
+            polygons = {n: p[0] for n, p in truth.world_polygons.items()}
+            tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+            cache[figure] = (tracks, truth)
+        return cache[figure]
+
+    return get
+
+
+@pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp"])
+def test_synth_rigid_figures_accuracy(synth_tracks, figure):
+    tracks, truth = synth_tracks(figure)
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS[figure]
+    err = errors(tracks, truth.world_polygons, use="all")
+    for name, (verr, aerr) in err.items():
+        assert not tracks.lost[name].any(), name
+        assert rms(aerr) <= angle_bound, (figure, name, rms(aerr))
+        assert rms(verr) <= vertex_bound, (figure, name, rms(verr))
+
+
+@pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp"])
+def test_synth_depth_votes_match_truth(synth_tracks, figure):
+    tracks, truth = synth_tracks(figure)
+    depth = {p.name: p.depth for p in truth.doll.parts}
+    occ = tracks.occlusion
+    decided = 0
+    for i, a in enumerate(tracks.names):
+        for j, b in enumerate(tracks.names):
+            if i < j and occ[i, j] + occ[j, i] >= 5:
+                decided += 1
+                front = a if occ[i, j] > occ[j, i] else b
+                assert depth[front] == min(depth[a], depth[b]), (figure, a, b, occ[i, j], occ[j, i])
+    assert decided >= 1
+
+
+def test_first_frame_depth_cue(synth_tracks):
+    """The frame-0 outline-visibility cue alone gets the metronome's order right."""
+    tracks, truth = synth_tracks("metronome")
+    from nodes.synth import render_frames
+
+    params = SynthParams(figure="metronome", width=640, height=480, frames=1, noise_sigma=3.0)
+    frame = next(iter(render_frames(params, truth)))
+    polys = {n: p[0] for n, p in truth.world_polygons.items()}
+    prior = first_frame_depth(frame, polys, list(polys))
+    names = list(polys)
+    assert prior[names.index("beater"), names.index("base")] == 1
+    assert prior[names.index("base"), names.index("beater")] == 0
+
+
+# --- drift over 600 frames ------------------------------------------------------------------------
+def test_no_drift_over_600_frames(tmp_path):
+    """Error over the last 50 frames <= 1.5x the first 50 (320x240 metronome to keep it quick)."""
+    params = SynthParams(
+        figure="metronome", width=320, height=240, frames=600, noise_sigma=3.0, compression="h264"
+    )
+    video, _rough, truth = synthesize(params, tmp_path)
+    polygons = {n: p[0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    err = errors(tracks, truth.world_polygons, use="all")
+    for name, (verr, aerr) in err.items():
+        first, last = rms(verr[1:51]), rms(verr[-50:])
+        assert last <= 1.5 * first, (name, first, last)
+        assert rms(aerr[-50:]) <= 0.5, name
+
+
+# --- lost and recovered ---------------------------------------------------------------------------
+def test_part_leaving_the_frame_is_flagged_lost_and_recovers(tmp_path):
+    """A block slides out past the right edge and comes back: lost while out, found again after."""
+    w, h = 320, 240
+    block = rect(200, 90, 260, 150)
+    frames = 80
+
+    def slide(t: int):
+        # right 0 -> 160 px by frame 40 (out of the frame from about frame 26 to 54), then back
+        x = 160.0 * np.sin(np.pi * t / frames) ** 2
+        return rotation_about([230, 120], 0.0, (x, 0.0))
+
+    parts = [
+        ClipPart("block", block, slide),
+        ClipPart("post", rect(40, 40, 100, 200), lambda t: slide(0)),
+    ]
+    video, contours, truth = render_clip(tmp_path / "out.mp4", parts, frames, (w, h))
+    tracks = track_parts(video.frames(), contours.parts, TrackParams(), fps=video.fps)
+    true_poly = transformed_polygons(block, truth["block"])
+    visible = (
+        np.clip(np.minimum(true_poly[:, :, 0].max(1), w) - true_poly[:, :, 0].min(1), 0, None) / 60
+    )
+    lost = tracks.lost["block"]
+    assert (visible < 0.05).sum() > 10 and lost[visible < 0.2].all(), (
+        "a part out of the frame must be flagged lost"
+    )
+    assert not lost[visible > 0.9].any(), "a part fully in view must be found"
+    verr = np.sqrt(np.mean(np.sum((tracks.polygons("block") - true_poly) ** 2, -1), -1))
+    assert rms(verr[~lost]) <= 1.0
+    assert any("recovered" in e for e in tracks.meta["events"])
+    assert not tracks.lost["post"].any()
+
+
+# --- bad input ------------------------------------------------------------------------------------
+def test_outline_with_no_texture_is_an_error(tmp_path):
+    parts = [
+        ClipPart(
+            "flat", rect(30, 30, 120, 120), lambda t: rotation_about([0, 0], 0.0), texture="flat"
+        ),
+        ClipPart("rich", rect(160, 40, 260, 200), lambda t: rotation_about([0, 0], 0.0)),
+    ]
+    video, contours, _ = render_clip(tmp_path / "flat.mp4", parts, 3)
+    # the flat part sits on a flat patch: outline just inside its edges
+    contours.parts["flat"] = rect(38, 38, 112, 112)
+    with pytest.raises(NodeError, match=r"part 'flat', frame 0: .*no texture"):
+        track_parts(video.frames(), contours.parts, TrackParams())
+
+
+def test_one_frame_clip_is_an_error(tmp_path, ctx):
+    video, contours, _ = render_clip(tmp_path / "one.mp4", metronome_parts(), 1)
+    with pytest.raises(NodeError, match=r"1 frame"):
+        run_track_parts(ctx, TrackParams(), video=video, polygons=contours)
+    with pytest.raises(NodeError, match=r"1 frame"):
+        track_parts(video.frames(), contours.parts, TrackParams())
+
+
+def test_two_outlines_of_the_same_part_is_an_error(tmp_path):
+    video, contours, _ = render_clip(tmp_path / "dup.mp4", metronome_parts(), 3)
+    parts = dict(contours.parts)
+    parts["beater_again"] = parts["beater"] + 0.7
+    with pytest.raises(NodeError, match=r"'beater' and 'beater_again', frame 0: .*same part"):
+        track_parts(video.frames(), parts, TrackParams())
+
+
+# --- node wrapper -------------------------------------------------------------------------------
+def test_node_wrapper_returns_part_tracks(tmp_path, ctx):
+    video, contours, truth = render_clip(tmp_path / "n.mp4", metronome_parts(), 12)
+    out = run_track_parts(ctx, TrackParams(), video=video, polygons=contours)
+    tracks = out["tracks"]
+    assert tracks.names == ["base", "beater"]
+    assert len(tracks) == 12 and tracks.size == (320, 240) and tracks.fps == 30.0
+    assert tracks.occlusion.shape == (2, 2)
+    assert np.all((tracks.confidence["beater"] >= 0) & (tracks.confidence["beater"] <= 1))
+    with pytest.raises(NodeError, match="drawn on a 640x480 frame"):
+        bad = Contours(contours.parts, 0, (640, 480))
+        run_track_parts(ctx, TrackParams(), video=video, polygons=bad)
