@@ -116,8 +116,8 @@ class PoseLoadParams(BaseModel):
     format: Literal["auto", "bvh", "csv", "json"] = Field(
         "auto", description="file format (auto: by extension)", json_schema_extra={"unit": ""}
     )
-    doll_path: InputFile = Field(
-        "",
+    doll_path: InputFile | None = Field(
+        None,
         description="doll JSON (exchange format) for a CSV/JSON pose; default: <stem>.doll.json beside it",
         json_schema_extra={"unit": ""},
     )
@@ -250,8 +250,8 @@ class PoseSaveParams(BaseModel):
     format: Literal["auto", "csv", "json", "bvh"] = Field(
         "auto", description="format (auto: by extension)", json_schema_extra={"unit": ""}
     )
-    doll_path: OutputFile = Field(
-        "",
+    doll_path: OutputFile | None = Field(
+        None,
         description="doll JSON (exchange format) to write when a doll is connected; "
         "default <stem>.doll.json beside path",
         json_schema_extra={"unit": ""},

@@ -129,8 +129,8 @@ class SynthParams(BaseModel):
         description="H.264 constant rate factor (lower is better)",
         json_schema_extra={"unit": ""},
     )
-    bvh_path: InputFile = Field(
-        "",
+    bvh_path: InputFile | None = Field(
+        None,
         description="BVH file driving figure 'bvh' (e.g. ../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh)",
         json_schema_extra={"unit": ""},
     )
