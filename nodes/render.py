@@ -129,8 +129,10 @@ def deformation_rows(deformation, part: str, rows: int) -> tuple[dict, int] | No
     axis = np.asarray(d["axis"], np.float64).reshape(2)
     norm = np.linalg.norm(axis)
     length = float(d["length"])
-    if norm == 0 or length <= 0:
-        raise NodeError(f"part {part!r}: deformation axis must be non-zero and length > 0")
+    if norm == 0:
+        raise NodeError(f"part {part!r}: deformation axis must be non-zero")
+    if length <= 0:  # a part with no extent along its axis cannot bend
+        length, bend = 1.0, np.zeros_like(bend)
     return {"axis": axis / norm, "length": length, "bend": bend, "affine": affine}, len(bend)
 
 
@@ -176,13 +178,22 @@ def strokes_by_frame(overlays: list, start_frame: int) -> dict[int, list[Stroke]
 
 
 def _subdivide(
-    points: np.ndarray, width: np.ndarray, alpha: np.ndarray, step_px: float
+    points: np.ndarray,
+    width: np.ndarray,
+    alpha: np.ndarray,
+    max_alpha_step: float = 0.04,
+    max_width_step: float = 0.5,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Polyline resampled so no piece is longer than ``step_px``; width/alpha interpolated."""
+    """Polyline resampled so that width and alpha change little along one piece (each piece is
+    drawn with one value); width/alpha interpolated linearly."""
     if len(points) < 2:
         return points, width, alpha
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    n = np.maximum(1, np.ceil(seg / step_px).astype(int))
+    steps = np.maximum(
+        np.abs(np.diff(alpha)) / max_alpha_step, np.abs(np.diff(width)) / max_width_step
+    )
+    n = np.maximum(1, np.ceil(steps).astype(int))
+    if (n == 1).all():
+        return points, width, alpha
     t = np.concatenate([i + np.arange(k) / k for i, k in enumerate(n)] + [[len(points) - 1]])
     idx = np.arange(len(points))
     out = np.stack([np.interp(t, idx, points[:, 0]), np.interp(t, idx, points[:, 1])], 1)
@@ -203,43 +214,33 @@ def stroke_coverage(stroke: Stroke, x0: int, y0: int, w: int, h: int) -> np.ndar
                 canvas, [np.round(pts).astype(np.int32)], value, cv2.LINE_AA, SUBPIXEL_SHIFT
             )
         return canvas.astype(np.float32) / 255.0
-    pts, widths, alphas = _subdivide(pts / SUBPIXEL, stroke.width, stroke.alpha, 3.0)
+    pts, widths, alphas = _subdivide(pts / SUBPIXEL, stroke.width, stroke.alpha)
     pts = pts * SUBPIXEL
     widths = np.maximum(widths, 1e-3)
     # sub-pixel widths: draw 1 px wide, fainter in proportion
     values = 255 * alphas * np.minimum(widths, 1.0)
     # cv2 fills inclusive of the outline's pixel centres (about 1 px fatter): draw 0.5 px inside
     radii = np.maximum(np.maximum(widths, 1.0) / 2 - 0.5, 0.0)
-    for i in range(len(pts) - 1):
-        p, q = pts[i], pts[i + 1]
-        d = q - p
-        n = np.linalg.norm(d)
-        value = int(round(0.5 * (values[i] + values[i + 1])))
+    d = np.diff(pts, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs(np.angle(np.exp(1j * np.diff(heading))))
+    turns = np.concatenate([[False], turn > np.radians(8), [False]])
+    normal = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(length, 1e-9)[:, None]
+    r0 = (radii[:-1] * SUBPIXEL)[:, None] * normal
+    r1 = (radii[1:] * SUBPIXEL)[:, None] * normal
+    p, q = pts[:-1], pts[1:]
+    quads = np.round(np.stack([p + r0, q + r1, q - r1, p - r0], 1)).astype(np.int32)
+    seg_values = np.round(0.5 * (values[:-1] + values[1:])).astype(int).tolist()
+    centres = np.round(pts).astype(np.int32).tolist()
+    circle_r = np.round(radii * SUBPIXEL).astype(int).tolist()
+    for i, value in enumerate(seg_values):
         if value <= 0:
             continue
-        if n > 1e-6:
-            normal = np.array([-d[1], d[0]]) / n
-            quad = np.array(
-                [
-                    p + normal * radii[i] * SUBPIXEL,
-                    q + normal * radii[i + 1] * SUBPIXEL,
-                    q - normal * radii[i + 1] * SUBPIXEL,
-                    p - normal * radii[i] * SUBPIXEL,
-                ]
-            )
-            cv2.fillConvexPoly(
-                canvas, np.round(quad).astype(np.int32), value, cv2.LINE_AA, SUBPIXEL_SHIFT
-            )
-        if 0 < i:  # round join
-            cv2.circle(
-                canvas,
-                tuple(int(v) for v in np.round(p)),
-                int(round(radii[i] * SUBPIXEL)),
-                value,
-                -1,
-                cv2.LINE_AA,
-                SUBPIXEL_SHIFT,
-            )
+        if length[i] > 1e-6:
+            cv2.fillConvexPoly(canvas, quads[i], value, cv2.LINE_AA, SUBPIXEL_SHIFT)
+        if turns[i]:  # round join where the stroke bends
+            cv2.circle(canvas, centres[i], circle_r[i], value, -1, cv2.LINE_AA, SUBPIXEL_SHIFT)
     if len(pts) == 1 and values[0] > 0:
         cv2.circle(
             canvas,
@@ -493,6 +494,57 @@ def plan_parts(
         yield clip, frame
 
 
+class ThreadedWriter:
+    """A VideoWriter fed through a short queue by a worker thread, so H.264 encoding (which runs
+    outside the GIL) overlaps decoding and compositing. At most ``depth`` frames wait in memory."""
+
+    def __init__(self, path: Path, fps: float, width: int, height: int, crf: int, depth: int = 3):
+        import queue
+        import threading
+
+        from nodes.video import VideoWriter
+
+        self._writer = VideoWriter(path, fps, width, height, crf)
+        self._queue: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while True:
+            frame = self._queue.get()
+            if frame is None:
+                return
+            if self._error is None:
+                try:
+                    self._writer.write(frame)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    self._error = exc
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(frame)
+
+    @property
+    def frames_written(self) -> int:
+        return self._writer.frames_written
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self._writer.close()
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> ThreadedWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def contact_sheet(thumbs: list[tuple[int, np.ndarray]], columns: int = 4) -> np.ndarray:
     """A grid of (frame number, BGR thumbnail) with the frame number under each, on dark grey."""
     import cv2
@@ -544,7 +596,6 @@ def render_clip(
 
     from nodes.background import extract_sprites, plate_from_polygons
     from nodes.kinematics import forward_kinematics
-    from nodes.video import VideoWriter
 
     settings = settings or CompositeSettings()
     if pose.start_frame + len(pose) > video.frame_count or pose.start_frame < 0:
@@ -580,16 +631,18 @@ def render_clip(
     thumbs = []
     rerendered = 0
     roi_area = 0
+    written = 0
     W, H = video.width, video.height
-    sbs = VideoWriter(side_by_side_path, video.fps, 2 * W, H, crf) if side_by_side_path else None
+    sbs = ThreadedWriter(side_by_side_path, video.fps, 2 * W, H, crf) if side_by_side_path else None
     try:
-        with VideoWriter(out_path, video.fps, W, H, crf) as writer:
+        with ThreadedWriter(out_path, video.fps, W, H, crf) as writer:
             frames = video.frames(pose.start_frame, pose.start_frame + T)
             for r, ((clip, parts), source) in enumerate(zip(plan, frames, strict=False)):
                 frame, roi = composite_frame(
                     source, plate_f, prepared, parts, strokes.get(clip, []), settings
                 )
                 writer.write(frame)
+                written += 1
                 if sbs is not None:
                     sbs.write(np.hstack([source, frame]))
                 if roi is not None:
@@ -601,7 +654,6 @@ def render_clip(
                     )
                 if progress is not None:
                     progress(r + 1, T)
-            written = writer.frames_written
     finally:
         if sbs is not None:
             sbs.close()

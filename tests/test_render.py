@@ -248,3 +248,17 @@ def test_render_rejects_poses_outside_the_clip(clip, tmp_path):
     with pytest.raises(NodeError, match="source_pose"):
         render_clip(video, doll, moved_pose(pose), short_source, tmp_path / "y.mp4")
     assert SENTINEL_BGR == (255, 0, 255)
+
+
+def test_bend_agrees_with_the_deform_modules_mapping():
+    deform = pytest.importorskip("nodes.deform", reason="nodes/deform.py not landed")
+    rng = np.random.default_rng(4)
+    part = {
+        "axis": np.array([0.6, 0.8]),
+        "length": 80.0,
+        "bend": np.array([0.0, 9.0]),
+        "affine": np.array([np.eye(2, 3), [[1.2, 0.1, 2.0], [0.0, 0.8, -1.0]]]),
+    }
+    pts = rng.uniform(-40, 90, (30, 2))
+    ours = PartDeformation(part["axis"], part["length"], 9.0, part["affine"][1]).forward(pts)
+    assert np.abs(ours - deform.deform_points(pts, part, 1)).max() < 1e-9
