@@ -147,7 +147,7 @@ def fixed_points_svd(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     M[:, 1::2, 6] = -yn[..., 1]
     # the right-singular vector of M's smallest singular value = the eigenvector of M^T M's smallest
     # eigenvalue (7x7 per instant: far cheaper than the SVD of M; conditioned by the normalisation)
-    _, vecs = np.linalg.eigh(np.einsum("tki,tkj->tij", M, M))
+    _, vecs = np.linalg.eigh(M.transpose(0, 2, 1) @ M)
     v = vecs[:, :, 0]
     ok = np.abs(v[:, 6]) > 1e-12
     v = v / np.where(ok, v[:, 6], 1.0)[:, None]
@@ -371,6 +371,13 @@ def evaluate_pair(
             edge["why"] += "; they overlap: the same rigid part outlined twice?"
         return edge
 
+    if not is_world and not _ever_touch(A_a[valid], A_b[valid], ref_a, ref_b, params.margin_px):
+        edge["why"] = (
+            f"no pivot: {_names(a, b)} never come within margin_px {params.margin_px:g} px of "
+            f"each other"
+        )
+        return edge
+
     if params.method == "svd":
         pts_b = interior_points(ref_b)
         pts_a = pts_b if is_world else interior_points(ref_a)
@@ -460,6 +467,23 @@ def _in_frame(point: np.ndarray, size: tuple[int, int] | None) -> bool:
     if size is None:
         return True
     return 0 <= point[0] < size[0] and 0 <= point[1] < size[1]
+
+
+def _ever_touch(
+    A_a: np.ndarray, A_b: np.ndarray, ref_a: np.ndarray, ref_b: np.ndarray, margin: float
+) -> bool:
+    """Can the two parts' polygons come within ``margin`` of each other on some frame?
+
+    Bounding circles about each polygon's centroid, in a's first-frame frame (conservative: True
+    unless they never touch). A joint must lie inside both grown polygons, so parts that never
+    touch have none and need no estimate.
+    """
+    ca, cb = polygon_centroid(ref_a), polygon_centroid(ref_b)
+    ra = np.linalg.norm(ref_a - ca, axis=1).max()
+    rb = np.linalg.norm(ref_b - cb, axis=1).max() * np.sqrt(np.abs(np.linalg.det(A_b[:, :, :2])))
+    ra_t = ra * np.sqrt(np.abs(np.linalg.det(A_a[:, :, :2])))
+    gap = np.linalg.norm(apply_transforms(A_b, cb)[:, 0] - apply_transforms(A_a, ca)[:, 0], axis=1)
+    return bool(np.any(gap <= ra_t + rb + margin))
 
 
 def _overlap_fraction(p: np.ndarray, q: np.ndarray) -> float:
