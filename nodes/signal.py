@@ -1,21 +1,31 @@
 """signal.turning_points: the stability sieve (paper §3.3, eq. 15; ALGORITHMS.md).
 
-s(t, tau) = 1 where z(t) is the maximum of z over [t - tau, t + tau] (window clipped at the ends);
-r(t, tau) likewise for minima; tau = 1 .. floor(N/2). The tau axis is cut into classes over which the
-selected maxima do not change, likewise for minima; the two partitions are intersected and the longest
-interval is picked (ties: the smaller tau), ignoring intervals where fewer than two maxima or two
-minima survive. tau0 is that interval's smallest tau; the extrema of s(., tau0), r(., tau0) are the
-turning points. No linear filter is applied, so a turning point is always a sample of z itself.
+s(t, tau) = 1 where z(t) is the maximum of z over [t - tau, t + tau] (window clipped at the ends),
+r(t, tau) likewise for minima, tau = 1 .. floor(N/2). The tau axis is cut into classes over which
+the selected maxima do not change, likewise for minima; the two partitions are intersected (every
+cut of either is a cut) and one class is chosen; its extrema are the turning points. No linear
+filter is applied: a turning point is always a sample of z itself, never moved.
 
-Computed without building the (N, N/2) tables: z(t) stays a maximum for exactly the taus below the
-distance d(t) to the nearest strictly greater sample (infinite if none), so the maxima change between
-tau and tau + 1 exactly where some d(t) = tau + 1.
+Computed without the (N, N/2) tables: z(t) stays a maximum for exactly the taus below the distance
+d(t) to the nearest sample that beats it, so the selection changes between tau and tau + 1 exactly
+where some d(t) = tau + 1.
 
-Choices beyond ALGORITHMS.md (docs/cues.md):
-- Ties: a run of adjacent equal samples that is selected counts as one turning point, reported at the
-  run's first frame (a clean signal sampled symmetrically about its peak has two equal top samples).
-- The first and last samples are never reported (a turning point needs a sample on each side); they
-  still take part in the sieve, with clipped windows, as eq. 15 says.
+Where ALGORITHMS.md leaves room (measured on noisy sinusoids, docs/cues.md):
+- Ties go to the earlier sample (an equal sample to the left beats z(t), to the right it must be
+  greater): a plateau or exactly periodic equal peaks give one turning point each, and exactly
+  periodic peaks stop being stable at tau = one period, as they should.
+- The end samples never select or cut (a turning point needs a sample on each side), and a class's
+  turning points are those at least ``lo`` (its smallest tau) from either end: closer than that the
+  sieve cannot tell a turning point from the clip's edge.
+- Admissible classes have >= 2 maxima and >= 2 minima that interleave (a surviving noise satellite
+  leaves two maxima with no minimum between them). ALGORITHMS.md's "longest interval" favours
+  the sparse, large-tau classes where few extrema remain; we choose the admissible class that
+  holds the most turning points stable for the most taus: (hi - lo + 1) x (number of turning
+  points); ties: the larger tau.
+- tau0 is the median spacing of consecutive turning points of the class, clipped into [lo, hi]
+  (frames; a filter width that selects exactly these turning points). The class's smallest tau is
+  where the last noise satellite died (1 on a clean signal), not the half cycle the paper finds
+  empirically; the spacing is.
 Times are trajectory rows (frames); values in the column's own units.
 """
 
@@ -33,7 +43,7 @@ from engine.registry import NodeError, node
 class TurningPoints:
     """Result of the sieve on one signal: tau0 (frames) and frame indices of maxima and minima."""
 
-    tau0: int
+    tau0: float
     maxima: np.ndarray
     minima: np.ndarray
     interval: tuple[int, int]  # the selected stable tau interval, inclusive
@@ -49,8 +59,8 @@ def survival_distance(z: np.ndarray) -> np.ndarray:
     left = np.full(n, np.inf)
     right = np.full(n, np.inf)
     stack: list[int] = []
-    for t in range(n):  # nearest strictly greater to the left (monotonic stack)
-        while stack and z[stack[-1]] <= z[t]:
+    for t in range(n):  # nearest greater-or-equal to the left: ties go to the earlier sample
+        while stack and z[stack[-1]] < z[t]:
             stack.pop()
         if stack:
             left[t] = t - stack[-1]
@@ -79,6 +89,10 @@ def _merge_ties(z: np.ndarray, frames: np.ndarray) -> np.ndarray:
             continue
         keep.append(f)
     return np.asarray(keep, dtype=np.int64)
+
+
+def _inside(frames: np.ndarray, guard: int, n: int) -> np.ndarray:
+    return frames[(frames >= guard) & (frames < n - guard)]
 
 
 def _alternate(maxima: np.ndarray, minima: np.ndarray) -> bool:
@@ -112,28 +126,27 @@ def stability_sieve(z: np.ndarray) -> TurningPoints:
     ends = cuts + [tau_max]
     # admissible classes: >= 2 maxima and >= 2 minima survive, and they interleave (a surviving
     # noise satellite leaves two maxima with no minimum between, or the reverse)
-    best: tuple[int, int] | None = None
+    best, best_score = (1, 1), -1
     for lo, hi in zip(starts, ends, strict=True):
         if lo > hi:
             continue
-        maxima, minima = _selected(d_max, lo), _selected(d_min, lo)  # constant over [lo, hi]
+        # the selection is constant over [lo, hi]; what would be reported (>= lo from the ends)
+        maxima = _inside(_selected(d_max, lo), lo, n)
+        minima = _inside(_selected(d_min, lo), lo, n)
         if len(maxima) < 2 or len(minima) < 2 or not _alternate(maxima, minima):
             continue
-        # longest on a log-tau axis (scale-invariant); ties: the larger tau
-        if best is None or (hi + 1) / lo >= (best[1] + 1) / best[0]:
-            best = (int(lo), int(hi))
-    if best is None:
-        best = (1, 1)
-    tau0 = 0.5 * (best[0] + best[1])
-    guard = max(1, int(tau0) // 2)
-    inner = slice(guard, n - guard)
-
-    def report(distance: np.ndarray, values: np.ndarray) -> np.ndarray:
-        frames = _selected(distance, best[0])
-        frames = frames[(frames >= inner.start) & (frames < inner.stop)]
-        return _merge_ties(values, frames)
-
-    return TurningPoints(tau0, report(d_max, z), report(d_min, -z), best)
+        score = (hi - lo + 1) * (len(maxima) + len(minima))  # taus x turning points held stable
+        if score >= best_score:  # ties: the larger tau
+            best, best_score = (int(lo), int(hi)), score
+    guard = max(1, best[0])
+    maxima = _merge_ties(z, _inside(_selected(d_max, guard), guard, n))
+    minima = _merge_ties(-z, _inside(_selected(d_min, guard), guard, n))
+    # tau0: the half-width the turning points command (median spacing of consecutive ones), kept
+    # inside the class so that it is a filter width that selects exactly them
+    spacing = np.diff(np.sort(np.concatenate([maxima, minima])))
+    tau0 = float(np.median(spacing)) if len(spacing) else float(best[0])
+    tau0 = float(np.clip(tau0, best[0], best[1]))
+    return TurningPoints(tau0, maxima, minima, best)
 
 
 # --- node -------------------------------------------------------------------------------------
