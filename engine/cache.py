@@ -7,13 +7,15 @@ Layout under the cache root (default ``.cuegraph/cache``; ``$CUEGRAPH_CACHE``; `
     pipelines/<p>.json           per pipeline file: the key components of each node's last run
                                  (only used to explain *why* a node re-runs)
     memo.json                    content hash memo of input files: path -> size, mtime_ns, inode, hash
-    locks/<k[:2]>/<k>.lock       fcntl lock per key: one process computes a key, the other waits
+    locks/<k[:2]>.lock           fcntl locks striped by key: one process computes a key, others wait
     session.lock                 runs hold it shared; ``gc``/``verify`` hold it exclusive
     tmp/                         objects and scratch folders being written (ignored; gc removes)
 
-Write order: an object is written into ``tmp/``, fsynced, hashed and renamed into ``objects/``
-(a directory rename is atomic); the key record is written with temp + fsync + ``os.replace`` only
-after all its objects exist. A process killed at any point leaves at most leftovers in ``tmp/``.
+Write order: an object is written into ``tmp/``, hashed and renamed into ``objects/`` (a directory
+rename is atomic); its files are fsynced, and only then the key record is written with temp +
+fsync + ``os.replace`` (the fsyncs and the record run on a background committer thread, off the
+node's critical path; the key lock is held until the record is written). A process killed at any
+point leaves at most leftovers in ``tmp/`` and objects without a record (gc removes both).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+from engine.fastpath import note_file
 from engine.fsutil import TMP_PREFIX, atomic_write_json, flocked, fsync_dir, fsync_tree
 from engine.types import hash_directory, hash_file
 
@@ -74,6 +77,7 @@ class Cache:
         self.pipelines = self.root / "pipelines"
         self._ready = False
         self._ready_lock = threading.Lock()
+        self._known_dirs: set[Path] = set()
 
     # -- layout ----------------------------------------------------------------------------
     def ensure(self) -> None:
@@ -104,11 +108,29 @@ class Cache:
 
     @contextlib.contextmanager
     def key_lock(self, key: str) -> Iterator[None]:
-        self.ensure()
-        folder = self.locks / key[:2]
-        folder.mkdir(exist_ok=True)
-        with flocked(folder / f"{key}.lock"):
+        fd = self.acquire(key)
+        try:
             yield
+        finally:
+            os.close(fd)
+
+    def acquire(self, key: str) -> int:
+        """Block until this process holds the lock of ``key``; returns the fd (close it to release).
+
+        Locks are striped over 256 files (``locks/<k[:2]>.lock``) so the folder stays small; two
+        different keys sharing a stripe only wait for each other, never deadlock (a holder never
+        waits for another lock).
+        """
+        import fcntl
+
+        self.ensure()
+        fd = os.open(self.locks / f"{key[:2]}.lock", os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        except BaseException:
+            os.close(fd)
+            raise
+        return fd
 
     # -- records ---------------------------------------------------------------------------
     def get_record(self, key: str) -> dict[str, Any] | None:
@@ -127,12 +149,18 @@ class Cache:
         """All objects of the record are present (cheap: one stat each; content is checked on load)."""
         return all(os.path.isdir(self.object_dir(o["hash"])) for o in record["outputs"].values())
 
+    def _subdir(self, folder: Path) -> None:
+        if folder not in self._known_dirs:
+            folder.mkdir(exist_ok=True)
+            self._known_dirs.add(folder)
+
     def write_record(self, key: str, record: dict[str, Any]) -> None:
+        """Write a key record (temp + fsync + replace); call only once its objects are durable."""
         self.ensure()
         path = self.key_file(key)
-        path.parent.mkdir(exist_ok=True)
+        self._subdir(path.parent)
         _debug_pause("record")
-        atomic_write_json(path, record)
+        atomic_write_json(path, record, dir_fsync=False)
 
     def touch(self, key: str) -> None:
         """Mark a record used now (LRU for gc); the file mtime is the last-used time."""
@@ -150,30 +178,43 @@ class Cache:
         path.mkdir()
         return path
 
-    def put_object(self, save: Callable[[Any, Path], None], value: Any) -> str:
-        """Serialise ``value`` with ``save`` into the store; returns its content hash."""
+
+    def put_object(self, save: Callable[[Any, Path], None], value: Any, durable: bool = True) -> str:
+        """Serialise ``value`` with ``save`` into the store; returns its content hash.
+
+        The codec writes into a fresh folder in ``tmp/``, which is hashed and renamed into
+        ``objects/`` (atomic). With ``durable`` its files are fsynced first; the scheduler passes
+        False and lets :class:`Committer` fsync them before the key record is written, off the
+        critical path (a crash before that leaves an object without a record, or an object whose
+        hash no longer matches: both are recomputed, never served).
+        """
         tmp = self.new_tmp_dir("obj")
         try:
             save(value, tmp)
             _debug_pause("object")
-            fsync_tree(tmp)
+            if durable:
+                fsync_tree(tmp)
             digest = hash_directory(tmp)
             dest = self.object_dir(digest)
             if os.path.isdir(dest):
                 shutil.rmtree(tmp, ignore_errors=True)
                 return digest
-            dest.parent.mkdir(exist_ok=True)
+            self._subdir(dest.parent)
             try:
                 os.rename(tmp, dest)
             except OSError:
                 if not os.path.isdir(dest):
                     raise
                 shutil.rmtree(tmp, ignore_errors=True)  # another process stored it first
-            fsync_dir(dest.parent)
+            if durable:
+                fsync_dir(dest.parent)
             return digest
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
+
+    def sync_object(self, digest: str) -> None:
+        fsync_tree(self.object_dir(digest), dirs=False)
 
     def check_object(self, digest: str) -> None:
         """Raise :class:`CorruptObject` unless the object's files hash to ``digest``."""
@@ -265,6 +306,56 @@ class Cache:
             atomic_write_json(path, {"pipeline": str(pipeline), "nodes": merged})
 
 
+class Committer:
+    """Makes results durable in the background: fsync the objects, write the record, unlock.
+
+    The node's key lock is held until its record is written, so another process computing the
+    same key waits and then finds the entry. Downstream nodes of this run do not wait: they use
+    the objects, which are complete in ``objects/`` already. :meth:`drain` waits for all.
+    """
+
+    def __init__(self, cache: Cache) -> None:
+        import queue
+
+        self.cache = cache
+        self.queue: queue.Queue = queue.Queue(maxsize=64)
+        self.errors: dict[str, str] = {}
+        self._thread: threading.Thread | None = None
+
+    def submit(self, node_id: str, key: str, lock_fd: int, digests: list[str], record: dict) -> None:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._work, name="cuegraph-commit", daemon=True)
+            self._thread.start()
+        self.queue.put((node_id, key, lock_fd, digests, record))
+
+    def _work(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                self.queue.task_done()
+                return
+            node_id, key, fd, digests, record = item
+            try:
+                for digest in digests:
+                    self.cache.sync_object(digest)
+                self.cache.write_record(key, record)
+            except BaseException as exc:  # disk full, permissions: report against the node
+                self.errors[node_id] = f"could not store the result: {type(exc).__name__}: {exc}"
+            finally:
+                os.close(fd)
+                self.queue.task_done()
+
+    def drain(self) -> None:
+        if self._thread is not None:
+            self.queue.join()
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self.queue.put(None)
+            self._thread.join()
+            self._thread = None
+
+
 class FileHasher:
     """Content hashes of input files and folders, memoised by (size, mtime_ns, inode)."""
 
@@ -288,6 +379,7 @@ class FileHasher:
 
     def _file(self, path: str, st: os.stat_result) -> str:
         stamp = [st.st_size, st.st_mtime_ns, st.st_ino]
+        note_file(path, stamp)
         memo = self._load()
         entry = memo.get(path)
         if entry is not None and entry[:3] == stamp:
@@ -310,6 +402,7 @@ class FileHasher:
 
                 digest = hashlib.sha256()
                 for root, dirs, files in os.walk(path):
+                    note_file(root)  # entries added or removed change a folder's mtime
                     dirs.sort()
                     for name in sorted(files):
                         full = os.path.join(root, name)

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from engine.spec import UserError
+from engine.errors import UserError
 
 PLUGIN_ERRORS: list[str] = []
 _LOADED = False
@@ -172,39 +172,81 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _summary(rows: list[tuple[str, str, float, str]]) -> None:
+    width = max((len(r[0]) for r in rows), default=4)
+    out = sys.stdout
+    for nid, status, seconds, extra in rows:
+        out.write(f"{nid:<{width}}  {status:<7} {seconds:7.2f}s{extra}\n")
+    out.flush()
+
+
+def _write_report(path: str, pipeline: str, ok: bool, seconds: float, nodes: dict[str, Any]) -> None:
+    from engine.fsutil import atomic_write_json
+
+    report = {"pipeline": pipeline, "ok": ok, "seconds": round(seconds, 4), "nodes": nodes}
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, report, fsync=False)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from engine.scheduler import Executor, Progress, resume_command
+    from engine import fastpath
 
     start = time.perf_counter()
+    cache = _cache(args)
+    memo = fastpath.memo_path(cache.root, args.pipeline, args.set or [], args.until)
+    use_memo = not (args.force or args.from_) and not os.environ.get("CUEGRAPH_NO_FASTPATH")
+    if use_memo:
+        data = fastpath.try_noop(memo)
+        if data is not None:
+            nodes = data["nodes"]
+            seconds = time.perf_counter() - start
+            if not args.quiet:
+                _summary([(nid, "cached", 0.0, "") for nid in nodes])
+            if args.json:
+                report = {
+                    nid: {"status": "cached", "seconds": 0.0, "key": n["key"], "reason": "",
+                          **({"outputs": n["outputs"]} if n.get("outputs") else {})}
+                    for nid, n in nodes.items()
+                }
+                _write_report(args.json, args.pipeline, True, seconds, report)
+            return 0
+    fastpath.CURRENT = watch = fastpath.Watch()
+
+    from engine.scheduler import Executor, Progress, resume_command
+
     graph = _load_graph(args)
     options = _options(args)
     progress = Progress(quiet=args.quiet)
-    executor = Executor(graph, _cache(args), _registry(), _types(), options, progress, args.debug)
+    executor = Executor(graph, cache, _registry(), _types(), options, progress, args.debug)
     states = executor.run()
     seconds = time.perf_counter() - start
     ok = all(s.status in ("ran", "cached") for s in states.values())
+    if ok:
+        from engine.codehash import read_stamps
+
+        fastpath.write_memo(
+            memo,
+            cache.root,
+            watch,
+            {nid: {"key": s.key, "outputs": s.outputs} for nid, s in states.items()},
+            [str(p) for nid in states for p in graph.nodes[nid].output_files.values()],
+            read_stamps(),
+        )
+    else:
+        fastpath.forget(memo)
+    fastpath.CURRENT = None
     if not args.quiet or not ok:
-        width = max((len(n) for n in states), default=4)
-        out = sys.stdout
+        rows = []
         for nid, state in states.items():
             extra = ""
             if state.status == "ran" and state.reason:
                 extra = f"  ({state.reason})"
             elif state.status in ("failed", "skipped"):
                 extra = f"  {state.reason}"
-            out.write(f"{nid:<{width}}  {state.status:<7} {state.seconds:7.2f}s{extra}\n")
-        out.flush()
+            rows.append((nid, state.status, state.seconds, extra))
+        _summary(rows)
     if args.json:
-        from engine.fsutil import atomic_write_json
-
-        report = {
-            "pipeline": args.pipeline,
-            "ok": ok,
-            "seconds": round(seconds, 4),
-            "nodes": {nid: s.report() for nid, s in states.items()},
-        }
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(args.json, report, fsync=False)
+        _write_report(args.json, args.pipeline, ok, seconds, {nid: s.report() for nid, s in states.items()})
     if not ok:
         failed = [s for s in states.values() if s.status == "failed"]
         skipped = [s.id for s in states.values() if s.status == "skipped"]

@@ -22,14 +22,14 @@ import threading
 from pathlib import Path
 
 _lock = threading.Lock()
-_imports_cache: dict[str, tuple[tuple[int, int], bytes, list[tuple[str, tuple[str, ...]]]]] = {}
+_imports_cache: dict[str, tuple[tuple[int, int, int], bytes, list[tuple[str, tuple[str, ...]]]]] = {}
 _hash_cache: dict[str, str] = {}
 
 
 def _read(path: str) -> tuple[bytes, list[tuple[str, tuple[str, ...]]]]:
     """Source bytes and raw imports ``(absolute module name or relative spec, names)`` of a file."""
     st = os.stat(path)
-    stamp = (st.st_mtime_ns, st.st_size)
+    stamp = (st.st_size, st.st_mtime_ns, st.st_ino)
     cached = _imports_cache.get(path)
     if cached is not None and cached[0] == stamp:
         return cached[1], cached[2]
@@ -168,6 +168,12 @@ def code_hash(module: str) -> str:
         value = digest.hexdigest()
         _hash_cache[module] = value
         return value
+
+
+def read_stamps() -> dict[str, list[int]]:
+    """(size, mtime_ns, inode) of every source file read for code hashes (for the no-op memo)."""
+    with _lock:
+        return {path: list(entry[0]) for path, entry in _imports_cache.items()}
 
 
 def clear_cache() -> None:

@@ -37,8 +37,8 @@ def fsync_dir(directory: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
-def fsync_tree(directory: str | os.PathLike[str]) -> None:
-    """fsync every file and folder below ``directory`` (before renaming it into place)."""
+def fsync_tree(directory: str | os.PathLike[str], dirs: bool = True) -> None:
+    """fsync every file (and, with ``dirs``, every folder) below ``directory``."""
     for root, _dirs, files in os.walk(directory):
         for name in files:
             fd = os.open(os.path.join(root, name), os.O_RDONLY)
@@ -46,7 +46,8 @@ def fsync_tree(directory: str | os.PathLike[str]) -> None:
                 os.fsync(fd)
             finally:
                 os.close(fd)
-        fsync_dir(root)
+        if dirs:
+            fsync_dir(root)
 
 
 def _tmp_sibling(path: Path) -> Path:
@@ -96,8 +97,14 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, fsync: bool = True) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same folder and ``os.replace``."""
+def atomic_write_bytes(
+    path: str | os.PathLike[str], data: bytes, *, fsync: bool = True, dir_fsync: bool | None = None
+) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same folder and ``os.replace``.
+
+    ``fsync`` flushes the file before the rename; ``dir_fsync`` (default: same as ``fsync``) also
+    flushes the folder after it, making the rename itself durable.
+    """
     target = Path(path)
     tmp = _tmp_sibling(target)
     try:
@@ -120,16 +127,21 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, fsync: bool
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    if fsync:
+    if fsync if dir_fsync is None else dir_fsync:
         fsync_dir(target.parent)
 
 
-def atomic_write_text(path: str | os.PathLike[str], text: str, *, fsync: bool = True) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"), fsync=fsync)
+def atomic_write_text(
+    path: str | os.PathLike[str], text: str, *, fsync: bool = True, dir_fsync: bool | None = None
+) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"), fsync=fsync, dir_fsync=dir_fsync)
 
 
-def atomic_write_json(path: str | os.PathLike[str], value: Any, *, fsync: bool = True) -> None:
-    atomic_write_bytes(path, (json.dumps(value, indent=1, sort_keys=True) + "\n").encode(), fsync=fsync)
+def atomic_write_json(
+    path: str | os.PathLike[str], value: Any, *, fsync: bool = True, dir_fsync: bool | None = None
+) -> None:
+    data = (json.dumps(value, indent=1, sort_keys=True) + "\n").encode()
+    atomic_write_bytes(path, data, fsync=fsync, dir_fsync=dir_fsync)
 
 
 def canonical_json(value: Any) -> str:

@@ -52,11 +52,14 @@ def preset_roots(pipeline_dir: Path | None = None) -> list[Path]:
 
 
 def find_preset(type_id: str, name: str, roots: list[Path]) -> Path | None:
+    from engine.fastpath import note_absent
+
     for root in roots:
         for suffix in (".yaml", ".yml"):
             candidate = root / type_id / f"{name}{suffix}"
             if candidate.is_file():
                 return candidate
+            note_absent(candidate)  # creating it later would shadow what we found
     return None
 
 

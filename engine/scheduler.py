@@ -28,9 +28,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from engine.cache import Cache, CorruptObject, FileHasher
+from engine.cache import Cache, Committer, CorruptObject, FileHasher
 from engine.fsutil import canonical_json
-from engine.graph import Graph, ResolvedNode
+from engine.graph import Graph, ResolvedNode, port_type_base
 from engine.registry import NodeError, Registry
 from engine.types import TYPES, TypeRegistry
 
@@ -310,12 +310,23 @@ class Progress:
 
 
 class _Context:
-    """The RunContext a node's run function receives."""
+    """The RunContext a node's run function receives (``workdir`` is created on first use)."""
 
-    def __init__(self, node_id: str, workdir: Path, progress: Progress) -> None:
+    def __init__(self, node_id: str, cache: Cache, progress: Progress) -> None:
         self.node_id = node_id
-        self.workdir = workdir
+        self._cache = cache
+        self._workdir: Path | None = None
         self._progress = progress
+
+    @property
+    def workdir(self) -> Path:
+        if self._workdir is None:
+            self._workdir = self._cache.new_tmp_dir(f"work-{self.node_id}")
+        return self._workdir
+
+    def cleanup(self) -> None:
+        if self._workdir is not None:
+            shutil.rmtree(self._workdir, ignore_errors=True)
 
     def progress(self, done: int, total: int | None = None, message: str = "") -> None:
         self._progress.update(self.node_id, done, total, message)
@@ -353,6 +364,7 @@ class Executor:
         self._refs: dict[str, int] = {}
         self.last: dict[str, Any] = {}
         self.new_last: dict[str, Any] = {}
+        self.committer = Committer(cache)
 
     # -- values -------------------------------------------------------------------------------
     def _load(self, type_name: str, digest: str, verify: bool) -> Any:
@@ -366,8 +378,6 @@ class Executor:
                     return self.values[digest]
             if verify and digest not in self.verified:
                 self.cache.check_object(digest)
-            from engine.graph import port_type_base
-
             base, _ = port_type_base(type_name)
             value = self.types.get(base).load(self.cache.object_dir(digest))
             with self._lock:
@@ -422,7 +432,9 @@ class Executor:
         # inputs may have been recomputed (corrupt upstream) with different bytes: re-key
         state.components = self.keys.components(node, self.states)
         state.key = key_of(state.components)
-        with self.cache.key_lock(state.key):
+        fd = self.cache.acquire(state.key)
+        handed_off = False
+        try:
             record = None if forced else self.cache.get_record(state.key)
             if record is not None and self.cache.record_complete(record) and not _output_files_ok(
                 node, record, self.hasher
@@ -433,9 +445,8 @@ class Executor:
                 self.cache.touch(state.key)
                 state.seconds = time.perf_counter() - start
                 return
-            workdir = self.cache.new_tmp_dir(f"work-{node.id}")
+            ctx = _Context(node.id, self.cache, self.progress)
             try:
-                ctx = _Context(node.id, workdir, self.progress)
                 self.progress.start(node.id)
                 result = node.type.run(ctx, node.params, **inputs)
                 self.progress.done(node.id)
@@ -443,37 +454,35 @@ class Executor:
                 hashes: dict[str, str] = {}
                 out_records: dict[str, Any] = {}
                 for port, value in outputs.items():
-                    from engine.graph import port_type_base
-
-                    type_name = node.type.outputs[port]
-                    base, _ = port_type_base(type_name)
-                    codec = self.types.get(base)
-                    digest = self.cache.put_object(codec.save, value)
+                    base, _ = port_type_base(node.type.outputs[port])
+                    digest = self.cache.put_object(self.types.get(base).save, value, durable=False)
                     hashes[port] = digest
                     out_records[port] = {"type": base, "hash": digest}
-                output_files = {}
-                for name, path in node.output_files.items():
-                    if path.exists():
-                        output_files[name] = self.hasher.hash_path_fresh(path)
-                now = time.time()
-                elapsed = time.perf_counter() - start
-                self.cache.write_record(
-                    state.key,
-                    {
-                        "node_type": node.type.id,
-                        "version": node.type.version,
-                        "node_id": node.id,
-                        "pipeline": str(self.graph.spec.path),
-                        "outputs": out_records,
-                        "output_files": output_files,
-                        "params": node.display_params,
-                        "seconds": round(elapsed, 4),
-                        "created": now,
-                        "last_used": now,
-                    },
-                )
             finally:
-                shutil.rmtree(workdir, ignore_errors=True)
+                ctx.cleanup()
+            output_files = {}
+            for name, path in node.output_files.items():
+                if path.exists():
+                    output_files[name] = self.hasher.hash_path_fresh(path)
+            now = time.time()
+            record = {
+                "node_type": node.type.id,
+                "version": node.type.version,
+                "node_id": node.id,
+                "pipeline": str(self.graph.spec.path),
+                "outputs": out_records,
+                "output_files": output_files,
+                "params": node.display_params,
+                "seconds": round(time.perf_counter() - start, 4),
+                "created": now,
+                "last_used": now,
+            }
+            # fsync objects, write the record, release the lock: in the background
+            self.committer.submit(node.id, state.key, fd, sorted(set(hashes.values())), record)
+            handed_off = True
+        finally:
+            if not handed_off:
+                os.close(fd)
         state.outputs = hashes
         state.produced = True
         state.status = "ran"
@@ -576,12 +585,20 @@ class Executor:
                     consumers[ref] = consumers.get(ref, 0) + 1
         self._consumers = consumers
         with self.cache.session():
-            if self.options.jobs <= 1:
-                for nid in order:
-                    self._process(nid, forced)
-                    self._count_refs(nid)
-            else:
-                self._run_parallel(order, forced)
+            try:
+                if self.options.jobs <= 1:
+                    for nid in order:
+                        self._process(nid, forced)
+                        self._count_refs(nid)
+                else:
+                    self._run_parallel(order, forced)
+            finally:
+                self.committer.drain()
+                self.committer.close()
+            for nid, error in self.committer.errors.items():
+                state = self.states[nid]
+                state.status, state.error, state.reason = "failed", error, error
+                self.new_last.pop(nid, None)
             self.hasher.save()
             self.cache.write_last(self.graph.spec.path, self.new_last)
         return {nid: self.states[nid] for nid in order}

@@ -27,46 +27,13 @@ from typing import Any
 
 import yaml
 
+from engine.errors import Mark, PipelineError, Problem, UserError
+
+__all__ = ["Mark", "PipelineError", "Problem", "UserError"]
+
 NODE_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
 PIPELINE_KEYS = ("pipeline", "description", "nodes")
 NODE_KEYS = ("type", "params", "preset", "inputs", "description")
-
-
-@dataclass(frozen=True)
-class Mark:
-    file: str
-    line: int  # 1-based
-    column: int  # 1-based
-
-    def __str__(self) -> str:
-        return f"{self.file}:{self.line}:{self.column}"
-
-
-@dataclass
-class Problem:
-    """One user error: where, and a one-line cause."""
-
-    mark: Mark | None
-    message: str
-
-    def __str__(self) -> str:
-        return f"{self.mark}: {self.message}" if self.mark is not None else self.message
-
-
-class UserError(Exception):
-    """An error in what the user wrote (pipeline, preset, flags): exit status 2, no traceback."""
-
-    def __init__(self, problems: list[Problem] | Problem | str) -> None:
-        if isinstance(problems, str):
-            problems = [Problem(None, problems)]
-        elif isinstance(problems, Problem):
-            problems = [problems]
-        self.problems = problems
-        super().__init__("\n".join(str(p) for p in problems))
-
-
-class PipelineError(UserError):
-    pass
 
 
 def did_you_mean(word: str, options: list[str] | tuple[str, ...] | Any) -> str:
@@ -168,6 +135,9 @@ def load_yaml(text: str, file: str) -> Document:
 def load_yaml_file(path: str | Path, display: str | None = None) -> Document:
     path = Path(path)
     name = display or str(path)
+    from engine.fastpath import note_file
+
+    note_file(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:

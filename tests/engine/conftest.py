@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -85,6 +86,9 @@ def cli_main(monkeypatch, tmp_path: Path):
     monkeypatch.delenv("CUEGRAPH_PRESETS", raising=False)
 
     def call(*args: str, capsys=None):
+        from engine import fastpath
+
+        fastpath.PROCESS_START = time.time()  # as if a new process started now
         return cli.main(list(args))
 
     return call

@@ -1,0 +1,144 @@
+"""The no-op fast path answers only when nothing the keys depend on changed."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import pytest
+
+from engine import cli
+
+PIPE = """\
+nodes:
+  text: {type: toy.read, params: {path: in.txt}}
+  n:    {type: toy.length, inputs: {text: text}}
+  s:    {type: toy.scale, preset: fast, inputs: {x: n}}
+  w:    {type: toy.write, inputs: {x: s}, params: {path: out/w.txt}}
+"""
+
+
+@pytest.fixture
+def fast(cli_main, tmp_path, monkeypatch, capsys):
+    """Run the CLI; returns (rc, statuses, used_fast_path)."""
+    (tmp_path / "in.txt").write_text("hello")
+    (tmp_path / "presets" / "toy.scale").mkdir(parents=True)
+    (tmp_path / "presets" / "toy.scale" / "fast.yaml").write_text("params: {factor: 3}\n")
+    (tmp_path / "p.yaml").write_text(PIPE)
+    slow_calls = []
+    real = cli._load_graph
+
+    def spy(args):
+        slow_calls.append(1)
+        return real(args)
+
+    monkeypatch.setattr(cli, "_load_graph", spy)
+
+    def call(*extra: str):
+        time.sleep(0.06)  # files written just before are "racy" for 50 ms
+        before = len(slow_calls)
+        rc = cli_main("run", "p.yaml", "--json", "r.json", *extra)
+        capsys.readouterr()
+        report = json.loads((tmp_path / "r.json").read_text())
+        statuses = {n: v["status"] for n, v in report["nodes"].items()}
+        return rc, statuses, len(slow_calls) == before
+
+    return call
+
+
+def ran(statuses):
+    return {n for n, s in statuses.items() if s == "ran"}
+
+
+def test_second_noop_uses_the_memo_and_reports_the_same_keys(fast, tmp_path):
+    rc, st, used = fast()
+    assert rc == 0 and ran(st) == {"text", "n", "s", "w"} and not used
+    keys_slow = json.loads((tmp_path / "r.json").read_text())["nodes"]
+    rc, st, used = fast()  # w's output file was written during the first run: re-checked slowly
+    rc, st, used = fast()
+    assert rc == 0 and used and set(st.values()) == {"cached"}
+    keys_fast = json.loads((tmp_path / "r.json").read_text())["nodes"]
+    assert {n: v["key"] for n, v in keys_fast.items()} == {n: v["key"] for n, v in keys_slow.items()}
+
+
+@pytest.mark.parametrize(
+    "edit, expect_ran",
+    [
+        (lambda p: (p / "p.yaml").write_text(PIPE.replace("preset: fast", "preset: fast, params: {label: y}")),
+         {"s"}),  # same output: w stays cached
+        (lambda p: (p / "in.txt").write_text("HELLO"), {"text", "n"}),
+        (lambda p: os.utime(p / "in.txt"), set()),
+        (lambda p: (p / "presets" / "toy.scale" / "fast.yaml").write_text("params: {factor: 4}\n"), {"s", "w"}),
+        (lambda p: (p / "out" / "w.txt").unlink(), {"w"}),
+        (lambda p: (p / "out" / "w.txt").write_text("x\n"), {"w"}),
+    ],
+    ids=["pipeline", "input-content", "input-touch", "preset", "output-missing", "output-changed"],
+)
+def test_any_change_falls_back_to_the_full_path(fast, tmp_path, edit, expect_ran):
+    fast()
+    fast()
+    assert fast()[2]  # memo in use
+    edit(tmp_path)
+    rc, st, used = fast()
+    assert rc == 0 and not used and ran(st) == expect_ran
+
+
+def test_a_new_shadowing_preset_invalidates(fast, tmp_path, monkeypatch):
+    shared = tmp_path / "shared"
+    (shared / "toy.scale").mkdir(parents=True)
+    (shared / "toy.scale" / "only.yaml").write_text("params: {factor: 5}\n")
+    monkeypatch.setenv("CUEGRAPH_PRESETS", str(shared))
+    (tmp_path / "p.yaml").write_text(PIPE.replace("preset: fast", "preset: only"))
+    fast()
+    fast()
+    assert fast()[2]
+    (tmp_path / "presets" / "toy.scale" / "only.yaml").write_text("params: {factor: 6}\n")
+    rc, st, used = fast()
+    assert not used and ran(st) == {"s", "w"}
+
+
+def test_env_change_and_flags_invalidate(fast, tmp_path, monkeypatch):
+    fast()
+    fast()
+    assert fast()[2]
+    rc, st, used = fast("--set", "s.factor=3")  # other flags: their own memo
+    assert not used and ran(st) == set()
+    assert not fast("--force", "n")[2]
+    monkeypatch.setenv("CUEGRAPH_PRESETS", str(tmp_path))
+    assert not fast()[2]
+
+
+def test_evicted_or_rewritten_entries_invalidate(fast, tmp_path):
+    fast()
+    fast()
+    assert fast()[2]
+    key = json.loads((tmp_path / "r.json").read_text())["nodes"]["n"]["key"]
+    record = tmp_path / ".cuegraph" / "cache" / "keys" / key[:2] / f"{key}.json"
+    from engine.fsutil import atomic_write_bytes
+
+    atomic_write_bytes(record, record.read_bytes())  # rewritten (e.g. by a forced run elsewhere)
+    rc, st, used = fast()
+    assert not used and ran(st) == set()
+    assert fast()[2]
+    record.unlink()
+    rc, st, used = fast()
+    assert not used and ran(st) == {"n"}
+
+
+def test_missing_input_after_memo_is_a_user_error(fast, tmp_path, capsys):
+    fast()
+    fast()
+    assert fast()[2]
+    (tmp_path / "in.txt").unlink()
+    assert cli.main(["run", "p.yaml"]) == 2
+    assert "missing input file in.txt" in capsys.readouterr().err
+
+
+def test_until_has_its_own_memo(fast):
+    fast()
+    fast()
+    rc, st, used = fast("--until", "n")
+    assert not used and set(st) == {"text", "n"}
+    rc, st, used = fast("--until", "n")
+    assert used and set(st) == {"text", "n"} and set(st.values()) == {"cached"}
