@@ -1,10 +1,11 @@
-"""Benchmark pivot.detect's two methods (the paper's SVD, the global least squares): accuracy and time.
+"""Benchmark pivot.detect's two methods (the paper's SVD, the global least squares): accuracy and
+time.
 
-Tracks come from synth.figure's truth with vertex jitter (tests/doll_truth.py) at several noise levels,
-so the pivot stage is measured alone. Per figure, method and noise: the worst joint's median pivot
-error (px) over frames, the bound max(2 px, 2% of the child's length), whether doll.build recovers the
-hierarchy exactly, and the seconds per pivot.detect call. Prints a table; writes
-bench/results/pivots.json.
+Tracks come from synth.figure's truth with vertex jitter (tests/doll_truth.py) at several noise
+levels, so the pivot stage is measured alone. Per figure, method and noise: the worst joint's
+median pivot error (px) over frames, the bound max(2 px, 2% of the child's length), whether
+doll.build recovers the hierarchy exactly, and the seconds per pivot.detect call. Prints a table;
+writes bench/results/pivots.json.
 
     .venv/bin/python bench/pivots.py [--frames 300] [--repeats 3]
 """

@@ -1,9 +1,10 @@
 """Figures for docs/pivots.md: recovered dolls over rendered synth frames, and the two estimators.
 
-Renders short synth.figure clips (640x480, noise sigma 3, H.264), tracks them with track.parts, runs
-pivot.detect and doll.build, and draws frame 0 with the recovered polygons, tree and pivots (+) against
-the true pivots (o). The pendulum's canvas is extended upwards to show its pivot above the frame. A
-second figure scatters the SVD method's per-instant estimates of one joint against the global fit.
+Renders short synth.figure clips (640x480, noise sigma 3, H.264), tracks them with track.parts,
+runs pivot.detect and doll.build, and draws frame 0 with the recovered polygons, tree and pivots
+(+) against the true pivots (o). The pendulum's canvas is extended upwards to show its pivot above
+the frame. A second figure scatters the SVD method's per-instant estimates of one joint against the
+global fit.
 
     .venv/bin/python bench/pivots_figures.py
 """

@@ -73,8 +73,8 @@ def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return (crosses & (x < x_at)).sum(axis=1) % 2 == 1
 
 
-def smooth_open(path: np.ndarray, sigma_points: float) -> np.ndarray:
-    """Gaussian-smooth an open polyline (N, 2) along its length, keeping its first point fixed."""
+def smooth_open(path: np.ndarray, sigma_points: float, anchor_head: bool = True) -> np.ndarray:
+    """Gaussian-smooth an open polyline (N, 2) along its length (first point kept if anchored)."""
     if sigma_points <= 0 or len(path) < 3:
         return path
     radius = int(np.ceil(3 * sigma_points))
@@ -82,7 +82,8 @@ def smooth_open(path: np.ndarray, sigma_points: float) -> np.ndarray:
     k /= k.sum()
     padded = np.pad(path, ((radius, radius), (0, 0)), mode="edge")
     out = np.stack([np.convolve(padded[:, i], k, mode="valid") for i in range(2)], axis=1)
-    out += path[0] - out[0]  # the head stays on the part's edge
+    if anchor_head:
+        out += path[0] - out[0]  # the head stays on the part's edge
     return out
 
 
@@ -487,6 +488,21 @@ class GhostParams(BaseModel):
         description="a part echoes only where some point moves this fast",
         json_schema_extra={"unit": "px/s"},
     )
+    smoothing: float = Field(
+        4.0,
+        ge=0,
+        le=50,
+        description="Gaussian smoothing along a trailing-edge echo (softens outline steps)",
+        json_schema_extra={"unit": "px"},
+    )
+    edge_fraction: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="trailing-edge echoes keep the points moving at least this fraction of the "
+        "part's fastest point",
+        json_schema_extra={"unit": "1"},
+    )
     parts: list[str] = Field(
         default_factory=list,
         description="parts that get echoes (empty = every part)",
@@ -501,6 +517,7 @@ def trailing_edge(
     polygon: np.ndarray,
     row: int,
     min_speed: float,
+    edge_fraction: float = 0.0,
 ) -> np.ndarray | None:
     """Indices into dense_local of the longest trailing run at ``row``, in contour order."""
     v_world = motion.velocity(name, dense_local, row)
@@ -508,7 +525,9 @@ def trailing_edge(
     speed = np.linalg.norm(v_world, axis=1)
     if speed.max() < max(min_speed, 1e-9):
         return None
-    mask = trailing_mask(dense_local, v_local, polygon, 2.0) & (speed >= 0.5 * min_speed)
+    # the fast part of the edge only: a swinging rod echoes near its tip, not all along
+    fast = speed >= max(0.5 * min_speed, edge_fraction * float(speed.max()))
+    mask = trailing_mask(dense_local, v_local, polygon, 2.0) & fast
     runs = cyclic_runs(mask)
     if not runs:
         return None
@@ -528,11 +547,15 @@ def ghost_overlay(doll: Doll, pose: PoseTrajectory, params: GhostParams) -> Over
 
         def echo_points(row: int, part=part, dense=dense, name=name, cache=cache):
             if row not in cache:
-                run = trailing_edge(motion, name, dense, part.polygon, row, params.min_speed)
+                run = trailing_edge(
+                    motion, name, dense, part.polygon, row, params.min_speed, params.edge_fraction
+                )
                 if run is None:
                     cache[row] = None
                 elif params.mode == "trailing_edge":
-                    cache[row] = motion.points(name, dense[run], np.array([row]))[0]
+                    edge = motion.points(name, dense[run], np.array([row]))[0]
+                    # dense samples are 2 px apart; soften the outline's steps into one stroke
+                    cache[row] = smooth_open(edge, params.smoothing / 2.0, anchor_head=False)
                 else:
                     cache[row] = motion.points(name, part.polygon, np.array([row]))[0]
             return cache[row]

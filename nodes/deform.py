@@ -195,7 +195,8 @@ class DeformParams(BaseModel):
     stretch_parts: list[str] | None = Field(
         None,
         description="parts that squash and stretch (None = parts that mostly translate: centroid "
-        "speed at least `linear_ratio` x their own spin speed at their rim, median over frames)",
+        "speed at least `linear_ratio` x their own spin speed at their rim, median over frames; "
+        "a hinged part only if its pivot lies within its own extent)",
         json_schema_extra={"unit": "part names"},
     )
     linear_ratio: float = Field(
@@ -266,7 +267,10 @@ def deformation(doll: Doll, pose: PoseTrajectory, params: DeformParams) -> Defor
             else 0.0
         )
         if params.stretch_parts is None:
-            stretches = moving.any() and ratio >= params.linear_ratio
+            # a hinged part scales about its pivot; one hung far from its body (a pendulum from
+            # the ceiling) would shrink towards that pivot, so only parts whose pivot is on them
+            pivot_on_part = not hinged or float(np.linalg.norm(centroid_local)) <= rim
+            stretches = moving.any() and ratio >= params.linear_ratio and pivot_on_part
         else:
             stretches = part.name in params.stretch_parts
         if stretches:

@@ -1,16 +1,17 @@
 """doll.build and doll.save: the articulated doll and its pose trajectory from tracks and pivots.
 
-Coordinates: image pixels (x right, y down), radians; nodes/kinematics.py's conventions. Every part's
-local axes are the image axes at the first frame, so every first-frame angle is 0; a part's local
-origin is its joint with its parent (the root's: its first-frame area centroid c, or its world pivot
-when it hangs from the world).
+Coordinates: image pixels (x right, y down), radians; nodes/kinematics.py's conventions. Every
+part's local axes are the image axes at the first frame, so every first-frame angle is 0; a part's
+local origin is its joint with its parent (the root's: its first-frame area centroid c, or its
+world pivot when it hangs from the world).
 
 Structure (docs/pivots.md):
-- tree: the maximum-score spanning tree (networkx) of the accepted part-part pivot edges; then a part
-  whose joint is shared with its grandparent (both thighs on one hip) hangs from the grandparent;
-- root (``root: auto``): the part that turns least in the world (RMS of its world angle since the first
-  frame), ties (within 0.5 deg) broken by the most pivot edges; it hangs from the world when it has an
-  accepted world pivot;
+- tree: the maximum-score spanning tree (networkx) of the accepted part-part pivot edges; then a
+  part whose joint is shared with its grandparent (both thighs on one hip) hangs from the
+  grandparent;
+- root (``root: auto``): the part that turns least in the world (RMS of its world angle since the
+  first frame), ties (within 0.5 deg) broken by the most pivot edges; it hangs from the world when
+  it has an accepted world pivot;
 - depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
   broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
 """
@@ -304,7 +305,8 @@ def first_frame_pose(doll: Doll) -> PoseTrajectory:
 
 
 def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
-    """DESIGN.md's doll JSON: parents, depth, pivots and polygons in first-frame image coordinates."""
+    """DESIGN.md's doll JSON: parents, depth, pivots and polygons in first-frame image
+    coordinates."""
     return doll.to_exchange(pose if pose is not None else first_frame_pose(doll), frame=0)
 
 

@@ -314,6 +314,13 @@ class FuturistParams(BaseModel):
         description="dash length of the streak-lines (0 = solid)",
         json_schema_extra={"unit": "px"},
     )
+    brush: float = Field(
+        0.12,
+        ge=0,
+        le=1,
+        description="brush streaks inside each hull, along the limb's motion (0 = flat paint)",
+        json_schema_extra={"unit": "1"},
+    )
     grain: float = Field(
         10.0,
         ge=0,
@@ -507,6 +514,33 @@ def blend(canvas: np.ndarray, mask: Mask, color: np.ndarray | float, opacity: fl
     roi += a * color
 
 
+def _brush_texture(
+    shape: tuple[int, int], hull: Hull, scale: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Zero-mean streaks (about -1..1) along the limb's sweep: paint dragged with the motion."""
+    import cv2
+
+    h, w = shape
+    d = hull.sweep[1] - hull.sweep[0]
+    angle = float(np.arctan2(d[1], d[0])) if float(d @ d) > 1e-6 else 0.0
+    size = max(3, int(round(12 * scale)) | 1)
+    kernel = np.zeros((size, size), np.float32)
+    c = size // 2
+    dx, dy = np.cos(angle) * c, np.sin(angle) * c
+    cv2.line(
+        kernel,
+        (int(round(c - dx)), int(round(c - dy))),
+        (int(round(c + dx)), int(round(c + dy))),
+        1.0,
+        1,
+        cv2.LINE_AA,
+    )
+    kernel /= max(float(kernel.sum()), 1e-6)
+    noise = rng.standard_normal((h, w)).astype(np.float32)
+    streaks = cv2.filter2D(noise, -1, kernel, borderType=cv2.BORDER_REFLECT)
+    return streaks / max(float(streaks.std()), 1e-6) * 0.5
+
+
 def _sweep_shade(box: tuple[int, int, int, int], hull: Hull, scale: float) -> np.ndarray:
     """In [0, 1] over the pixel box (y0, y1, x0, x1): 0 where the limb was at the interval's start,
     1 where it ended."""
@@ -579,7 +613,10 @@ def paint_still(
             continue
         # the plane is darker where the limb came from, lighter where it arrived
         shade = _sweep_shade(mask.box, hull, ss)
-        blend(canvas, mask, np.clip((0.7 + 0.5 * shade)[..., None] * color, 0, 255), opacity)
+        tone = 0.7 + 0.5 * shade
+        if params.brush > 0:
+            tone = tone + params.brush * _brush_texture(mask.values.shape, hull, ss, rng)
+        blend(canvas, mask, np.clip(tone[..., None] * color, 0, 255), opacity)
         if params.edge_width > 0 and params.edge_opacity > 0:
             blend(
                 canvas,

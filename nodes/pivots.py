@@ -1,20 +1,20 @@
 """pivot.detect: joints between tracked rigid parts (paper eq. 5-10) and the ``world`` pseudo-part.
 
-Coordinates: first-frame image pixels (x right, y down). A part's transform A(t) (PartTracks) maps
-first-frame image coordinates to frame t. A joint between parts a and b is a first-frame point j that
-both carry to the same place at every frame: A_a(t) j = A_b(t) j. ``world`` is a pseudo-part whose
-transform is the identity, so a pendulum's pivot (outside the frame, its string invisible) is the
-first-frame point about which the bob turns in the image.
+Coordinates: first-frame image pixels (x right, y down). A part's transform A(t) (PartTracks)
+maps first-frame image coordinates to frame t. A joint between parts a and b is a first-frame
+point j that both carry to the same place at every frame: A_a(t) j = A_b(t) j. ``world`` is a
+pseudo-part whose transform is the identity, so a pendulum's pivot (outside the frame, its string
+invisible) is the first-frame point about which the bob turns in the image.
 
 Two estimators (docs/pivots.md has the benchmark):
-- ``svd`` (the paper): for each instant t, b's points expressed in a's frame at t and t + dt give the
-  rows of eq. 9; the right-singular vector of the smallest singular value gives R, u and the fixed
-  point f = (I - R)^-1 u (eq. 10). Points are centred and scaled first (Hartley). Done for both roles
-  (a held still, b held still); the per-instant estimates are combined by a weighted median.
-- ``global``: least squares over all frames of A_a(t) f_a = A_b(t) f_b (four unknowns, Huber-weighted),
-  far better conditioned because it uses the rotation since frame 0, not the small one over dt.
-Neither estimates pivot and translation together (the paper's ambiguity, §2): the pivot is fixed in
-both parts' frames by construction.
+- ``svd`` (the paper): for each instant t, b's points expressed in a's frame at t and t + dt give
+  the rows of eq. 9; the right-singular vector of the smallest singular value gives R, u and the
+  fixed point f = (I - R)^-1 u (eq. 10). Points are centred and scaled first (Hartley). Done for
+  both roles (a held still, b held still); per-instant estimates combined by a weighted median.
+- ``global``: least squares over all frames of A_a(t) f_a = A_b(t) f_b (four unknowns,
+  Huber-weighted), far better conditioned: it uses the rotation since frame 0, not that over dt.
+Neither estimates pivot and translation together (the paper's ambiguity, §2): the pivot is fixed
+in both parts' frames by construction.
 
 A candidate is accepted when the roles agree within ``tolerance_px``, the joint keeps the two parts
 together (median separation |A_a(t) j - A_b(t) j| within ``tolerance_px``), and j lies inside both
@@ -90,7 +90,8 @@ def polygon_centroid(poly: np.ndarray) -> np.ndarray:
 
 
 def signed_distance(polygons: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Signed distance (px, negative inside) of point t to polygon t: polygons (T, K, 2), points (T, 2)."""
+    """Signed distance (px, negative inside) of point t to polygon t: polygons (T, K, 2), points
+    (T, 2)."""
     a = polygons
     b = np.roll(polygons, -1, axis=1)
     ab = b - a
@@ -179,7 +180,8 @@ def pivot_svd_role(
     """The paper's estimate with one part held still.
 
     A_fixed, A_moving: (T, 2, 3); moving_points (N, 2) first-frame px of the moving part; valid (T,)
-    frames where both are tracked; min_rotation in rad. Returns {"pivot" (2,) or None (first-frame px,
+    frames where both are tracked; min_rotation in rad. Returns {"pivot" (2,) or None (first-frame
+    px,
     the fixed part's frame), "instants" (t used), "estimates" (n, 2), "spread_px", "max_step_rad"}.
     """
     T = A_fixed.shape[0]
@@ -326,7 +328,8 @@ def evaluate_pair(
     valid: np.ndarray,
     params: PivotParams,
 ) -> dict:
-    """Estimate and test the joint between a (or ``world``, ref_a None) and b. Returns an edge dict."""
+    """Estimate and test the joint between a (or ``world``, ref_a None) and b. Returns an edge
+    dict."""
     T = len(valid)
     used = int(valid.sum())
     is_world = a == WORLD

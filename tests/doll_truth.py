@@ -1,7 +1,7 @@
-"""PartTracks built from synth.figure's exact truth, with noise: isolates pivot.detect and doll.build
-from the tracker. Each frame's transform is the least-squares similarity from the jittered first-frame
-polygon to the jittered frame-t polygon (vertex jitter ``noise_px``); occlusion votes come from the
-truth depth wherever two parts' true polygons overlap.
+"""PartTracks built from synth.figure's exact truth, with noise: isolates pivot.detect and
+doll.build from the tracker. Each frame's transform is the least-squares similarity from the
+jittered first-frame polygon to the jittered frame-t polygon (vertex jitter ``noise_px``);
+occlusion votes come from the truth depth wherever two parts' true polygons overlap.
 """
 
 from __future__ import annotations

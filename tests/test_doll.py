@@ -197,7 +197,8 @@ E2E_FRAMES = {"metronome": 45, "pendulum": 45, "contraption": 45, "lamp": 45, "w
 
 WALKER_TRACKING = pytest.mark.xfail(
     strict=True,
-    reason="track.parts loses the far leg (thigh_far lost in 35 of 45 frames; shin_far tracked ~100 px "
+    reason="track.parts loses the far leg (thigh_far lost in 35 of 45 frames; shin_far tracked "
+    "~100 px "
     "off without being flagged lost), so no doll can be joined; remove when the tracker holds it",
 )
 

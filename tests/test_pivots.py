@@ -1,9 +1,9 @@
 """pivot.detect: the eq. 9-10 estimator, the global fit, acceptance tests, world pivots, bad input.
 
-Accuracy bounds (issue 4): pivot position vs truth, median over frames, <= max(2 px, 2% of the child's
-length); pendulum: the pivot outside the frame within 3% of the pendulum's length. Tracks here come
-from synth.figure's truth with 0.5 px vertex jitter (tests/doll_truth.py); the rendered, tracked
-end-to-end runs are in tests/test_doll.py.
+Accuracy bounds (issue 4): pivot position vs truth, median over frames, <= max(2 px, 2% of the
+child's length); pendulum: the pivot outside the frame within 3% of the pendulum's length. Tracks
+here come from synth.figure's truth with 0.5 px vertex jitter (tests/doll_truth.py); the rendered,
+tracked end-to-end runs are in tests/test_doll.py.
 """
 
 from __future__ import annotations
@@ -232,6 +232,9 @@ def test_node_wrapper_logs_accepted_pivots(figure_tracks, ctx):
 
 
 def test_module_does_not_load_heavy_libraries():
-    code = "import sys, nodes.pivots, nodes.doll; print(sorted({'cv2','scipy','av','matplotlib'} & set(sys.modules)))"
+    code = (
+        "import sys, nodes.pivots, nodes.doll; "
+        "print(sorted({'cv2', 'scipy', 'av', 'matplotlib'} & set(sys.modules)))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

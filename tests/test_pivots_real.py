@@ -1,7 +1,7 @@
 """pivot.detect on real footage (../shared/data; skipped with a reason where it is absent).
 
-toy_robot_lego barely moves: no pivot may be claimed, and the messages must say why. The outlines are
-rough polygons drawn by eye on frame 0 (tests/data/toy_robot_lego.contours.json).
+toy_robot_lego barely moves: no pivot may be claimed, and the messages must say why. The outlines
+are rough polygons drawn by eye on frame 0 (tests/data/toy_robot_lego.contours.json).
 """
 
 from __future__ import annotations
