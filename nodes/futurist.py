@@ -89,10 +89,14 @@ def quarter_cycles(
     fallback_fraction: float = 0.25,
     fallback_interval: int = 12,
     min_frames: int = 3,
+    max_interval_fraction: float = 0.5,
 ) -> QuarterCycles:
     """Each foot's off-floor quarter cycles.
 
-    1. ``phase`` events with state "off" (gait.phases), per foot; rows clipped to the pose.
+    1. ``phase`` events with state "off" (gait.phases), per foot; rows clipped to the pose. Events
+       whose off-floor interval spans more than ``max_interval_fraction`` of a clip of 40+ frames
+       are not quarter cycles (a contact detector that missed every step); then 2. is used, and
+       ``source`` says why.
     2. Without them: a foot is off the floor while it moves (``off_floor_from_motion``).
     3. No feet at all (a metronome, a lamp): consecutive intervals of ``fallback_interval`` frames,
        shared by every part ("near" and "rear" then split the parts by depth).
@@ -113,7 +117,12 @@ def quarter_cycles(
                 a, b = max(0, int(e["start"])), min(T, int(e["end"]))
                 if b - a >= 2:
                     intervals[e["foot"]].append((a, b))
-            return _with_near_rear(intervals, depth, "events: gait phases")
+            longest = max((b - a for ivs in intervals.values() for a, b in ivs), default=0)
+            if T < 40 or longest <= max_interval_fraction * T:
+                return _with_near_rear(intervals, depth, "events: gait phases")
+            why = f"events ignored: an off-floor interval of {longest} of {T} frames; "
+    else:
+        why = ""
     feet = find_feet(doll, polygons)
     if feet:
         intervals = {
@@ -121,10 +130,12 @@ def quarter_cycles(
             for f in feet
         }
         if any(intervals.values()):
-            return _with_near_rear(intervals, depth, "fallback: feet moving = off the floor")
+            return _with_near_rear(intervals, depth, why + "fallback: feet moving = off the floor")
     step = max(2, fallback_interval)
     chunks = [(a, min(a + step, T)) for a in range(0, T - 1, step) if min(a + step, T) - a >= 2]
-    return QuarterCycles({"*": chunks}, None, None, f"fallback: every {step} frames (no feet)")
+    return QuarterCycles(
+        {"*": chunks}, None, None, why + f"fallback: every {step} frames (no feet)"
+    )
 
 
 def _with_near_rear(intervals: dict, depth: dict, source: str) -> QuarterCycles:
@@ -388,6 +399,14 @@ class FuturistParams(BaseModel):
         description="without feet or phase events: the length of each welded interval",
         json_schema_extra={"unit": "frames"},
     )
+    max_interval_fraction: float = Field(
+        0.5,
+        ge=0.05,
+        le=1,
+        description="phase events with an off-floor interval longer than this fraction of the clip "
+        "(40+ frames) are distrusted and the motion fallback is used (1 = always trust events)",
+        json_schema_extra={"unit": "1"},
+    )
     seed: int = Field(
         0,
         ge=0,
@@ -574,7 +593,12 @@ def paint_still(
     if unknown:
         raise NodeError(f"parameter parts: {unknown} are not doll parts ({doll.names})")
     cycles = quarter_cycles(
-        doll, pose, polygons, events, fallback_interval=params.fallback_interval
+        doll,
+        pose,
+        polygons,
+        events,
+        fallback_interval=params.fallback_interval,
+        max_interval_fraction=params.max_interval_fraction,
     )
     near, rear = near_and_rear_limbs(doll, cycles)
     origin, size = _framing(polygons, parts, params, frame)

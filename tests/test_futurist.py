@@ -201,3 +201,20 @@ def test_node_writes_png_without_video_or_events(ctx, tmp_path, walker):
         ctx, FuturistParams(output_width=200, supersample=1), doll=metro.doll, pose=metro.pose
     )["image"]
     assert img2.pixels.std() > 5
+
+
+def test_events_that_are_not_quarter_cycles_fall_back_to_motion(stairs):
+    polys = forward_kinematics(stairs.doll, stairs.pose)
+    T = len(stairs.pose)
+    blob = Events(
+        [
+            {"kind": "phase", "foot": f, "state": "off", "start": 0, "end": T}
+            for f in ("foot_near", "foot_far")
+        ]
+    )
+    cycles = quarter_cycles(stairs.doll, stairs.pose, polys, blob)
+    assert cycles.source.startswith("events ignored")
+    for foot in ("foot_near", "foot_far"):
+        assert interval_iou(cycles.intervals[foot], runs_of(~stairs.contact[foot]), T) > 0.8
+    trusting = quarter_cycles(stairs.doll, stairs.pose, polys, blob, max_interval_fraction=1.0)
+    assert trusting.intervals["foot_near"] == [(0, T)]
