@@ -314,18 +314,22 @@ class Committer:
     the objects, which are complete in ``objects/`` already. :meth:`drain` waits for all.
     """
 
+    WORKERS = 4  # concurrent fsyncs share journal commits (ext4/xfs batch them)
+
     def __init__(self, cache: Cache) -> None:
         import queue
 
         self.cache = cache
-        self.queue: queue.Queue = queue.Queue(maxsize=64)
+        self.queue: queue.Queue = queue.Queue(maxsize=256)
         self.errors: dict[str, str] = {}
-        self._thread: threading.Thread | None = None
+        self._threads: list[threading.Thread] = []
 
     def submit(self, node_id: str, key: str, lock_fd: int, digests: list[str], record: dict) -> None:
-        if self._thread is None:
-            self._thread = threading.Thread(target=self._work, name="cuegraph-commit", daemon=True)
-            self._thread.start()
+        if not self._threads:
+            for i in range(self.WORKERS):
+                thread = threading.Thread(target=self._work, name=f"cuegraph-commit-{i}", daemon=True)
+                thread.start()
+                self._threads.append(thread)
         self.queue.put((node_id, key, lock_fd, digests, record))
 
     def _work(self) -> None:
@@ -346,14 +350,15 @@ class Committer:
                 self.queue.task_done()
 
     def drain(self) -> None:
-        if self._thread is not None:
+        if self._threads:
             self.queue.join()
 
     def close(self) -> None:
-        if self._thread is not None:
+        for _ in self._threads:
             self.queue.put(None)
-            self._thread.join()
-            self._thread = None
+        for thread in self._threads:
+            thread.join()
+        self._threads = []
 
 
 class FileHasher:
