@@ -55,14 +55,14 @@ class AnticipationParams(BaseModel):
         json_schema_extra={"unit": "fraction of the working interval"},
     )
     skew: float = Field(
-        0.6,
+        0.5,
         gt=0.0,
         lt=1.0,
         description="s: the anticipation is deepest (L3) at tau + s*omega; s > 0.5 = long draw-back",
         json_schema_extra={"unit": "fraction of the working interval"},
     )
     release: float = Field(
-        0.85,
+        0.7,
         gt=0.0,
         lt=1.0,
         description="r: the curve is back at theta(tau) (L4) at tau + r*omega, then catches up",
@@ -83,7 +83,7 @@ class AnticipationParams(BaseModel):
         json_schema_extra={"unit": "frames"},
     )
     min_working_frames: int = Field(
-        8,
+        14,
         ge=3,
         le=10000,
         description="the working interval is extended to at least this many frames",
@@ -126,7 +126,8 @@ class Window:
 
     def curve(self, t: np.ndarray) -> np.ndarray:
         """The anticipated signal at (fractional) frames t inside [tau, working_end]."""
-        return hermite(self.knots[:, 0], self.knots[:, 1], self.knots[:, 2], t)
+        k = self.knots
+        return hermite(k[:, 0], k[:, 1], k[:, 2], k[:, 3], k[:, 4], t)
 
 
 def derivatives(theta: np.ndarray, fps: float, window: int) -> tuple[np.ndarray, ...]:
@@ -151,17 +152,30 @@ def acceleration_windows(accel: np.ndarray, threshold: float, min_frames: int) -
     return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True) if b - a >= min_frames]
 
 
-def hermite(t_knots: np.ndarray, v: np.ndarray, m: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Piecewise cubic Hermite through (t_knots, v) with tangents m (value per frame), at t."""
+def hermite(
+    t_knots: np.ndarray,
+    v: np.ndarray,
+    m: np.ndarray,
+    a_out: np.ndarray,
+    a_in: np.ndarray,
+    t: np.ndarray,
+) -> np.ndarray:
+    """Piecewise quintic Hermite through (t_knots, v) with first derivatives m (value per frame) at
+    the knots; segment i starts with second derivative a_out[i] and ends with a_in[i + 1] (value per
+    frame^2), so a segment may be an exact cubic. Evaluated at t (frames)."""
     t = np.asarray(t, dtype=np.float64)
     i = np.clip(np.searchsorted(t_knots, t, side="right") - 1, 0, len(t_knots) - 2)
     h = t_knots[i + 1] - t_knots[i]
     u = (t - t_knots[i]) / h
-    h00 = 2 * u**3 - 3 * u**2 + 1
-    h10 = u**3 - 2 * u**2 + u
-    h01 = -2 * u**3 + 3 * u**2
-    h11 = u**3 - u**2
-    return h00 * v[i] + h10 * h * m[i] + h01 * v[i + 1] + h11 * h * m[i + 1]
+    u2, u3, u4, u5 = u**2, u**3, u**4, u**5
+    return (
+        (1 - 10 * u3 + 15 * u4 - 6 * u5) * v[i]
+        + (u - 6 * u3 + 8 * u4 - 3 * u5) * h * m[i]
+        + (0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5) * h**2 * a_out[i]
+        + (0.5 * u3 - u4 + 0.5 * u5) * h**2 * a_in[i + 1]
+        + (-4 * u3 + 7 * u4 - 3 * u5) * h * m[i + 1]
+        + (10 * u3 - 15 * u4 + 6 * u5) * v[i + 1]
+    )
 
 
 def catmull_rom_tangents(t: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -185,7 +199,8 @@ def _limit_overshoot(t: np.ndarray, v: np.ndarray, m: np.ndarray, dip: int, othe
 def anticipation_knots(
     theta: np.ndarray, tau: int, end: int, direction: float, depth: float, p: AnticipationParams
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Landmarks (5, 2) and spline knots (k, 3: frame, value, tangent) of one working interval."""
+    """Landmarks (5, 2) and spline knots (k, 5: frame, value, tangent, second derivative leaving
+    and arriving) of one working interval."""
     omega = end - tau
     base = theta[tau]
     landmarks = np.array(
@@ -210,7 +225,17 @@ def anticipation_knots(
     for other in (dip - 1, dip + 1):
         if 0 < other < len(m) - 1:  # never touch the join tangents (C1)
             _limit_overshoot(kt, kv, m, dip, other)
-    return landmarks, np.column_stack([kt, kv, m])
+    # second derivatives: every segment is the Catmull-Rom cubic (its own curvature at both ends),
+    # except at the two joins, where the input's own second difference makes the result C2
+    h = np.diff(kt)
+    chord = np.diff(kv) / h
+    a_out = np.zeros_like(m)
+    a_in = np.zeros_like(m)
+    a_out[:-1] = (6 * chord - 4 * m[:-1] - 2 * m[1:]) / h
+    a_in[1:] = (-6 * chord + 2 * m[:-1] + 4 * m[1:]) / h
+    a_out[0] = theta[tau + 1] - 2 * theta[tau] + theta[tau - 1]
+    a_in[-1] = theta[end + 1] - 2 * theta[end] + theta[end - 1]
+    return landmarks, np.column_stack([kt, kv, m, a_out, a_in])
 
 
 def anticipate(
@@ -246,7 +271,7 @@ def anticipate(
                 f"working interval of {end - tau} frames is too short (next window or clip end)"
             )
         if skipped:
-            empty = np.zeros((0, 3))
+            empty = np.zeros((0, 5))
             windows.append(
                 Window(
                     a,
