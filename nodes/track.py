@@ -160,6 +160,13 @@ class TrackParams(BaseModel):
         "(plus 4 grey levels) is not the part: lost",
         json_schema_extra={"unit": "1"},
     )
+    search_px_per_frame: float = Field(
+        8.0,
+        ge=0,
+        le=500,
+        description="a lost part is searched for within margin + this x frames lost of its prediction",
+        json_schema_extra={"unit": "px/frame"},
+    )
     jump_px: float = Field(
         4.0,
         gt=0,
@@ -451,7 +458,7 @@ def lucas_kanade(
         p1_guess.astype(np.float32).reshape(-1, 1, 2).copy(),
         winSize=(params.window, params.window),
         maxLevel=levels,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01),
+        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.02),
         flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
     )
     return p1.reshape(-1, 2), status.reshape(-1).astype(bool)
@@ -612,7 +619,7 @@ class Tracker:
             state.kalman.x[:, 1] *= 0.8
         A_pred = similarity_from_params(state.kalman.predict(), state.centre)
         if state.lost:
-            candidates = [A_pred, state.last_good] + self._search(state, gray)
+            candidates = [A_pred, state.last_good] + self._search(state, gray, A_pred)
         else:
             A_ff = self._interframe(state, gray, A_pred)
             candidates = [A_ff if A_ff is not None else A_pred]
@@ -628,10 +635,11 @@ class Tracker:
                 found = found and visible >= p.min_visible
                 # the warped reference must look like the pixels (to within the part's usual error);
                 # a part coming back must match clearly: no recovery onto a look-alike
-                strict = 2.0 if state.lost else 1.0
-                found = found and photo <= p.max_photometric * state.noise / strict + 4.0
                 if state.lost:
-                    found = found and frac >= 0.5 and visible >= 0.5
+                    found = found and frac >= 0.4 and n_inl >= p.min_inliers + 3
+                    found = found and photo <= 0.5 * p.max_photometric * state.noise + 2.0
+                else:
+                    found = found and photo <= p.max_photometric * state.noise + 4.0
                 conf = frac * min(1.0, visible / 0.5) * np.exp(-(resid**2))
                 key = (found, -photo if found else n_inl)
                 if best is None or key > best[0]:
@@ -736,7 +744,8 @@ class Tracker:
         n_keep = max(len(ref_pts), 1)
         keep = np.ones(len(ref_pts), bool)
         n_inl, resid = 0, 99.0
-        for _ in range(max(p.refine_passes, 1)):
+        passes = max(p.refine_passes, 1) + (2 if state.lost else 0)
+        for npass in range(passes):
             box = bbox(apply(A, state.polygon), p.margin, self.size)
             x0, y0, x1, y1 = box
             bw, bh = x1 - x0, y1 - y0
@@ -759,12 +768,13 @@ class Tracker:
             n_used = int(usable.sum())
             if n_used < 3:
                 return A, 0, n_used, 99.0, 255.0, visible
-            q1, ok = lucas_kanade(template, cur, q[usable], q[usable], p, 1)
+            levels = (p.pyramid_levels if state.lost else 1) if npass == 0 else 0
+            q1, ok = lucas_kanade(template, cur, q[usable], q[usable], p, levels)
             src = ref_pts[usable][ok]
             dst = q1[ok] + [x0, y0]
             if len(src) < 3:
                 return A, 0, n_used, 99.0, 255.0, visible
-            A_new, inl = ransac_similarity(src, dst, p.refine_px, p.allow_scale)
+            A_new, inl = ransac_similarity(src, dst, p.refine_px, p.allow_scale, iterations=48)
             if A_new is None:
                 return A, 0, n_used, 99.0, 255.0, visible
             A = A_new
@@ -780,42 +790,51 @@ class Tracker:
             own[raster(nearer, box) > 0] = 0
         m = own[::2, ::2] > 0
         cur = gray[y0:y1:2, x0:x1:2]
-        photo = (
-            float(np.mean(np.abs(cur[m].astype(np.int16) - warped[::2, ::2][m])))
-            if m.any()
-            else 255.0
-        )
+        photo = 255.0
+        if m.any():
+            # a low percentile, not the mean: robust to a nearer part whose depth is not known yet
+            diff = np.abs(cur[m].astype(np.int16) - warped[::2, ::2][m])
+            k = int(0.4 * (diff.size - 1))
+            photo = float(np.partition(diff, k)[k])
         return A, n_inl, n_used, resid, photo, visible
 
-    def _search(self, state: PartState, gray: np.ndarray) -> list[np.ndarray]:
-        """Re-detection of a lost part: its reference, at the last pose's rotation, over the whole frame."""
+    def _search(self, state: PartState, gray: np.ndarray, A_pred: np.ndarray) -> list[np.ndarray]:
+        """Re-detection of a lost part around its predicted position.
+
+        Its frame-0 appearance, at the predicted rotation, is matched (masked sum of squared
+        differences, on a reduced image) over a window that grows with the time it has been lost.
+        """
         import cv2
 
-        scale = 0.25
-        A = state.last_good.copy()
-        poly = apply(A, state.polygon)
+        poly = apply(A_pred, state.polygon)
         lo = poly.min(0)
-        A_t = A.copy()
-        A_t[:, 2] -= lo
         extent = np.ceil(poly.max(0) - lo).astype(int) + 1
         tw, th = int(extent[0]), int(extent[1])
         if tw < 8 or th < 8:
             return []
+        frames_lost = self.frame - state.lost_since + 1
+        radius = self.params.margin + self.params.search_px_per_frame * frames_lost
+        x0, y0, x1, y1 = bbox(poly, radius, self.size)
+        if x1 - x0 <= tw or y1 - y0 <= th:
+            return []
+        scale = 1.0 if min(tw, th) < 24 else 0.5 if min(tw, th) < 48 else 0.25
+        A_t = A_pred.copy()
+        A_t[:, 2] -= lo
         templ = cv2.warpAffine(self.ref_gray, A_t, (tw, th))
         tmask = raster([poly - lo], (0, 0, tw, th))
-        small = lambda im: cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)  # noqa: E731
-        st, sm, sg = small(templ), small(tmask), small(gray)
-        if (
-            st.shape[0] >= sg.shape[0]
-            or st.shape[1] >= sg.shape[1]
-            or st.shape[0] < 3
-            or st.shape[1] < 3
-        ):
+
+        def small(im: np.ndarray) -> np.ndarray:
+            if scale == 1.0:
+                return im
+            return cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+
+        st, sm, sg = small(templ), small(tmask), small(gray[y0:y1, x0:x1])
+        if st.shape[0] >= sg.shape[0] or st.shape[1] >= sg.shape[1] or min(st.shape) < 3:
             return []
         res = cv2.matchTemplate(sg, st, cv2.TM_SQDIFF, mask=sm)
         _minv, _maxv, minloc, _maxloc = cv2.minMaxLoc(res)
-        shift = np.array(minloc, float) / scale - lo
-        found = A.copy()
+        shift = np.array(minloc, float) / scale + [x0, y0] - lo
+        found = A_pred.copy()
         found[:, 2] += shift
         return [found]
 

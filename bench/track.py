@@ -1,0 +1,84 @@
+"""Throughput of track.parts: frames per second, decode included, and decode alone.
+
+Clips: synth.figure metronome (2 parts) and walker (9 parts) at 640x480, metronome at 1280x720;
+noise sigma 3, H.264. Goals on a 2-core machine: >= 60 fps metronome, >= 30 fps walker at 640x480.
+Prints a table and writes bench/results/track.json.
+
+    .venv/bin/python bench/track.py [--frames 90]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from nodes.synth import SynthParams, synthesize  # noqa: E402
+from nodes.track import TrackParams, track_parts  # noqa: E402
+
+CASES = [("metronome", 640, 480), ("walker", 640, 480), ("metronome", 1280, 720), ("walker", 1280, 720)]
+
+
+def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path) -> dict:
+    params = SynthParams(
+        figure=figure, width=width, height=height, frames=frames, noise_sigma=3.0, compression="h264"
+    )
+    video, _rough, truth = synthesize(params, workdir / f"{figure}_{width}")
+    polygons = {n: p[0] for n, p in truth.world_polygons.items()}
+    t0 = time.perf_counter()
+    for _ in video.frames():
+        pass
+    decode = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    total = time.perf_counter() - t0
+    n = len(tracks)
+    lost = {k: int(v.sum()) for k, v in tracks.lost.items() if v.any()}
+    return {
+        "figure": figure,
+        "size": [width, height],
+        "parts": len(polygons),
+        "frames": n,
+        "fps_with_decode": n / total,
+        "fps_tracking_only": n / max(total - decode, 1e-9),
+        "fps_decode_only": n / decode,
+        "seconds": total,
+        "lost_frames": lost,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--frames", type=int, default=90)
+    args = parser.parse_args()
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for figure, w, h in CASES:
+            r = bench_case(figure, w, h, args.frames, Path(tmp))
+            results.append(r)
+            print(
+                f"{figure:10s} {w}x{h} {r['parts']} parts: {r['fps_with_decode']:6.1f} fps with decode, "
+                f"{r['fps_tracking_only']:6.1f} tracking only, decode alone {r['fps_decode_only']:6.1f}"
+            )
+    goals = {"metronome_640x480": 60.0, "walker_640x480": 30.0}
+    out = {
+        "bench": "track.parts",
+        "machine": {"cpus": __import__("os").cpu_count(), "python": platform.python_version()},
+        "goals_fps_with_decode": goals,
+        "results": results,
+    }
+    path = REPO / "bench" / "results" / "track.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
