@@ -66,6 +66,19 @@ def automatic_sigma(x: np.ndarray) -> float:
     return float(np.clip(np.sqrt(2.0) / omega, 1.0, len(x) / 4))
 
 
+def _reflected(x: np.ndarray, t: int) -> float:
+    """x at frame t, extended by point reflection about the end samples, repeatedly if needed
+    (every composition of point reflections maps a line onto itself)."""
+    n = len(x)
+    sign, offset = 1.0, 0.0  # value = offset + sign * x[t]
+    while t < 0 or t > n - 1:
+        if t < 0:
+            offset, sign, t = offset + sign * 2 * x[0], -sign, -t
+        else:
+            offset, sign, t = offset + sign * 2 * x[-1], -sign, 2 * (n - 1) - t
+    return offset + sign * x[t]
+
+
 def cartoon_filter(x: np.ndarray, sigma_frames: float, amplitude: float) -> np.ndarray:
     """x* = x - amplitude * (x conv sigma^2 LoG) with point-reflected ends; x (T,), sigma in frames."""
     x = np.asarray(x, dtype=np.float64)
@@ -74,16 +87,7 @@ def cartoon_filter(x: np.ndarray, sigma_frames: float, amplitude: float) -> np.n
     n = len(x)
     if n < 2:
         return x.copy()
-    idx = np.arange(-half, n + half)
-    # point reflection about each end, repeated if the kernel is longer than the signal
-    ext = np.empty(len(idx))
-    for i, t in enumerate(idx):
-        if t < 0:
-            ext[i] = 2 * x[0] - x[min(-t, n - 1)]
-        elif t >= n:
-            ext[i] = 2 * x[-1] - x[max(2 * (n - 1) - t, 0)]
-        else:
-            ext[i] = x[t]
+    ext = np.array([_reflected(x, int(t)) for t in range(-half, n + half)])
     response = np.convolve(ext, k[::-1], mode="valid")
     return x - amplitude * response
 
