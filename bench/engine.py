@@ -3,8 +3,8 @@
 Measures, via the CLI in a subprocess (as users run it):
   * the interpreter's bare start-up (``python -c pass``),
   * a no-op re-run (everything cached) of a 10-node and a 200-node toy pipeline,
-  * the per-node overhead of a run: a cold run of 200 trivial nodes (each stores an artifact and
-    a record), minus start-up, divided by 200; also measured in-process.
+  * the per-node overhead of a run: (cold run of 200 trivial nodes - cold run of 10) / 190, each
+    node storing an artifact and a record; also measured in-process (200 nodes, one Executor).
 
 Toy nodes come from tests/engine/toy_nodes.py (``CUEGRAPH_PLUGINS``), so the figures are the
 engine's own, not the cost of importing numpy-heavy node modules; the no-op re-run with the
@@ -41,7 +41,9 @@ def pipeline(n: int) -> str:
         if i % 10 == 0:
             lines.append(f"  n{i}: {{type: toy.const, params: {{value: {i}}}}}")
         else:
-            lines.append(f"  n{i}: {{type: toy.scale, inputs: {{x: n{i - 1}}}, params: {{factor: 1.5}}}}")
+            lines.append(
+                f"  n{i}: {{type: toy.scale, inputs: {{x: n{i - 1}}}, params: {{factor: 1.5}}}}"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -78,8 +80,11 @@ def timed(cmd: list[str], cwd: Path, environ: dict[str, str], repeat: int) -> li
 
 
 def summary(times: list[float]) -> dict[str, float]:
-    out = {"median_s": round(statistics.median(times), 4), "min_s": round(min(times), 4),
-           "runs": len(times)}
+    out = {
+        "median_s": round(statistics.median(times), 4),
+        "min_s": round(min(times), 4),
+        "runs": len(times),
+    }
     if id(times) in CPU:
         out["median_cpu_s"] = round(statistics.median(CPU[id(times)]), 4)
     return out
@@ -121,22 +126,31 @@ def main() -> None:
                 **summary(noop),
                 "over_startup_s": round(statistics.median(noop) - statistics.median(startup), 4),
             }
-            full = timed([*CLI, "run", "-q", "p.yaml"], folder, env(CUEGRAPH_NO_FASTPATH="1"), repeat)
+            full = timed(
+                [*CLI, "run", "-q", "p.yaml"], folder, env(CUEGRAPH_NO_FASTPATH="1"), repeat
+            )
             results[f"noop_rerun_{n}_nodes_without_memo"] = {
                 **summary(full),
                 "over_startup_s": round(statistics.median(full) - statistics.median(startup), 4),
             }
             results[f"cold_run_{n}_nodes_s"] = round(cold, 4)
-            if n == 200:
+            if n == 200:  # the fixed cost (imports, parsing) cancels out
                 results["per_node_overhead_ms"] = round(
-                    (cold - statistics.median(noop)) / n * 1000, 3)
+                    (cold - results["cold_run_10_nodes_s"]) / 190 * 1000, 3
+                )
         builtin_folder = root / "p10"
         try:
             timed([*CLI, "run", "-q", "p.yaml"], builtin_folder, env(builtin=True), 1)
-            noop_builtin = timed([*CLI, "run", "-q", "p.yaml"], builtin_folder, env(builtin=True), repeat)
+            noop_builtin = timed(
+                [*CLI, "run", "-q", "p.yaml"], builtin_folder, env(builtin=True), repeat
+            )
             results["noop_rerun_10_nodes_with_builtin_plugin"] = summary(noop_builtin)
-            full_builtin = timed([*CLI, "run", "-q", "p.yaml"], builtin_folder,
-                                 env(builtin=True, CUEGRAPH_NO_FASTPATH="1"), repeat)
+            full_builtin = timed(
+                [*CLI, "run", "-q", "p.yaml"],
+                builtin_folder,
+                env(builtin=True, CUEGRAPH_NO_FASTPATH="1"),
+                repeat,
+            )
             results["noop_rerun_10_nodes_with_builtin_plugin_without_memo"] = summary(full_builtin)
         except SystemExit as exc:  # nodes/ may be mid-edit by others
             results["noop_rerun_10_nodes_with_builtin_plugin"] = {"error": str(exc)[:300]}

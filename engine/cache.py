@@ -6,7 +6,7 @@ Layout under the cache root (default ``.cuegraph/cache``; ``$CUEGRAPH_CACHE``; `
     keys/<k[:2]>/<k>.json        one node result: {node_type, outputs: {port: {type, hash}}, ...}
     pipelines/<p>.json           per pipeline file: the key components of each node's last run
                                  (only used to explain *why* a node re-runs)
-    memo.json                    content hash memo of input files: path -> size, mtime_ns, inode, hash
+    memo.json                    hash memo of input files: path -> size, mtime_ns, inode, hash
     locks/<k[:2]>.lock           fcntl locks striped by key: one process computes a key, others wait
     session.lock                 runs hold it shared; ``gc``/``verify`` hold it exclusive
     tmp/                         objects and scratch folders being written (ignored; gc removes)
@@ -101,7 +101,8 @@ class Cache:
     # -- sessions and locks ----------------------------------------------------------------
     @contextlib.contextmanager
     def session(self, exclusive: bool = False) -> Iterator[None]:
-        """Runs hold this shared, so ``gc``/``verify`` (exclusive) never delete in-flight temp files."""
+        """Runs hold this shared, so ``gc``/``verify`` (exclusive) never delete in-flight temp "
+        "files."""
         self.ensure()
         with flocked(self.root / "session.lock", shared=not exclusive):
             yield
@@ -146,7 +147,8 @@ class Cache:
         return record
 
     def record_complete(self, record: dict[str, Any]) -> bool:
-        """All objects of the record are present (cheap: one stat each; content is checked on load)."""
+        """All objects of the record are present (cheap: one stat each; content is checked on "
+        "load)."""
         return all(os.path.isdir(self.object_dir(o["hash"])) for o in record["outputs"].values())
 
     def _subdir(self, folder: Path) -> None:
@@ -178,8 +180,9 @@ class Cache:
         path.mkdir()
         return path
 
-
-    def put_object(self, save: Callable[[Any, Path], None], value: Any, durable: bool = True) -> str:
+    def put_object(
+        self, save: Callable[[Any, Path], None], value: Any, durable: bool = True
+    ) -> str:
         """Serialise ``value`` with ``save`` into the store; returns its content hash.
 
         The codec writes into a fresh folder in ``tmp/``, which is hashed and renamed into
@@ -324,10 +327,14 @@ class Committer:
         self.errors: dict[str, str] = {}
         self._threads: list[threading.Thread] = []
 
-    def submit(self, node_id: str, key: str, lock_fd: int, digests: list[str], record: dict) -> None:
+    def submit(
+        self, node_id: str, key: str, lock_fd: int, digests: list[str], record: dict
+    ) -> None:
         if not self._threads:
             for i in range(self.WORKERS):
-                thread = threading.Thread(target=self._work, name=f"cuegraph-commit-{i}", daemon=True)
+                thread = threading.Thread(
+                    target=self._work, name=f"cuegraph-commit-{i}", daemon=True
+                )
                 thread.start()
                 self._threads.append(thread)
         self.queue.put((node_id, key, lock_fd, digests, record))
@@ -451,11 +458,21 @@ class FileHasher:
 
 
 def parse_size(text: str) -> int:
-    units = {"": 1, "b": 1, "k": 1 << 10, "kb": 1 << 10, "m": 1 << 20, "mb": 1 << 20, "g": 1 << 30,
-             "gb": 1 << 30, "t": 1 << 40, "tb": 1 << 40}
+    units = {
+        "": 1,
+        "b": 1,
+        "k": 1 << 10,
+        "kb": 1 << 10,
+        "m": 1 << 20,
+        "mb": 1 << 20,
+        "g": 1 << 30,
+        "gb": 1 << 30,
+        "t": 1 << 40,
+        "tb": 1 << 40,
+    }
     raw = text.strip().lower().replace("ib", "b")
     number = raw.rstrip("kmgtb")
-    unit = raw[len(number):]
+    unit = raw[len(number) :]
     try:
         value = float(number)
     except ValueError:
@@ -521,8 +538,10 @@ def verify(cache: Cache, log: Callable[[str], None] = print) -> dict[str, int]:
                 cache.check_object(digest)
             except CorruptObject as exc:
                 result["corrupt"] += 1
-                log(f"corrupt: {cache.object_dir(digest)}: content hash {str(exc.actual)[:16]}, "
-                    f"expected {digest[:16]}; dropped")
+                log(
+                    f"corrupt: {cache.object_dir(digest)}: content hash {str(exc.actual)[:16]}, "
+                    f"expected {digest[:16]}; dropped"
+                )
                 cache.drop_object(digest)
         for key, file in list(cache.iter_records()):
             result["records"] += 1

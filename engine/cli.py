@@ -50,7 +50,9 @@ def load_plugins(debug: bool = False) -> list[str]:
                 import traceback
 
                 traceback.print_exc()
-            PLUGIN_ERRORS.append(f"plugin {name} ({value}) failed to load: {type(exc).__name__}: {exc}")
+            PLUGIN_ERRORS.append(
+                f"plugin {name} ({value}) failed to load: {type(exc).__name__}: {exc}"
+            )
     return PLUGIN_ERRORS
 
 
@@ -180,7 +182,9 @@ def _summary(rows: list[tuple[str, str, float, str]]) -> None:
     out.flush()
 
 
-def _write_report(path: str, pipeline: str, ok: bool, seconds: float, nodes: dict[str, Any]) -> None:
+def _write_report(
+    path: str, pipeline: str, ok: bool, seconds: float, nodes: dict[str, Any]
+) -> None:
     from engine.fsutil import atomic_write_json
 
     report = {"pipeline": pipeline, "ok": ok, "seconds": round(seconds, 4), "nodes": nodes}
@@ -204,8 +208,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                 _summary([(nid, "cached", 0.0, "") for nid in nodes])
             if args.json:
                 report = {
-                    nid: {"status": "cached", "seconds": 0.0, "key": n["key"], "reason": "",
-                          **({"outputs": n["outputs"]} if n.get("outputs") else {})}
+                    nid: {
+                        "status": "cached",
+                        "seconds": 0.0,
+                        "key": n["key"],
+                        "reason": "",
+                        **({"outputs": n["outputs"]} if n.get("outputs") else {}),
+                    }
                     for nid, n in nodes.items()
                 }
                 _write_report(args.json, args.pipeline, True, seconds, report)
@@ -246,7 +255,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             rows.append((nid, state.status, state.seconds, extra))
         _summary(rows)
     if args.json:
-        _write_report(args.json, args.pipeline, ok, seconds, {nid: s.report() for nid, s in states.items()})
+        _write_report(
+            args.json, args.pipeline, ok, seconds, {nid: s.report() for nid, s in states.items()}
+        )
     if not ok:
         failed = [s for s in states.values() if s.status == "failed"]
         skipped = [s.id for s in states.values() if s.status == "skipped"]
@@ -281,7 +292,15 @@ def cmd_nodes(args: argparse.Namespace) -> int:
                 print(f"    {nt.description}")
             roles = nt.path_params()
             for name, info in nt.params.model_fields.items():
-                default = "required" if info.is_required() else f"= {info.default!r}"
+                if info.is_required():
+                    default = "required"
+                elif info.default_factory is not None:
+                    try:
+                        default = f"= {info.default_factory()!r}"
+                    except Exception:
+                        default = "= <factory>"
+                else:
+                    default = f"= {info.default!r}"
                 extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
                 unit = f" [{extra['unit']}]" if extra.get("unit") else ""
                 role = f" ({roles[name]} path)" if name in roles else ""
@@ -363,7 +382,8 @@ def cmd_cache(args: argparse.Namespace) -> int:
         result = cache_mod.gc(cache, keep, max_size, log=print)
         print(
             f"evicted {result['evicted']} entries, removed {result['objects_removed']} objects "
-            f"({cache_mod.human_size(result['bytes_freed'])}) and {result['leftovers']} temp leftovers; "
+            f"({cache_mod.human_size(result['bytes_freed'])}) and {result['leftovers']} temp "
+            "leftovers; "
             f"{cache_mod.human_size(result['bytes'])} remain"
         )
         return 0
@@ -403,8 +423,15 @@ def cmd_presets(args: argparse.Namespace) -> int:
             _validate_preset_values(registry.get(tid), preset)
         import yaml
 
-        print(f"# {preset.path}" + (f" (extends {', '.join(map(str, preset.chain[1:]))})" if preset.chain[1:] else ""))
-        print(yaml.safe_dump({"description": preset.description, "params": preset.params}, sort_keys=False).rstrip())
+        print(
+            f"# {preset.path}"
+            + (f" (extends {', '.join(map(str, preset.chain[1:]))})" if preset.chain[1:] else "")
+        )
+        print(
+            yaml.safe_dump(
+                {"description": preset.description, "params": preset.params}, sort_keys=False
+            ).rstrip()
+        )
         return 0
     if args.presets_command == "save":
         import yaml
@@ -415,7 +442,10 @@ def cmd_presets(args: argparse.Namespace) -> int:
         if args.node not in graph.nodes:
             from engine.spec import did_you_mean
 
-            raise UserError(f"presets save: no node '{args.node}' in {args.pipeline}{did_you_mean(args.node, list(graph.nodes))}")
+            raise UserError(
+                f"presets save: no node '{args.node}' in "
+                f"{args.pipeline}{did_you_mean(args.node, list(graph.nodes))}"
+            )
         rn = graph.nodes[args.node]
         params = {k: rn.display_params[k] for k in rn.display_params if k in rn.origins}
         base = Path(args.dir) if args.dir else (pipeline_dir or Path.cwd()) / "presets"
@@ -456,12 +486,18 @@ def _validate_preset_values(node_type: Any, preset: Any) -> None:
 
 def _run_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("pipeline", help="pipeline YAML file")
-    p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)")
+    p.add_argument(
+        "--set", action="append", metavar="NODE.PARAM=VALUE", help="override a param (YAML value)"
+    )
     p.add_argument("--until", metavar="NODE", help="run only what NODE needs")
-    p.add_argument("--from", dest="from_", metavar="NODE", help="force NODE and everything below it")
+    p.add_argument(
+        "--from", dest="from_", metavar="NODE", help="force NODE and everything below it"
+    )
     p.add_argument("--force", action="append", metavar="NODE", help="re-run NODE even if cached")
     p.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="parallel branches")
-    p.add_argument("--cache", metavar="DIR", help="cache folder (default $CUEGRAPH_CACHE or .cuegraph/cache)")
+    p.add_argument(
+        "--cache", metavar="DIR", help="cache folder (default $CUEGRAPH_CACHE or .cuegraph/cache)"
+    )
 
 
 class _Parser(argparse.ArgumentParser):
@@ -471,14 +507,18 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="cuegraph", description="cuegraph: node-graph dataflow for cartoon motion cues")
+    parser = _Parser(
+        prog="cuegraph", description="cuegraph: node-graph dataflow for cartoon motion cues"
+    )
     parser.add_argument("--debug", action="store_true", help="show tracebacks for user errors")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("run", help="run a pipeline (cached nodes are not re-run)")
     _run_flags(p)
     p.add_argument("--json", metavar="REPORT", help="write the run report as JSON")
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress or summary unless a node fails")
+    p.add_argument(
+        "--quiet", "-q", action="store_true", help="no progress or summary unless a node fails"
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("plan", help="show what would run and why")
@@ -501,14 +541,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("cache", help="inspect and maintain the cache")
     csub = p.add_subparsers(dest="cache_command", required=True, parser_class=_Parser)
-    for name, help_text in (("info", "sizes and counts"), ("verify", "check every object's hash"),
-                            ("gc", "remove leftovers, evict entries")):
+    for name, help_text in (
+        ("info", "sizes and counts"),
+        ("verify", "check every object's hash"),
+        ("gc", "remove leftovers, evict entries"),
+    ):
         c = csub.add_parser(name, help=help_text)
         c.add_argument("--cache", metavar="DIR")
         if name == "info":
             c.add_argument("--json", action="store_true")
         if name == "gc":
-            c.add_argument("--keep", nargs="+", metavar="PIPELINE", help="keep what these pipelines use")
+            c.add_argument(
+                "--keep", nargs="+", metavar="PIPELINE", help="keep what these pipelines use"
+            )
             c.add_argument("--max-size", metavar="SIZE", help="cap the store (e.g. 2G), LRU first")
     p.set_defaults(func=cmd_cache)
 
@@ -516,10 +561,14 @@ def build_parser() -> argparse.ArgumentParser:
     psub = p.add_subparsers(dest="presets_command", required=True, parser_class=_Parser)
     c = psub.add_parser("list")
     c.add_argument("type", nargs="?")
-    c.add_argument("--pipeline", dest="from_pipeline", metavar="FILE", help="include FILE's presets folder")
+    c.add_argument(
+        "--pipeline", dest="from_pipeline", metavar="FILE", help="include FILE's presets folder"
+    )
     c = psub.add_parser("show")
     c.add_argument("name", metavar="TYPE/NAME")
-    c.add_argument("--pipeline", dest="from_pipeline", metavar="FILE", help="include FILE's presets folder")
+    c.add_argument(
+        "--pipeline", dest="from_pipeline", metavar="FILE", help="include FILE's presets folder"
+    )
     c = psub.add_parser("save")
     c.add_argument("pipeline")
     c.add_argument("node")

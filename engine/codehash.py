@@ -4,9 +4,9 @@ Imports are found by scanning the AST of each source file (``import a.b``, ``fro
 ``from .b import c``, also inside functions), never by importing, so hashing has no side effects and
 costs no heavy imports. Only modules of the node module's own top-level package are followed
 (``nodes.anticipation`` -> ``nodes.kinematics``): editing a shared helper re-runs the nodes that use
-it, while editing an unrelated node module re-runs nothing else. Package ``__init__`` files are not
-added implicitly (``nodes/__init__.py`` imports every node module in ``register_all``); they count only
-when a name is imported from the package itself (``from nodes import helper_function``).
+it, while editing an unrelated node module re-runs nothing else. Package ``__init__`` files are
+not added implicitly (``nodes/__init__.py`` imports every node module in ``register_all``); they
+count only when a name is imported from the package itself (``from nodes import helper_function``).
 
 Hashes are cached per process and per file (mtime_ns, size), so a pipeline of 200 nodes from 10
 modules reads and parses each module once.
@@ -22,7 +22,9 @@ import threading
 from pathlib import Path
 
 _lock = threading.Lock()
-_imports_cache: dict[str, tuple[tuple[int, int, int], bytes, list[tuple[str, tuple[str, ...]]]]] = {}
+_imports_cache: dict[
+    str, tuple[tuple[int, int, int], bytes, list[tuple[str, tuple[str, ...]]]]
+] = {}
 _hash_cache: dict[str, str] = {}
 
 
@@ -72,7 +74,9 @@ def _package_of(module: str, path: str) -> str:
     return module if path.endswith("__init__.py") else module.rpartition(".")[0]
 
 
-def _resolve(module: str, path: str, spec: str, names: tuple[str, ...], root: Path, top: str) -> list[str]:
+def _resolve(
+    module: str, path: str, spec: str, names: tuple[str, ...], root: Path, top: str
+) -> list[str]:
     """Files inside package ``top`` that an import statement in ``module`` refers to."""
     if spec.startswith("."):
         level = len(spec) - len(spec.lstrip("."))

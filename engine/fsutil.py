@@ -150,7 +150,9 @@ def canonical_json(value: Any) -> str:
 
 
 @contextlib.contextmanager
-def flocked(path: str | os.PathLike[str], *, shared: bool = False, blocking: bool = True) -> Iterator[bool]:
+def flocked(
+    path: str | os.PathLike[str], *, shared: bool = False, blocking: bool = True
+) -> Iterator[bool]:
     """Hold an ``fcntl.flock`` on ``path`` (created if needed) for the block.
 
     Yields True when the lock is held; with ``blocking=False`` yields False if it is taken.

@@ -171,7 +171,8 @@ def resolve_params(
     roots: list[Path],
     problems: list[Problem],
 ) -> tuple[Any, dict[str, Any], dict[str, Origin], dict[str, list[Path]], dict[str, Path]] | None:
-    """Merge preset < node params < --set, validate, resolve paths. Appends problems; None if bad."""
+    """Merge preset < node params < --set, validate, resolve paths. Appends problems; None if "
+    "bad."""
     model = node_type.params
     names = _param_names(model)
     allow_extra = _allows_extra(model)
@@ -200,7 +201,8 @@ def resolve_params(
             problems.append(
                 Problem(
                     spec.doc.at(("nodes", node.id, "params", key), key=True),
-                    f"node '{node.id}': unknown param '{key}' for {node_type.id}{did_you_mean(key, names)}",
+                    f"node '{node.id}': unknown param '{key}' for "
+                    f"{node_type.id}{did_you_mean(key, names)}",
                 )
             )
             bad = True
@@ -235,7 +237,10 @@ def resolve_params(
             where = ".".join(str(p) for p in loc) or "params"
             if err.get("type") == "missing":
                 problems.append(
-                    Problem(node.mark, f"node '{node.id}' ({node_type.id}): missing required param '{where}'")
+                    Problem(
+                        node.mark,
+                        f"node '{node.id}' ({node_type.id}): missing required param '{where}'",
+                    )
                 )
                 continue
             msg = err.get("msg", "invalid value")
@@ -262,7 +267,9 @@ def resolve_params(
         resolved = [
             Path(os.path.normpath(spec.base_dir / os.path.expanduser(str(v)))) for v in values
         ]
-        updates[name] = [str(p) for p in resolved] if isinstance(value, list | tuple) else str(resolved[0])
+        updates[name] = (
+            [str(p) for p in resolved] if isinstance(value, list | tuple) else str(resolved[0])
+        )
         if role == "input":
             for i, p in enumerate(resolved):
                 if not p.exists():
@@ -270,11 +277,17 @@ def resolve_params(
                     rest = (i,) if isinstance(value, list | tuple) else ()
                     shown = values[i]
                     if origin is not None and origin.flag is not None:
-                        problems.append(Problem(None, f"--set {origin.flag}: missing input file {shown} ({p})"))
+                        problems.append(
+                            Problem(None, f"--set {origin.flag}: missing input file {shown} ({p})")
+                        )
                     else:
                         mark = origin.locate(rest) if origin is not None else node.mark
                         problems.append(
-                            Problem(mark, f"node '{node.id}': param '{name}': missing input file {shown} ({p})")
+                            Problem(
+                                mark,
+                                f"node '{node.id}': param '{name}': missing input file {shown} "
+                                f"({p})",
+                            )
                         )
                     bad = True
             input_files[name] = resolved
@@ -293,7 +306,8 @@ def build_graph(
     types: Any = None,
     roots: list[Path] | None = None,
 ) -> Graph:
-    """Check everything and resolve every node. Raises :class:`PipelineError` listing all problems."""
+    """Check everything and resolve every node. Raises :class:`PipelineError` listing all "
+    "problems."""
     registry = registry if registry is not None else REGISTRY
     roots = roots if roots is not None else preset_roots(spec.base_dir)
     overrides = list(overrides)
@@ -301,7 +315,11 @@ def build_graph(
     for ov in overrides:
         if ov.node not in spec.nodes:
             problems.append(
-                Problem(None, f"--set {ov.flag}: no node '{ov.node}' in {spec.display}{did_you_mean(ov.node, list(spec.nodes))}")
+                Problem(
+                    None,
+                    f"--set {ov.flag}: no node '{ov.node}' in "
+                    f"{spec.display}{did_you_mean(ov.node, list(spec.nodes))}",
+                )
             )
     resolved: dict[str, ResolvedNode] = {}
     for node in spec.nodes.values():
@@ -309,7 +327,8 @@ def build_graph(
             problems.append(
                 Problem(
                     node.type_mark,
-                    f"node '{node.id}': unknown node type '{node.type}'{did_you_mean(node.type, registry.ids())}",
+                    f"node '{node.id}': unknown node type "
+                    f"'{node.type}'{did_you_mean(node.type, registry.ids())}",
                 )
             )
             continue
@@ -356,7 +375,10 @@ def build_graph(
             elif len(refs) != 1 or node.input_is_list.get(port):
                 if len(refs) != 1:
                     problems.append(
-                        Problem(refs[0].mark if refs else node.mark, f"node '{node.id}': input '{port}' takes one upstream, not {len(refs)}")
+                        Problem(
+                            refs[0].mark if refs else node.mark,
+                            f"node '{node.id}': input '{port}' takes one upstream, not {len(refs)}",
+                        )
                     )
                     continue
             wired: list[tuple[str, str]] = []
@@ -365,7 +387,8 @@ def build_graph(
                     problems.append(
                         Problem(
                             ref.mark,
-                            f"node '{node.id}': input '{port}': no node '{ref.node}' in the pipeline"
+                            f"node '{node.id}': input '{port}': no node '{ref.node}' in the "
+                            "pipeline"
                             f"{did_you_mean(ref.node, list(spec.nodes))}",
                         )
                     )
@@ -392,8 +415,10 @@ def build_graph(
                         problems.append(
                             Problem(
                                 ref.mark,
-                                f"node '{node.id}': input '{port}': '{ref.node}' ({up_type.id}) has no "
-                                f"output port '{up_port}'{did_you_mean(up_port, outputs)}; its outputs: "
+                                f"node '{node.id}': input '{port}': '{ref.node}' "
+                                f"({up_type.id}) has no "
+                                f"output port '{up_port}'{did_you_mean(up_port, outputs)}; its "
+                                "outputs: "
                                 f"{', '.join(outputs) or 'none'}",
                             )
                         )
@@ -403,7 +428,8 @@ def build_graph(
                     problems.append(
                         Problem(
                             ref.mark,
-                            f"port type mismatch: {ref.node}.{up_port} ({up_type.id}) gives {produced}, "
+                            f"port type mismatch: {ref.node}.{up_port} ({up_type.id}) gives "
+                            f"{produced}, "
                             f"but {node.id}.{port} ({node_type.id}) takes {expected}",
                         )
                     )
@@ -416,7 +442,8 @@ def build_graph(
                 problems.append(
                     Problem(
                         node.mark,
-                        f"node '{node.id}' ({node_type.id}): missing required input '{port}' ({type_name})",
+                        f"node '{node.id}' ({node_type.id}): missing required input '{port}' "
+                        f"({type_name})",
                     )
                 )
     if types is not None:
@@ -427,11 +454,15 @@ def build_graph(
                     problems.append(
                         Problem(
                             rn.spec.type_mark,
-                            f"node type {rn.type.id}: output '{port}' has unregistered artifact type '{base}'",
+                            f"node type {rn.type.id}: output '{port}' has unregistered "
+                            f"artifact type '{base}'",
                         )
                     )
     # cycles (on the edges we could wire)
-    preds = {nid: sorted({up for refs in rn.inputs.values() for up, _ in refs}) for nid, rn in resolved.items()}
+    preds = {
+        nid: sorted({up for refs in rn.inputs.values() for up, _ in refs})
+        for nid, rn in resolved.items()
+    }
     cycle = _find_cycle(list(spec.nodes), {k: v for k, v in preds.items()})
     if cycle:
         first = spec.nodes[cycle[0]]
@@ -542,7 +573,11 @@ def mermaid(graph: Graph) -> str:
 
 
 def dot(graph: Graph) -> str:
-    lines = [f'digraph "{graph.spec.name}" {{', "  rankdir=LR;", "  node [shape=box, fontname=Helvetica];"]
+    lines = [
+        f'digraph "{graph.spec.name}" {{',
+        "  rankdir=LR;",
+        "  node [shape=box, fontname=Helvetica];",
+    ]
     for nid, rn in graph.nodes.items():
         lines.append(f'  "{nid}" [label="{nid}\\n{rn.type.id}"];')
     for nid, rn in graph.nodes.items():

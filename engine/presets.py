@@ -111,7 +111,9 @@ def load_preset(
         options = available(type_id, roots)
         hint = did_you_mean(name, options)
         known = f"; presets of {type_id}: {', '.join(options)}" if options and not hint else ""
-        raise UserError(Problem(where, f"no preset '{name}' for node type '{type_id}'{hint}{known}"))
+        raise UserError(
+            Problem(where, f"no preset '{name}' for node type '{type_id}'{hint}{known}")
+        )
     resolved = path.resolve()
     if resolved in _chain:
         cycle = " -> ".join(_display(p) for p in (*_chain, resolved))
@@ -126,11 +128,15 @@ def load_preset(
     for key in data:
         if key not in PRESET_KEYS:
             problems.append(
-                Problem(doc.at((key,), key=True), f"unknown key '{key}'{did_you_mean(key, PRESET_KEYS)}")
+                Problem(
+                    doc.at((key,), key=True), f"unknown key '{key}'{did_you_mean(key, PRESET_KEYS)}"
+                )
             )
     params = data.get("params") or {}
     if not isinstance(params, dict):
-        problems.append(Problem(doc.at(("params",)), "'params' must be a mapping of param -> value"))
+        problems.append(
+            Problem(doc.at(("params",)), "'params' must be a mapping of param -> value")
+        )
         params = {}
     if param_names is not None and not allow_extra:
         for key in params:
@@ -138,7 +144,8 @@ def load_preset(
                 problems.append(
                     Problem(
                         doc.at(("params", key), key=True),
-                        f"unknown param '{key}' for node type '{type_id}'{did_you_mean(key, param_names)}",
+                        f"unknown param '{key}' for node type "
+                        f"'{type_id}'{did_you_mean(key, param_names)}",
                     )
                 )
     extends = data.get("extends")

@@ -11,10 +11,11 @@ A node module declares its types with the ``@node`` decorator::
     def run_anticipation(ctx: RunContext, params: AnticipationParams, pose):
         return {"pose": ..., "events": ...}
 
-Nodes register explicitly: ``nodes.register_all(registry)`` imports the node modules, and the decorator
-adds to ``REGISTRY``. Paths in params are marked with ``InputFile``/``InputDir`` (read: resolved against
-the pipeline file, hashed by content into the cache key) or ``OutputFile`` (written: resolved against the
-pipeline file, not part of the key's content).
+Nodes register explicitly: ``nodes.register_all()`` imports the node modules, and the decorator
+adds to ``REGISTRY`` (or to the ``registry=`` it is given). Paths in params are marked with
+``InputFile``/``InputDir`` (read: resolved against the pipeline file, hashed by content into the
+cache key) or ``OutputFile`` (written by the node: resolved against the pipeline file; in the key
+as written).
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ class PathRole:
 
 
 InputFile = Annotated[str, PathRole("input")]
-"""A file (or folder) the node reads: resolved against the pipeline file; its content is in the key."""
+"""A file (or folder) the node reads: resolved against the pipeline file; its content is in "
+"the key."""
 OutputFile = Annotated[str, PathRole("output")]
 """A file the node writes outside the cache (a user-facing MP4/PNG): resolved, never overwritten
 half-way (write to a temp file beside it, then rename)."""
@@ -52,7 +54,9 @@ class RunContext(Protocol):
     """What a run function may use. The engine supplies it; nodes never import the scheduler."""
 
     node_id: str
-    workdir: Path  # an empty scratch folder of this run; files written here may be returned in artifacts
+    workdir: (
+        Path  # an empty scratch folder of this run; files written here may be returned in artifacts
+    )
 
     def progress(self, done: int, total: int | None = None, message: str = "") -> None: ...
 
@@ -113,7 +117,8 @@ def _path_role_in(annotation: Any) -> str | None:
 
 
 def module_code_hash(module_name: str) -> str:
-    """sha256 of a module's source plus the same-package modules it imports (see engine.codehash)."""
+    """sha256 of a module's source plus the same-package modules it imports (see "
+    "engine.codehash)."""
     from engine.codehash import code_hash
 
     return code_hash(module_name)
@@ -168,8 +173,9 @@ def node(
 ) -> Callable[[Callable[..., dict[str, Any]]], Callable[..., dict[str, Any]]]:
     """Register ``fn(ctx, params, **inputs) -> {output_port: value}`` as node type ``type_id``.
 
-    ``inputs``/``outputs`` map port names to artifact type names. Ports in ``optional_inputs`` may be
-    left unconnected; the run function then receives ``None`` for them.
+    ``inputs``/``outputs`` map port names to artifact type names (``"Overlay[]"``: a list port
+    taking several upstream refs; ``"Any"``: any type). Ports in ``optional_inputs`` may be left
+    unconnected; the run function then receives ``None`` for them.
     """
 
     def decorate(fn: Callable[..., dict[str, Any]]) -> Callable[..., dict[str, Any]]:

@@ -2,8 +2,9 @@
 
 A node's cache key is the sha256 of the canonical JSON of its *components*::
 
-    {"type": id, "version": n, "code": code hash, "params": merged params (InputFile values replaced
-     by the content hash of the file/folder), "inputs": {port: content hash of the upstream artifact}}
+    {"type": id, "version": n, "code": code hash,
+     "params": merged params (InputFile values replaced by the content hash of the file/folder),
+     "inputs": {port: content hash of the upstream artifact}}
 
 so a node is cached exactly when a record for that key exists (with its objects and, for nodes with
 ``OutputFile`` params, the files they wrote). Keys depend on the *content* of inputs, which gives
@@ -75,10 +76,16 @@ def validate_options(graph: Graph, options: Options) -> None:
     names = list(graph.nodes)
     for flag, value in (("--until", options.until), ("--from", options.from_)):
         if value is not None and value not in graph.nodes:
-            raise UserError(f"{flag} {value}: no node '{value}' in {graph.spec.display}{did_you_mean(value, names)}")
+            raise UserError(
+                f"{flag} {value}: no node '{value}' in "
+                f"{graph.spec.display}{did_you_mean(value, names)}"
+            )
     for value in options.force:
         if value not in graph.nodes:
-            raise UserError(f"--force {value}: no node '{value}' in {graph.spec.display}{did_you_mean(value, names)}")
+            raise UserError(
+                f"--force {value}: no node '{value}' in "
+                f"{graph.spec.display}{did_you_mean(value, names)}"
+            )
 
 
 def selection(graph: Graph, options: Options) -> tuple[set[str], dict[str, str]]:
@@ -161,7 +168,9 @@ def explain(node: ResolvedNode, components: dict[str, Any], last: dict[str, Any]
         a, b = old_display.get(name, "<unset>"), node.display_params.get(name, "<unset>")
         if a != b:
             changed.append(f"{name}: {_short(a)} -> {_short(b)}")
-        elif name in node.input_files and old.get("params", {}).get(name) != components["params"].get(name):
+        elif name in node.input_files and old.get("params", {}).get(name) != components[
+            "params"
+        ].get(name):
             reasons.append(f"input file {_short(b)} changed")
     if changed:
         reasons.append("params changed: " + ", ".join(changed))
@@ -416,16 +425,21 @@ class Executor:
                 return  # another thread already recomputed it
             what = "missing" if exc.actual is None else f"corrupt (content hash {exc.actual[:12]})"
             self.progress.message(
-                f"cache: object {digest[:12]} of `{node_id}` is {what}: dropped, recomputing `{node_id}`"
+                f"cache: object {digest[:12]} of `{node_id}` is {what}: dropped, recomputing "
+                f"`{node_id}`"
             )
             self.cache.drop_object(digest)
             if state.key:
                 self.cache.drop_record(state.key)
             node = self.graph.nodes[node_id]
-            self._execute(node, state, reason=f"cached output was {what.split(' (')[0]}; recomputed")
+            self._execute(
+                node, state, reason=f"cached output was {what.split(' (')[0]}; recomputed"
+            )
 
     # -- one node -----------------------------------------------------------------------------
-    def _execute(self, node: ResolvedNode, state: NodeState, reason: str, forced: bool = False) -> None:
+    def _execute(
+        self, node: ResolvedNode, state: NodeState, reason: str, forced: bool = False
+    ) -> None:
         """Run the node under its key lock (unless another process produced the key meanwhile)."""
         start = time.perf_counter()
         inputs = self._inputs(node)
@@ -436,8 +450,10 @@ class Executor:
         handed_off = False
         try:
             record = None if forced else self.cache.get_record(state.key)
-            if record is not None and self.cache.record_complete(record) and not _output_files_ok(
-                node, record, self.hasher
+            if (
+                record is not None
+                and self.cache.record_complete(record)
+                and not _output_files_ok(node, record, self.hasher)
             ):
                 state.status = "cached"
                 state.reason = "computed by another run meanwhile"
@@ -511,7 +527,11 @@ class Executor:
         state = self.states[nid]
         start = time.perf_counter()
         try:
-            bad = [up for up in self.graph.preds[nid] if self.states[up].status in ("failed", "skipped")]
+            bad = [
+                up
+                for up in self.graph.preds[nid]
+                if self.states[up].status in ("failed", "skipped")
+            ]
             if bad:
                 state.status = "skipped"
                 state.reason = "upstream " + ", ".join(f"`{b}`" for b in bad) + " did not finish"
@@ -617,7 +637,9 @@ class Executor:
         position = {nid: i for i, nid in enumerate(order)}
         ready = [nid for nid in order if waiting[nid] == 0]
         running: dict[Any, str] = {}
-        with ThreadPoolExecutor(max_workers=self.options.jobs, thread_name_prefix="cuegraph") as pool:
+        with ThreadPoolExecutor(
+            max_workers=self.options.jobs, thread_name_prefix="cuegraph"
+        ) as pool:
             while ready or running:
                 ready.sort(key=position.__getitem__)
                 while ready and len(running) < self.options.jobs:
@@ -647,7 +669,8 @@ def run(
 
 
 def resume_command(argv: list[str]) -> str:
-    """The command that resumes a run: the same flags without --force/--from (cached work is kept)."""
+    """The command that resumes a run: the same flags without --force/--from (cached work is "
+    "kept)."""
     import shlex
 
     out: list[str] = []

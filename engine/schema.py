@@ -98,8 +98,10 @@ def pipeline_schema(registry: Registry | None = None) -> dict[str, Any]:
         name = "node__" + _safe(type_id)
         definitions[name] = node_schema(registry.get(type_id), definitions)
         branches.append(
-            {"if": {"properties": {"type": {"const": type_id}}, "required": ["type"]},
-             "then": {"$ref": f"#/definitions/{name}"}}
+            {
+                "if": {"properties": {"type": {"const": type_id}}, "required": ["type"]},
+                "then": {"$ref": f"#/definitions/{name}"},
+            }
         )
     node_any = {
         "type": "object",

@@ -1,9 +1,9 @@
 """Pipeline files: YAML loading that keeps the line and column of every key and value.
 
 ``yaml.safe_load`` forgets where things were; :func:`load_yaml` composes the document with a
-``SafeLoader`` (no tags that construct objects), then builds plain dicts/lists/scalars while recording
-a :class:`Mark` for every key and value by path, so any later error (a bad param value found by
-pydantic, an unknown upstream node) can name ``file:line:column``.
+``SafeLoader`` (no tags that construct objects), then builds plain dicts/lists/scalars while
+recording a :class:`Mark` for every key and value by path, so any later error (a bad param value
+found by pydantic, an unknown upstream node) can name ``file:line:column``.
 
 A pipeline file::
 
@@ -11,7 +11,7 @@ A pipeline file::
     description: ...                      # optional
     nodes:
       clip: {type: video.read, params: {path: ../data/metronome.mp4}}
-      snap: {type: cue.anticipation, preset: snappy, params: {emphasis: 1.5}, inputs: {pose: doll.pose}}
+      snap: {type: cue.anticipation, preset: snappy, inputs: {pose: doll.pose}}
 
 Structure errors are collected (several per file where possible) as :class:`Problem` and raised
 together as :class:`PipelineError`.
@@ -56,7 +56,8 @@ class Document:
     keys: dict[tuple, Mark] = field(default_factory=dict)
 
     def at(self, path: tuple, *, key: bool = False) -> Mark:
-        """Mark of the value (or key) at ``path``; falls back to the nearest enclosing known mark."""
+        """Mark of the value (or key) at ``path``; falls back to the nearest enclosing known "
+        "mark."""
         table = self.keys if key else self.values
         probe = tuple(path)
         while probe:
@@ -195,7 +196,8 @@ def _type_name(value: Any) -> str:
 
 
 def parse_pipeline(path: str | Path, display: str | None = None) -> PipelineSpec:
-    """Load and structurally check a pipeline file (node types and params are checked in graph.py)."""
+    """Load and structurally check a pipeline file (node types and params are checked in "
+    "graph.py)."""
     path = Path(path)
     display = display or str(path)
     doc = load_yaml_file(path, display)
@@ -203,12 +205,17 @@ def parse_pipeline(path: str | Path, display: str | None = None) -> PipelineSpec
     data = doc.data
     if not isinstance(data, dict):
         raise PipelineError(
-            Problem(doc.at(()), f"a pipeline file is a mapping with 'nodes:', not {_type_name(data)}")
+            Problem(
+                doc.at(()), f"a pipeline file is a mapping with 'nodes:', not {_type_name(data)}"
+            )
         )
     for key in data:
         if key not in PIPELINE_KEYS:
             problems.append(
-                Problem(doc.at((key,), key=True), f"unknown key '{key}'{did_you_mean(key, PIPELINE_KEYS)}")
+                Problem(
+                    doc.at((key,), key=True),
+                    f"unknown key '{key}'{did_you_mean(key, PIPELINE_KEYS)}",
+                )
             )
     name = data.get("pipeline", path.stem)
     if not isinstance(name, str | int | float) or isinstance(name, bool):
@@ -221,7 +228,10 @@ def parse_pipeline(path: str | Path, display: str | None = None) -> PipelineSpec
         problems.append(Problem(doc.at(()), "missing 'nodes:' (a mapping of node id -> node)"))
     elif not isinstance(nodes_data, dict):
         problems.append(
-            Problem(doc.at(("nodes",)), f"'nodes' must be a mapping of node id -> node, not {_type_name(nodes_data)}")
+            Problem(
+                doc.at(("nodes",)),
+                f"'nodes' must be a mapping of node id -> node, not {_type_name(nodes_data)}",
+            )
         )
     else:
         for node_id, body in nodes_data.items():
@@ -238,14 +248,21 @@ def _parse_node(doc: Document, node_id: Any, body: Any, problems: list[Problem])
     id_mark = doc.at(base, key=True)
     ok = True
     if not isinstance(node_id, str) or not NODE_ID.match(node_id):
-        why = " (no dots: 'node.port' names an output)" if isinstance(node_id, str) and "." in node_id else ""
+        why = (
+            " (no dots: 'node.port' names an output)"
+            if isinstance(node_id, str) and "." in node_id
+            else ""
+        )
         problems.append(
             Problem(id_mark, f"bad node id '{node_id}': use letters, digits, '_' and '-'{why}")
         )
         ok = False
     if not isinstance(body, dict):
         problems.append(
-            Problem(doc.at(base), f"node '{node_id}' must be a mapping with 'type:', not {_type_name(body)}")
+            Problem(
+                doc.at(base),
+                f"node '{node_id}' must be a mapping with 'type:', not {_type_name(body)}",
+            )
         )
         return None
     for key in body:
@@ -262,19 +279,26 @@ def _parse_node(doc: Document, node_id: Any, body: Any, problems: list[Problem])
         problems.append(Problem(id_mark, f"node '{node_id}': missing 'type:'"))
         ok = False
     elif not isinstance(type_id, str):
-        problems.append(Problem(doc.at(base + ("type",)), f"node '{node_id}': 'type' must be a string"))
+        problems.append(
+            Problem(doc.at(base + ("type",)), f"node '{node_id}': 'type' must be a string")
+        )
         ok = False
     params = body.get("params")
     if params is None:
         params = {}
     elif not isinstance(params, dict):
         problems.append(
-            Problem(doc.at(base + ("params",)), f"node '{node_id}': 'params' must be a mapping, not {_type_name(params)}")
+            Problem(
+                doc.at(base + ("params",)),
+                f"node '{node_id}': 'params' must be a mapping, not {_type_name(params)}",
+            )
         )
         ok = False
     preset = body.get("preset")
     if preset is not None and not isinstance(preset, str):
-        problems.append(Problem(doc.at(base + ("preset",)), f"node '{node_id}': 'preset' must be a preset name"))
+        problems.append(
+            Problem(doc.at(base + ("preset",)), f"node '{node_id}': 'preset' must be a preset name")
+        )
         ok = False
     inputs_data = body.get("inputs")
     inputs: dict[str, list[InputRef]] = {}
@@ -283,7 +307,10 @@ def _parse_node(doc: Document, node_id: Any, body: Any, problems: list[Problem])
         inputs_data = {}
     if not isinstance(inputs_data, dict):
         problems.append(
-            Problem(doc.at(base + ("inputs",)), f"node '{node_id}': 'inputs' must be a mapping of port -> node[.port]")
+            Problem(
+                doc.at(base + ("inputs",)),
+                f"node '{node_id}': 'inputs' must be a mapping of port -> node[.port]",
+            )
         )
         ok = False
     else:
@@ -297,13 +324,20 @@ def _parse_node(doc: Document, node_id: Any, body: Any, problems: list[Problem])
                 mark = doc.at(item_path)
                 if not isinstance(item, str) or not item:
                     problems.append(
-                        Problem(mark, f"node '{node_id}': input '{port}' must name a node or node.port")
+                        Problem(
+                            mark, f"node '{node_id}': input '{port}' must name a node or node.port"
+                        )
                     )
                     ok = False
                     continue
                 upstream, _, out_port = item.partition(".")
                 if "." in out_port:
-                    problems.append(Problem(mark, f"node '{node_id}': input '{port}': '{item}' is not node or node.port"))
+                    problems.append(
+                        Problem(
+                            mark,
+                            f"node '{node_id}': input '{port}': '{item}' is not node or node.port",
+                        )
+                    )
                     ok = False
                     continue
                 parsed.append(InputRef(upstream, out_port or None, mark))

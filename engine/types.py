@@ -1,8 +1,9 @@
 """Artifact types: what flows on an edge, and how it is stored.
 
-An artifact type has a name (``"PoseTrajectory"``) and a codec. A codec writes a value into an empty
-directory and reads it back; the content hash of an artifact is the hash of the files its codec wrote
-(names and bytes), so two runs that produce the same value produce the same hash (early cut-off).
+An artifact type has a name (``"PoseTrajectory"``) and a codec. A codec writes a value into an
+empty directory and reads it back; the content hash of an artifact is the hash of the files its
+codec wrote (names and bytes), so two runs that produce the same value produce the same hash
+(early cut-off).
 
 The engine knows no domain types: ``nodes/`` registers them (``Video``, ``Doll``, ...) with
 ``register_type``. Codecs must be deterministic: same value -> same bytes.

@@ -56,12 +56,15 @@ class Workspace:
         return path
 
     def graph(self, pipeline: str = "p.yaml", sets: tuple[str, ...] = ()):
-        return load_graph(self.root / pipeline, self.registry, overrides=sets, types=self.types,
-                          display=pipeline)
+        return load_graph(
+            self.root / pipeline, self.registry, overrides=sets, types=self.types, display=pipeline
+        )
 
     def run(self, pipeline: str = "p.yaml", sets: tuple[str, ...] = (), **opts):
         graph = self.graph(pipeline, sets)
-        ex = Executor(graph, self.cache, self.registry, self.types, Options(**opts), Progress(quiet=True))
+        ex = Executor(
+            graph, self.cache, self.registry, self.types, Options(**opts), Progress(quiet=True)
+        )
         return ex.run()
 
     def ran(self, pipeline: str = "p.yaml", sets: tuple[str, ...] = (), **opts) -> set[str]:
@@ -78,7 +81,8 @@ def ws(tmp_path: Path) -> Workspace:
 
 @pytest.fixture
 def cli_main(monkeypatch, tmp_path: Path):
-    """Run the CLI in-process with the toy nodes in the default registries; returns (rc, out, err)."""
+    """Run the CLI in-process with the toy nodes in the default registries; returns (rc, out, "
+    "err)."""
     toy_nodes.register()
     monkeypatch.setattr(cli, "_LOADED", True)
     monkeypatch.chdir(tmp_path)
@@ -94,7 +98,9 @@ def cli_main(monkeypatch, tmp_path: Path):
     return call
 
 
-def run_cli(args: list[str], cwd: Path, timeout: float = 60, **env: str) -> subprocess.CompletedProcess:
+def run_cli(
+    args: list[str], cwd: Path, timeout: float = 60, **env: str
+) -> subprocess.CompletedProcess:
     return subprocess.run(
         [PYTHON, "-m", "engine.cli", *args],
         cwd=cwd,

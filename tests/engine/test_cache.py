@@ -56,7 +56,9 @@ def test_corrupt_object_is_reported_dropped_and_recomputed(ws, capsys):
     assert states["b"].status == "ran" and "corrupt" in states["b"].reason
     assert states["c"].status == "ran"
     assert any("corrupt" in m and "`b`" in m for m in messages), messages
-    assert _object_file(ws, states["c"].outputs["out"]).read_text() == "60.0"  # not 90: never served
+    assert (
+        _object_file(ws, states["c"].outputs["out"]).read_text() == "60.0"
+    )  # not 90: never served
     assert _object_file(ws, digest).read_text() == "6.0"  # recomputed object
     assert cache_mod.verify(ws.cache, log=lambda m: None)["corrupt"] == 0
 
@@ -95,9 +97,16 @@ def test_gc_keep_and_max_size(ws):
     assert result["evicted"] == 1
     assert ws.ran("p.yaml") == set() and ws.ran("q.yaml") == {"z"}
     # LRU under a cap: blobs of 100 kB, used at different times
-    ws.write("b.yaml", "nodes:\n" + "".join(
-        f"  b{i}: {{type: toy.blob, params: {{size: 100000, seconds: 0, }}}}\n".replace(
-            "size: 100000", f"size: {100000 + i}") for i in range(3)))
+    ws.write(
+        "b.yaml",
+        "nodes:\n"
+        + "".join(
+            f"  b{i}: {{type: toy.blob, params: {{size: 100000, seconds: 0, }}}}\n".replace(
+                "size: 100000", f"size: {100000 + i}"
+            )
+            for i in range(3)
+        ),
+    )
     states = ws.run("b.yaml")
     for i, nid in enumerate(["b1", "b0", "b2"]):  # b1 least recently used
         t = time.time() - 100 + i
@@ -114,8 +123,11 @@ def test_cli_cache_commands(cli_main, capsys, tmp_path):
     capsys.readouterr()
     assert cli_main("cache", "info", "--json") == 0
     info = json.loads(capsys.readouterr().out)
-    assert info["entries"] == 3 and info["objects"] == 3 and info["by_node_type"] == {
-        "toy.const": 1, "toy.scale": 2}
+    assert (
+        info["entries"] == 3
+        and info["objects"] == 3
+        and info["by_node_type"] == {"toy.const": 1, "toy.scale": 2}
+    )
     assert cli_main("cache", "verify") == 0
     assert "0 corrupt" in capsys.readouterr().out
     assert cli_main("cache", "gc", "--keep", "p.yaml") == 0
@@ -142,8 +154,13 @@ def test_sigkill_mid_write_leaves_no_partial_entry(tmp_path, stage):
     marker = tmp_path / "marker"
     env = subprocess_env(CUEGRAPH_TEST_PAUSE=f"{stage}:30", CUEGRAPH_TEST_PAUSE_MARKER=str(marker))
     env["TOY_BLOB_MARKER"] = str(tmp_path / "blob-started")
-    proc = subprocess.Popen([PYTHON, "-m", "engine.cli", "run", "p.yaml"], cwd=tmp_path, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [PYTHON, "-m", "engine.cli", "run", "p.yaml"],
+        cwd=tmp_path,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         if stage == "object":
             _wait_for(tmp_path / "blob-started")
@@ -167,7 +184,9 @@ def test_sigkill_mid_write_leaves_no_partial_entry(tmp_path, stage):
     assert "0 corrupt, 0 entries dropped" in verify.stdout
     again = run_cli(["run", "p.yaml", "--json", "r.json"], tmp_path)
     assert again.returncode == 0
-    assert {v["status"] for v in json.loads((tmp_path / "r.json").read_text())["nodes"].values()} == {"cached"}
+    assert {
+        v["status"] for v in json.loads((tmp_path / "r.json").read_text())["nodes"].values()
+    } == {"cached"}
 
 
 def test_two_concurrent_runs_both_succeed_and_agree(tmp_path):
@@ -178,8 +197,13 @@ def test_two_concurrent_runs_both_succeed_and_agree(tmp_path):
         "  t: {type: toy.scale, inputs: {x: s2}}\n"
     )
     procs = [
-        subprocess.Popen([PYTHON, "-m", "engine.cli", "run", "p.yaml", "--json", f"r{i}.json"],
-                         cwd=tmp_path, env=subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        subprocess.Popen(
+            [PYTHON, "-m", "engine.cli", "run", "p.yaml", "--json", f"r{i}.json"],
+            cwd=tmp_path,
+            env=subprocess_env(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
         for i in range(2)
     ]
     for p in procs:

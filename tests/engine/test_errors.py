@@ -63,18 +63,42 @@ def test_yaml_syntax(cli_main, capsys, tmp_path, text, loc, cause):
 
 def test_unknown_node_type(cli_main, capsys, tmp_path):
     text = GOOD.replace("type: toy.scale", "type: toy.scael")
-    check(cli_main, capsys, tmp_path, text, at(text, "toy.scael"), "unknown node type 'toy.scael'",
-          "did you mean 'toy.scale'?")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "toy.scael"),
+        "unknown node type 'toy.scael'",
+        "did you mean 'toy.scale'?",
+    )
 
 
 def test_unknown_param(cli_main, capsys, tmp_path):
     text = GOOD.replace("factor: 2", "factr: 2")
-    check(cli_main, capsys, tmp_path, text, at(text, "factr"), "unknown param 'factr'", "did you mean 'factor'?")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "factr"),
+        "unknown param 'factr'",
+        "did you mean 'factor'?",
+    )
 
 
 def test_wrong_value_type(cli_main, capsys, tmp_path):
     text = GOOD.replace("factor: 2", "factor: lots")
-    check(cli_main, capsys, tmp_path, text, at(text, "lots"), "param 'factor'", "valid number", "'lots'")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "lots"),
+        "param 'factor'",
+        "valid number",
+        "'lots'",
+    )
 
 
 def test_value_out_of_bounds_block_style(cli_main, capsys, tmp_path):
@@ -85,8 +109,16 @@ def test_value_out_of_bounds_block_style(cli_main, capsys, tmp_path):
         params:
           value: 5000
     """
-    check(cli_main, capsys, tmp_path, text, at(text, "5000"), "param 'value'", "less than or equal to 1000",
-          "5000")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "5000"),
+        "param 'value'",
+        "less than or equal to 1000",
+        "5000",
+    )
 
 
 def test_unknown_upstream_node(cli_main, capsys, tmp_path):
@@ -96,17 +128,29 @@ def test_unknown_upstream_node(cli_main, capsys, tmp_path):
 
 def test_unknown_upstream_port(cli_main, capsys, tmp_path):
     text = GOOD.replace("inputs: {x: a}", "inputs: {x: a.outt}")
-    check(cli_main, capsys, tmp_path, text, at(text, "a.outt"), "has no output port 'outt'", "did you mean 'out'?")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "a.outt"),
+        "has no output port 'outt'",
+        "did you mean 'out'?",
+    )
 
 
 def test_unknown_input_port(cli_main, capsys, tmp_path):
     text = GOOD.replace("inputs: {x: a}", "inputs: {y: a}")
-    check(cli_main, capsys, tmp_path, text, at(text, "y: a"), "has no input port 'y'", "its inputs: x")
+    check(
+        cli_main, capsys, tmp_path, text, at(text, "y: a"), "has no input port 'y'", "its inputs: x"
+    )
 
 
 def test_port_of_multi_output_node_must_be_named(cli_main, capsys, tmp_path):
     text = GOOD + "  s: {type: toy.split, inputs: {x: c}}\n  d: {type: toy.scale, inputs: {x: s}}\n"
-    check(cli_main, capsys, tmp_path, text, at(text, "s}}"), "'s' has outputs int, frac", "s.<port>")
+    check(
+        cli_main, capsys, tmp_path, text, at(text, "s}}"), "'s' has outputs int, frac", "s.<port>"
+    )
 
 
 def test_port_type_mismatch(cli_main, capsys, tmp_path):
@@ -117,7 +161,14 @@ def test_port_type_mismatch(cli_main, capsys, tmp_path):
 
 def test_missing_required_input(cli_main, capsys, tmp_path):
     text = GOOD.replace("inputs: {a: b, b: a}", "inputs: {b: a}")
-    check(cli_main, capsys, tmp_path, text, at(text, "c: {"), "node 'c' (toy.add): missing required input 'a' (Number)")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "c: {"),
+        "node 'c' (toy.add): missing required input 'a' (Number)",
+    )
 
 
 def test_optional_input_may_be_left_out(cli_main, capsys, tmp_path):
@@ -143,20 +194,35 @@ def test_cycle(cli_main, capsys, tmp_path):
 
 def test_missing_input_file(cli_main, capsys, tmp_path):
     text = "nodes:\n  r: {type: toy.read, params: {path: data/nothere.txt}}\n"
-    check(cli_main, capsys, tmp_path, text, at(text, "data/nothere"), "missing input file data/nothere.txt")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "data/nothere"),
+        "missing input file data/nothere.txt",
+    )
 
 
 def test_bad_node_id_and_unknown_keys(cli_main, capsys, tmp_path):
     text = "pipelin: x\nnodes:\n  a.b: {type: toy.const}\n  c: {type: toy.const, param: {}}\n"
-    err = check(cli_main, capsys, tmp_path, text, "1:1", "unknown key 'pipelin'", "did you mean 'pipeline'?")
+    err = check(
+        cli_main, capsys, tmp_path, text, "1:1", "unknown key 'pipelin'", "did you mean 'pipeline'?"
+    )
     assert f"p.yaml:{at(text, 'a.b')}: error: bad node id 'a.b'" in err
-    assert f"p.yaml:{at(text, 'param:')}: error: node 'c': unknown key 'param' (did you mean 'params'?)" in err
+    assert (
+        f"p.yaml:{at(text, 'param:')}: error: node 'c': unknown key 'param' (did you mean "
+        "'params'?)" in err
+    )
 
 
 def test_several_errors_are_all_reported_in_file_order(cli_main, capsys, tmp_path):
     text = GOOD.replace("factor: 2", "factr: 2").replace("type: toy.add", "type: toy.ad")
     err = check(cli_main, capsys, tmp_path, text, at(text, "factr"), "unknown param 'factr'")
-    assert f"p.yaml:{at(text, 'toy.ad,')}: error: node 'c': unknown node type 'toy.ad' (did you mean 'toy.add'?)" in err
+    assert (
+        f"p.yaml:{at(text, 'toy.ad,')}: error: node 'c': unknown node type 'toy.ad' (did you "
+        "mean 'toy.add'?)" in err
+    )
 
 
 def test_duplicate_key(cli_main, capsys, tmp_path):
@@ -172,9 +238,15 @@ def test_not_a_mapping(cli_main, capsys, tmp_path):
     "flag, fragment",
     [
         ("bb.factor=3", "--set bb.factor=3: no node 'bb' in p.yaml (did you mean 'b'?)"),
-        ("b.factr=3", "--set b.factr=3: node 'b' (toy.scale) has no param 'factr' (did you mean 'factor'?)"),
+        (
+            "b.factr=3",
+            "--set b.factr=3: node 'b' (toy.scale) has no param 'factr' (did you mean 'factor'?)",
+        ),
         ("b.factor=lots", "--set b.factor=lots: param 'factor': Input should be a valid number"),
-        ("b.factor=-1", "--set b.factor=-1: param 'factor': Input should be greater than or equal to 0"),
+        (
+            "b.factor=-1",
+            "--set b.factor=-1: param 'factor': Input should be greater than or equal to 0",
+        ),
         ("bfactor", "--set bfactor: expected NODE.PARAM=VALUE"),
     ],
 )
@@ -185,8 +257,16 @@ def test_set_errors_name_the_flag(cli_main, capsys, tmp_path, flag, fragment):
 
 @pytest.mark.parametrize("flag", ["--until", "--from", "--force"])
 def test_node_flags_must_name_nodes(cli_main, capsys, tmp_path, flag):
-    check(cli_main, capsys, tmp_path, GOOD, None, f"{flag} bb: no node 'bb'", "did you mean 'b'?",
-          args=(flag, "bb"))
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        GOOD,
+        None,
+        f"{flag} bb: no node 'bb'",
+        "did you mean 'b'?",
+        args=(flag, "bb"),
+    )
 
 
 def test_missing_pipeline_file(cli_main, capsys, tmp_path):

@@ -59,17 +59,28 @@ def test_second_noop_uses_the_memo_and_reports_the_same_keys(fast, tmp_path):
     rc, st, used = fast()
     assert rc == 0 and used and set(st.values()) == {"cached"}
     keys_fast = json.loads((tmp_path / "r.json").read_text())["nodes"]
-    assert {n: v["key"] for n, v in keys_fast.items()} == {n: v["key"] for n, v in keys_slow.items()}
+    assert {n: v["key"] for n, v in keys_fast.items()} == {
+        n: v["key"] for n, v in keys_slow.items()
+    }
 
 
 @pytest.mark.parametrize(
     "edit, expect_ran",
     [
-        (lambda p: (p / "p.yaml").write_text(PIPE.replace("preset: fast", "preset: fast, params: {label: y}")),
-         {"s"}),  # same output: w stays cached
+        (
+            lambda p: (p / "p.yaml").write_text(
+                PIPE.replace("preset: fast", "preset: fast, params: {label: y}")
+            ),
+            {"s"},
+        ),  # same output: w stays cached
         (lambda p: (p / "in.txt").write_text("HELLO"), {"text", "n"}),
         (lambda p: os.utime(p / "in.txt"), set()),
-        (lambda p: (p / "presets" / "toy.scale" / "fast.yaml").write_text("params: {factor: 4}\n"), {"s", "w"}),
+        (
+            lambda p: (p / "presets" / "toy.scale" / "fast.yaml").write_text(
+                "params: {factor: 4}\n"
+            ),
+            {"s", "w"},
+        ),
         (lambda p: (p / "out" / "w.txt").unlink(), {"w"}),
         (lambda p: (p / "out" / "w.txt").write_text("x\n"), {"w"}),
     ],

@@ -18,15 +18,22 @@ print(json.dumps({"rc": rc, "heavy": heavy, "light": light}))
 
 
 def _run(tmp_path, *args, **env):
-    proc = subprocess.run([PYTHON, "-c", DRIVER, *args], cwd=tmp_path, env=subprocess_env(**env),
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [PYTHON, "-c", DRIVER, *args],
+        cwd=tmp_path,
+        env=subprocess_env(**env),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def test_noop_rerun_imports_no_heavy_library(tmp_path):
     (tmp_path / "p.yaml").write_text(
-        "nodes:\n  h: {type: toy.heavy, params: {value: 4}}\n  s: {type: toy.scale, inputs: {x: h}}\n"
+        "nodes:\n  h: {type: toy.heavy, params: {value: 4}}\n  s: "
+        "{type: toy.scale, inputs: {x: h}}\n"
     )
     first = _run(tmp_path, "run", "-q", "p.yaml")
     assert first["rc"] == 0 and {"cv2", "scipy"} <= set(first["heavy"])
@@ -40,7 +47,8 @@ def test_noop_rerun_imports_no_heavy_library(tmp_path):
     assert fast == {"rc": 0, "heavy": [], "light": []}
     report2 = json.loads((tmp_path / "r2.json").read_text())
     assert {n: v["key"] for n, v in report2["nodes"].items()} == {
-        n: v["key"] for n, v in report["nodes"].items()}
+        n: v["key"] for n, v in report["nodes"].items()
+    }
     # a downstream change loads the cached upstream artifact, still without running `h`
     third = _run(tmp_path, "run", "-q", "p.yaml", "--set", "s.factor=3")
     assert third["rc"] == 0 and third["heavy"] == []
@@ -54,7 +62,8 @@ def test_noop_run_loads_no_artifact(ws, monkeypatch):
     import dataclasses
 
     ws.types._types["Number"] = dataclasses.replace(
-        number, load=lambda d: loads.append(d) or number.load(d))
+        number, load=lambda d: loads.append(d) or number.load(d)
+    )
     assert {s.status for s in ws.run().values()} == {"cached"}
     assert loads == []
     ws.run(sets=("b.factor=5",))

@@ -55,21 +55,29 @@ def test_extends_cycle(ws):
 def test_unknown_preset_with_did_you_mean(ws):
     ws.write("presets/toy.scale/snappy.yaml", "params: {}\n")
     ws.write("p.yaml", PIPE.replace("preset: snappy", "preset: snapy"))
-    assert _error(ws) == "p.yaml:3:32: no preset 'snapy' for node type 'toy.scale' (did you mean 'snappy'?)"
+    assert (
+        _error(ws)
+        == "p.yaml:3:32: no preset 'snapy' for node type 'toy.scale' (did you mean 'snappy'?)"
+    )
 
 
 def test_unknown_param_in_preset_names_the_preset_file(ws):
     ws.write("presets/toy.scale/snappy.yaml", "description: x\nparams:\n  factr: 2\n")
     ws.write("p.yaml", PIPE)
     err = _error(ws)
-    assert err.endswith("snappy.yaml:3:3: unknown param 'factr' for node type 'toy.scale' (did you mean 'factor'?)")
+    assert err.endswith(
+        "snappy.yaml:3:3: unknown param 'factr' for node type 'toy.scale' (did you mean 'factor'?)"
+    )
 
 
 def test_bad_value_in_preset_points_at_the_preset_line(ws):
     ws.write("presets/toy.scale/snappy.yaml", "params:\n  label: ok\n  factor: -3\n")
     ws.write("p.yaml", PIPE.replace(", params: {factor: 6}", ""))
     err = _error(ws)
-    assert "snappy.yaml:3:11: node 's': param 'factor': Input should be greater than or equal to 0" in err
+    assert (
+        "snappy.yaml:3:11: node 's': param 'factor': Input should be greater than or equal to 0"
+        in err
+    )
     ws.write("p.yaml", PIPE)  # overridden by the node's own value: fine
     assert params_of(ws)["factor"] == 6.0
 
@@ -108,11 +116,25 @@ def test_editing_a_preset_reruns_the_node(ws):
 
 def test_cli_presets_save_list_show(cli_main, capsys, tmp_path):
     (tmp_path / "presets" / "toy.scale").mkdir(parents=True)
-    (tmp_path / "presets" / "toy.scale" / "snappy.yaml").write_text("description: quick\nparams: {label: p}\n")
+    (tmp_path / "presets" / "toy.scale" / "snappy.yaml").write_text(
+        "description: quick\nparams: {label: p}\n"
+    )
     (tmp_path / "p.yaml").write_text(PIPE)
     assert cli_main("run", "p.yaml") == 0
-    assert cli_main("presets", "save", "p.yaml", "s", "mine", "--description", "my scale",
-                    "--set", "s.factor=7") == 0
+    assert (
+        cli_main(
+            "presets",
+            "save",
+            "p.yaml",
+            "s",
+            "mine",
+            "--description",
+            "my scale",
+            "--set",
+            "s.factor=7",
+        )
+        == 0
+    )
     saved = tmp_path / "presets" / "toy.scale" / "mine.yaml"
     data = yaml.safe_load(saved.read_text())
     assert data == {"description": "my scale", "params": {"label": "p", "factor": 7.0}}
@@ -127,8 +149,9 @@ def test_cli_presets_save_list_show(cli_main, capsys, tmp_path):
     assert cli_main("presets", "show", "toy.scale/snappy", "--pipeline", "p.yaml") == 0
     assert "label: p" in capsys.readouterr().out
     # a node using the saved preset instead of its params has the same key: cached
-    (tmp_path / "p.yaml").write_text(PIPE.replace("preset: snappy", "preset: mine").replace(
-        ", params: {factor: 6}", ""))
+    (tmp_path / "p.yaml").write_text(
+        PIPE.replace("preset: snappy", "preset: mine").replace(", params: {factor: 6}", "")
+    )
     assert cli_main("run", "p.yaml", "--json", "r.json") == 0
     import json
 

@@ -108,7 +108,8 @@ def _toy_package(root, helper_body: str):
     (pkg / "helper.py").write_text(textwrap.dedent(helper_body))
     (pkg / "other.py").write_text("X = 1\n")
     (pkg / "unused.py").write_text("Y = 1\n")
-    (pkg / "mynode.py").write_text(textwrap.dedent("""\
+    (pkg / "mynode.py").write_text(
+        textwrap.dedent("""\
         from pydantic import BaseModel
 
         from engine.registry import node
@@ -126,7 +127,8 @@ def _toy_package(root, helper_body: str):
                 from . import other  # a relative import inside a function counts too
 
                 return {"out": twice(x) + other.X - 1}
-        """))
+        """)
+    )
     return pkg
 
 
@@ -143,7 +145,11 @@ def test_code_change_in_module_or_shared_helper_reruns(ws, tmp_path, monkeypatch
     toypkg.mynode.register(ws.registry)
     files = {os.path.basename(f) for f in codehash.source_files("toypkg.mynode")}
     assert files == {"mynode.py", "helper.py", "other.py"}  # not unused.py, not __init__.py
-    pipeline = CHAIN + "  twice: {type: toypkg.twice, inputs: {x: other}}\n  after: {type: toy.scale, inputs: {x: twice}}\n"
+    pipeline = (
+        CHAIN
+        + "  twice: {type: toypkg.twice, inputs: {x: other}}\n"
+        + "  after: {type: toy.scale, inputs: {x: twice}}\n"
+    )
     setup(ws, pipeline, {"twice", "after"})
     assert ws.ran() == set()
 

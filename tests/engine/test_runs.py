@@ -43,17 +43,31 @@ def test_force_reruns_one_node(ws):
 
 
 def test_failing_node_stops_only_its_descendants(ws):
-    ws.write("p.yaml", DIAMOND.replace("type: toy.scale, inputs: {x: a}, params: {factor: 3}",
-                                       "type: toy.fail, inputs: {x: a}"))
+    ws.write(
+        "p.yaml",
+        DIAMOND.replace(
+            "type: toy.scale, inputs: {x: a}, params: {factor: 3}", "type: toy.fail, inputs: {x: a}"
+        ),
+    )
     states = ws.run()
     status = {n: s.status for n, s in states.items()}
-    assert status == {"a": "ran", "left": "failed", "right": "ran", "join": "skipped",
-                      "tail": "skipped", "solo": "ran"}
+    assert status == {
+        "a": "ran",
+        "left": "failed",
+        "right": "ran",
+        "join": "skipped",
+        "tail": "skipped",
+        "solo": "ran",
+    }
     assert states["left"].error == "input 2.0 is not acceptable"
     assert "upstream `left`" in states["join"].reason
     # what succeeded stays cached
     states = ws.run()
-    assert {n: s.status for n, s in states.items() if s.status == "cached"}.keys() == {"a", "right", "solo"}
+    assert {n: s.status for n, s in states.items() if s.status == "cached"}.keys() == {
+        "a",
+        "right",
+        "solo",
+    }
 
 
 def test_parallel_jobs_give_the_same_results(ws, tmp_path):
@@ -79,22 +93,36 @@ def test_parallel_jobs_give_the_same_results(ws, tmp_path):
 
 
 def test_parallel_failure_stops_only_descendants(ws):
-    ws.write("p.yaml", DIAMOND.replace("type: toy.scale, inputs: {x: a}, params: {factor: 3}",
-                                       "type: toy.fail, inputs: {x: a}, params: {crash: true}"))
+    ws.write(
+        "p.yaml",
+        DIAMOND.replace(
+            "type: toy.scale, inputs: {x: a}, params: {factor: 3}",
+            "type: toy.fail, inputs: {x: a}, params: {crash: true}",
+        ),
+    )
     states = ws.run(jobs=3)
     assert {n: s.status for n, s in states.items()} == {
-        "a": "ran", "left": "failed", "right": "ran", "join": "skipped", "tail": "skipped", "solo": "ran"}
+        "a": "ran",
+        "left": "failed",
+        "right": "ran",
+        "join": "skipped",
+        "tail": "skipped",
+        "solo": "ran",
+    }
     assert states["left"].error == "RuntimeError: boom"
 
 
 def test_list_port_and_multi_output(ws):
-    ws.write("p.yaml", """\
+    ws.write(
+        "p.yaml",
+        """\
     nodes:
       a: {type: toy.const, params: {value: 2.5}}
       s: {type: toy.split, inputs: {x: a}}
       t: {type: toy.sum, inputs: {xs: [s.int, s.frac, a]}}
       u: {type: toy.sum, inputs: {xs: a}}
-    """)
+    """,
+    )
     states = ws.run()
     from engine.scheduler import Executor
 
@@ -106,11 +134,14 @@ def test_list_port_and_multi_output(ws):
 
 
 def test_output_file_missing_or_changed_reruns(ws):
-    ws.write("p.yaml", """\
+    ws.write(
+        "p.yaml",
+        """\
     nodes:
       a: {type: toy.const, params: {value: 4}}
       w: {type: toy.write, inputs: {x: a}, params: {path: out/four.txt}}
-    """)
+    """,
+    )
     assert ws.ran() == {"a", "w"}
     out = ws.root / "out" / "four.txt"
     assert out.read_text() == "4.0\n"
@@ -127,8 +158,11 @@ def test_output_file_missing_or_changed_reruns(ws):
 
 
 def test_cli_run_report_summary_and_resume_hint(cli_main, capsys, tmp_path):
-    (tmp_path / "p.yaml").write_text(DIAMOND.replace("type: toy.scale, inputs: {x: a}, params: {factor: 3}",
-                                                    "type: toy.fail, inputs: {x: a}"))
+    (tmp_path / "p.yaml").write_text(
+        DIAMOND.replace(
+            "type: toy.scale, inputs: {x: a}, params: {factor: 3}", "type: toy.fail, inputs: {x: a}"
+        )
+    )
     rc = cli_main("run", "p.yaml", "--set", "solo.value=8", "--force", "a", "--json", "r.json")
     captured = capsys.readouterr()
     assert rc == 1
@@ -137,7 +171,13 @@ def test_cli_run_report_summary_and_resume_hint(cli_main, capsys, tmp_path):
     assert report["ok"] is False and report["pipeline"] == "p.yaml"
     assert isinstance(report["seconds"], float)
     assert {n: v["status"] for n, v in report["nodes"].items()} == {
-        "a": "ran", "left": "failed", "right": "ran", "join": "skipped", "tail": "skipped", "solo": "ran"}
+        "a": "ran",
+        "left": "failed",
+        "right": "ran",
+        "join": "skipped",
+        "tail": "skipped",
+        "solo": "ran",
+    }
     for entry in report["nodes"].values():
         assert set(entry) >= {"status", "seconds", "key", "reason"}
         assert isinstance(entry["seconds"], float)
@@ -145,15 +185,27 @@ def test_cli_run_report_summary_and_resume_hint(cli_main, capsys, tmp_path):
     assert report["nodes"]["join"]["key"] is None
     err = captured.err
     assert "node `left` (toy.fail) failed: input 2.0 is not acceptable" in err
-    assert "cuegraph run p.yaml --set solo.value=8" in err and "--force" not in err.split("resume")[-1]
+    assert (
+        "cuegraph run p.yaml --set solo.value=8" in err and "--force" not in err.split("resume")[-1]
+    )
     lines = {line.split()[0]: line.split()[1] for line in captured.out.splitlines()}
-    assert lines == {"a": "ran", "left": "failed", "right": "ran", "join": "skipped", "tail": "skipped",
-                     "solo": "ran"}
+    assert lines == {
+        "a": "ran",
+        "left": "failed",
+        "right": "ran",
+        "join": "skipped",
+        "tail": "skipped",
+        "solo": "ran",
+    }
     # resume after fixing: only the failed part runs
     (tmp_path / "p.yaml").write_text(DIAMOND)
     assert cli_main("run", "p.yaml", "--set", "solo.value=8", "--json", "r.json") == 0
     report = json.loads((tmp_path / "r.json").read_text())
-    assert {n for n, v in report["nodes"].items() if v["status"] == "ran"} == {"left", "join", "tail"}
+    assert {n for n, v in report["nodes"].items() if v["status"] == "ran"} == {
+        "left",
+        "join",
+        "tail",
+    }
     assert report["ok"] is True
 
 

@@ -51,7 +51,9 @@ def _load_blob(directory: Path):
 
 
 class ConstParams(BaseModel):
-    value: float = Field(1.0, ge=-1000, le=1000, description="the number", json_schema_extra={"unit": "1"})
+    value: float = Field(
+        1.0, ge=-1000, le=1000, description="the number", json_schema_extra={"unit": "1"}
+    )
 
 
 class ScaleParams(BaseModel):
@@ -109,63 +111,126 @@ def register(registry: Registry | None = None, types: TypeRegistry | None = None
         if t.name not in types:
             types.register(t)
 
-    @node("toy.const", version=1, params=ConstParams, inputs={}, outputs={"out": "Number"}, registry=registry)
+    @node(
+        "toy.const",
+        version=1,
+        params=ConstParams,
+        inputs={},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def const(ctx, params):
         """A constant number."""
         return {"out": params.value}
 
-    @node("toy.scale", version=1, params=ScaleParams, inputs={"x": "Number"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.scale",
+        version=1,
+        params=ScaleParams,
+        inputs={"x": "Number"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def scale(ctx, params, x):
         """x * factor."""
         ctx.progress(1, 1, "scaled")
         return {"out": x * params.factor}
 
-    @node("toy.add", version=1, params=AddParams, inputs={"a": "Number", "b": "Number"},
-          outputs={"out": "Number"}, optional_inputs=("b",), registry=registry)
+    @node(
+        "toy.add",
+        version=1,
+        params=AddParams,
+        inputs={"a": "Number", "b": "Number"},
+        outputs={"out": "Number"},
+        optional_inputs=("b",),
+        registry=registry,
+    )
     def add(ctx, params, a, b):
         """a + b + offset."""
         return {"out": a + (b or 0) + params.offset}
 
-    @node("toy.round", version=1, params=RoundParams, inputs={"x": "Number"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.round",
+        version=1,
+        params=RoundParams,
+        inputs={"x": "Number"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def round_(ctx, params, x):
         """round(x)."""
         return {"out": round(x, params.digits)}
 
-    @node("toy.read", version=1, params=ReadParams, inputs={}, outputs={"text": "Text"}, registry=registry)
+    @node(
+        "toy.read",
+        version=1,
+        params=ReadParams,
+        inputs={},
+        outputs={"text": "Text"},
+        registry=registry,
+    )
     def read(ctx, params):
         """Read a text file."""
         return {"text": Path(params.path).read_text()}
 
-    @node("toy.length", version=1, params=Empty, inputs={"text": "Text"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.length",
+        version=1,
+        params=Empty,
+        inputs={"text": "Text"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def length(ctx, params, text):
         """len(text)."""
         return {"out": len(text)}
 
-    @node("toy.split", version=1, params=Empty, inputs={"x": "Number"},
-          outputs={"int": "Number", "frac": "Number"}, registry=registry)
+    @node(
+        "toy.split",
+        version=1,
+        params=Empty,
+        inputs={"x": "Number"},
+        outputs={"int": "Number", "frac": "Number"},
+        registry=registry,
+    )
     def split(ctx, params, x):
         """Integer and fractional part."""
         return {"int": float(int(x)), "frac": x - int(x)}
 
-    @node("toy.sum", version=1, params=Empty, inputs={"xs": "Number[]"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.sum",
+        version=1,
+        params=Empty,
+        inputs={"xs": "Number[]"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def sum_(ctx, params, xs):
         """Sum of several numbers."""
         return {"out": sum(xs)}
 
-    @node("toy.write", version=1, params=WriteParams, inputs={"x": "Number"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.write",
+        version=1,
+        params=WriteParams,
+        inputs={"x": "Number"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def write(ctx, params, x):
         """Write the number to a user-facing file."""
         with atomic_output(params.path) as tmp:
             Path(tmp).write_text(f"{x}\n")
         return {"out": x}
 
-    @node("toy.fail", version=1, params=FailParams, inputs={"x": "Number"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.fail",
+        version=1,
+        params=FailParams,
+        inputs={"x": "Number"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def fail(ctx, params, x):
         """Fails on purpose."""
         if params.crash:
@@ -174,7 +239,14 @@ def register(registry: Registry | None = None, types: TypeRegistry | None = None
             raise NodeError(f"input {x} is not acceptable")
         return {"out": x}
 
-    @node("toy.blob", version=1, params=BlobParams, inputs={}, outputs={"out": "Blob"}, registry=registry)
+    @node(
+        "toy.blob",
+        version=1,
+        params=BlobParams,
+        inputs={},
+        outputs={"out": "Blob"},
+        registry=registry,
+    )
     def blob(ctx, params):
         """A big artifact written slowly."""
         marker = os.environ.get("TOY_BLOB_MARKER")
@@ -182,15 +254,27 @@ def register(registry: Registry | None = None, types: TypeRegistry | None = None
             Path(marker).write_text("writing")
         return {"out": (params.size, params.seconds)}
 
-    @node("toy.sleep", version=1, params=SleepParams, inputs={"x": "Number"}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.sleep",
+        version=1,
+        params=SleepParams,
+        inputs={"x": "Number"},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def sleep(ctx, params, x):
         """Sleep, then pass x through."""
         time.sleep(params.seconds)
         return {"out": x}
 
-    @node("toy.heavy", version=1, params=HeavyParams, inputs={}, outputs={"out": "Number"},
-          registry=registry)
+    @node(
+        "toy.heavy",
+        version=1,
+        params=HeavyParams,
+        inputs={},
+        outputs={"out": "Number"},
+        registry=registry,
+    )
     def heavy(ctx, params):
         """Imports cv2 and scipy inside its run function, as node modules should."""
         import cv2  # noqa: F401
