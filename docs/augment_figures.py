@@ -49,7 +49,7 @@ def phase_events(truth) -> tuple[Events, str]:
     return Events(items), "truth contact"
 
 
-def still(figure: str, frames: int, preset: str | None, out: Path) -> None:
+def still(figure: str, frames: int, preset: str | None, out: Path, **extra) -> None:
     import cv2
 
     sp = SynthParams(figure=figure, frames=frames)
@@ -58,6 +58,7 @@ def still(figure: str, frames: int, preset: str | None, out: Path) -> None:
     params = {}
     if preset:
         params = yaml.safe_load((PRESETS / f"{preset}.yaml").read_text())["params"]
+    params.update(extra)
     frame = next(iter(render_frames(sp, truth)))
     img, summary = paint_still(truth.doll, truth.pose, FuturistParams(**params), events, frame)
     cv2.imwrite(str(out), img)
@@ -121,9 +122,9 @@ def cue_sheet(
 
 
 def main() -> None:
-    still("stairs", 80, "version-I", DOCS / "futurist-stairs-version-I.png")
-    still("stairs", 80, "version-II", DOCS / "futurist-stairs-version-II.png")
-    still("walker", 66, None, DOCS / "futurist-walker.png")
+    still("stairs", 80, "version-I", DOCS / "futurist-stairs-version-I.png", travel=0.6)
+    still("stairs", 80, "version-II", DOCS / "futurist-stairs-version-II.png", travel=0.6)
+    still("walker", 66, None, DOCS / "futurist-walker.png", travel=0.5)
     metronome_crop = (150, 120, 490, 470)
     cue_sheet(
         "metronome",

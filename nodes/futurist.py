@@ -209,6 +209,17 @@ def welded_hulls(
     return sorted(hulls, key=lambda h: (-h.depth, h.start, h.part))
 
 
+def figure_polygons(doll: Doll, pose: PoseTrajectory, travel: float = 1.0) -> dict[str, np.ndarray]:
+    """World polygons (T, K, 2) per part, keeping only ``travel`` of the root's displacement from
+    frame 0 (below 1 the repeats of a walking figure overlap and its limbs intertwine)."""
+    polygons = forward_kinematics(doll, pose)
+    if travel == 1.0:
+        return polygons
+    root = np.stack([pose.column("root.x"), pose.column("root.y")], axis=1)
+    shift = (1.0 - travel) * (root - root[0])
+    return {k: v - shift[:, None, :] for k, v in polygons.items()}
+
+
 # --- painting ------------------------------------------------------------------------------
 
 
@@ -399,6 +410,14 @@ class FuturistParams(BaseModel):
         description="without feet or phase events: the length of each welded interval",
         json_schema_extra={"unit": "frames"},
     )
+    travel: float = Field(
+        1.0,
+        ge=0,
+        le=2,
+        description="fraction of the figure's travel across the picture kept (1 = as filmed, "
+        "0 = walking on the spot; below 1 the repeats overlap more)",
+        json_schema_extra={"unit": "1"},
+    )
     max_interval_fraction: float = Field(
         0.5,
         ge=0.05,
@@ -587,7 +606,7 @@ def paint_still(
     """The Futurist still (H, W, 3) BGR uint8 and a summary (intervals, limbs, hull count)."""
     import cv2
 
-    polygons = forward_kinematics(doll, pose)
+    polygons = figure_polygons(doll, pose, params.travel)
     parts = params.parts or doll.names
     unknown = [p for p in parts if p not in doll.names]
     if unknown:
@@ -712,6 +731,7 @@ def paint_still(
         "ghosts": ghost_count,
         "origin": [float(v) for v in origin],
         "zoom": float(zoom),
+        "size": [int(size[0]), int(size[1])],
     }
     return out.round().astype(np.uint8), summary
 

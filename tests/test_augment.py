@@ -163,3 +163,22 @@ def test_node_wrappers_and_preview(ctx):
     frame = np.full((240, 320, 3), 230, np.uint8)
     out = preview_frame(frame, 8, doll, pose, [gh, ov])
     assert (np.abs(out.astype(int) - frame).sum(axis=2) > 30).sum() > 50  # marks were drawn
+
+
+def test_overlay_and_deformation_survive_the_cache_codec(tmp_path):
+    from nodes.deform import DeformParams, deformation
+    from nodes.types import Deformation, Overlay, dataclass_loader, save_dataclass
+
+    doll, pose = swinging_beater(frames=20)
+    ov = streak_overlay(doll, pose, StreakParams())
+    (tmp_path / "o").mkdir()
+    save_dataclass(ov, tmp_path / "o")
+    back = dataclass_loader(Overlay)(tmp_path / "o")
+    assert np.array_equal(back.points, ov.points) and np.array_equal(back.offsets, ov.offsets)
+    assert back.meta == ov.meta
+    d = deformation(doll, pose, DeformParams())
+    (tmp_path / "d").mkdir()
+    save_dataclass(d, tmp_path / "d")
+    dback = dataclass_loader(Deformation)(tmp_path / "d")
+    assert np.array_equal(dback.parts["rod"]["bend"], d.parts["rod"]["bend"])
+    assert np.array_equal(dback.parts["rod"]["affine"], d.parts["rod"]["affine"])

@@ -12,6 +12,7 @@ import yaml
 from nodes.augment import points_in_polygon
 from nodes.futurist import (
     FuturistParams,
+    figure_polygons,
     near_and_rear_limbs,
     paint_still,
     quarter_cycles,
@@ -218,3 +219,17 @@ def test_events_that_are_not_quarter_cycles_fall_back_to_motion(stairs):
         assert interval_iou(cycles.intervals[foot], runs_of(~stairs.contact[foot]), T) > 0.8
     trusting = quarter_cycles(stairs.doll, stairs.pose, polys, blob, max_interval_fraction=1.0)
     assert trusting.intervals["foot_near"] == [(0, T)]
+
+
+def test_travel_pulls_the_repeats_together(walker):
+    T = len(walker.pose)
+    x = walker.pose.column("root.x")
+    travelled = float(x[-1] - x[0])
+    assert travelled > 50
+    for travel in (1.0, 0.5, 0.0):
+        torso = figure_polygons(walker.doll, walker.pose, travel)["torso"].mean(axis=1)
+        assert float(torso[-1, 0] - torso[0, 0]) == pytest.approx(travel * travelled, abs=0.5)
+    # the limbs still move relative to the body: on the spot, the foot sweeps back and forth
+    on_spot = figure_polygons(walker.doll, walker.pose, 0.0)["foot_near"].mean(axis=1)
+    assert np.ptp(on_spot[:, 0]) > 20
+    assert T == 70
