@@ -233,3 +233,23 @@ def test_travel_pulls_the_repeats_together(walker):
     on_spot = figure_polygons(walker.doll, walker.pose, 0.0)["foot_near"].mean(axis=1)
     assert np.ptp(on_spot[:, 0]) > 20
     assert T == 70
+
+
+def test_still_of_real_mocap_walk(shared_data):
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    if not bvh.is_file():
+        pytest.skip(f"{bvh} not present")
+    sp = SynthParams(
+        figure="bvh", bvh_path=str(bvh), bvh_follow=False, frames=70, width=320, height=240
+    )
+    truth = figure_truth(sp)
+    assert set(truth.contact) == {"foot_L", "foot_R"}
+    img, summary = paint_still(
+        truth.doll, truth.pose, FuturistParams(output_width=320, supersample=1), phase_events(truth)
+    )
+    near = min(("foot_L", "foot_R"), key=lambda f: truth.doll.part(f).depth)
+    assert summary["near_foot"] == near and summary["near_limbs"][0] == near
+    spans = {tuple(iv) for ivs in summary["intervals"].values() for iv in ivs}
+    assert len(spans) >= 4  # two gait cycles: about four quarter cycles with a foot off the floor
+    assert summary["hulls"] == len(spans) * len(truth.doll.parts)
+    assert summary["streaks"] > 0 and summary["ghosts"] > 0 and img.std() > 10
