@@ -233,3 +233,32 @@ def test_to_networkx(ws):
     ws.write("p.yaml", DIAMOND)
     g = ws.graph().to_networkx()
     assert set(g.predecessors("join")) == {"left", "right"}
+
+
+def test_progress_bar_on_a_terminal_and_plain_lines_otherwise(monkeypatch):
+    import io
+
+    from engine import scheduler
+
+    clock = [100.0]
+    monkeypatch.setattr(scheduler.time, "monotonic", lambda: clock[0])
+    tty, log = io.StringIO(), io.StringIO()
+    bar = scheduler.Progress(tty, tty=True)
+    plain = scheduler.Progress(log, tty=False)
+    for p in (bar, plain):
+        p.start("track")
+    for i in range(1, 101):
+        clock[0] += 0.05  # 5 s in all
+        bar.update("track", i, 100, "frames")
+        plain.update("track", i, 100, "frames")
+    bar.done("track")
+    assert "\r\x1b[Ktrack: [" in tty.getvalue() and "100% 100/100 frames" in tty.getvalue()
+    assert tty.getvalue().endswith("\r\x1b[K")  # the bar line is cleared when the node ends
+    lines = log.getvalue().splitlines()
+    assert 2 <= len(lines) <= 3  # throttled: one line per 2 s, none in the first second
+    assert all(line.startswith("track: ") and "%" in line for line in lines)
+    quick = io.StringIO()
+    q = scheduler.Progress(quick, tty=False)
+    q.start("fast")
+    q.update("fast", 1, 1, "done")  # a node that finishes at once prints nothing
+    assert quick.getvalue() == ""
