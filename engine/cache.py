@@ -115,7 +115,7 @@ class Cache:
         finally:
             os.close(fd)
 
-    def acquire(self, key: str) -> int:
+    def acquire(self, key: str, on_wait: Callable[[], None] | None = None) -> int:
         """Block until this process holds the lock of ``key``; returns the fd (close it to release).
 
         Locks are striped over 256 files (``locks/<k[:2]>.lock``) so the folder stays small; two
@@ -127,7 +127,18 @@ class Cache:
         self.ensure()
         fd = os.open(self.locks / f"{key[:2]}.lock", os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            deadline = time.monotonic() + 1.0
+            while True:  # short waits (a stripe shared with a commit in flight) stay silent
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() > deadline:
+                        if on_wait is not None:
+                            on_wait()
+                        fcntl.flock(fd, fcntl.LOCK_EX)
+                        break
+                    time.sleep(0.005)
         except BaseException:
             os.close(fd)
             raise

@@ -446,7 +446,12 @@ class Executor:
         # inputs may have been recomputed (corrupt upstream) with different bytes: re-key
         state.components = self.keys.components(node, self.states)
         state.key = key_of(state.components)
-        fd = self.cache.acquire(state.key)
+        fd = self.cache.acquire(
+            state.key,
+            on_wait=lambda: self.progress.message(
+                f"{node.id}: waiting for another run computing the same result"
+            ),
+        )
         handed_off = False
         try:
             record = None if forced else self.cache.get_record(state.key)
