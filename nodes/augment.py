@@ -356,12 +356,20 @@ class StreakParams(BaseModel):
     )
 
 
-def _pick_streak_anchors(eligible: np.ndarray, score: np.ndarray, count: int) -> list[int]:
-    """A contiguous run (cyclic) of up to ``count`` eligible contour samples around the best one."""
+def _pick_streak_anchors(
+    eligible: np.ndarray, score: np.ndarray, count: int, previous: int | None = None
+) -> tuple[list[int], int | None]:
+    """A contiguous run (cyclic) of up to ``count`` eligible contour samples around the best one.
+
+    ``previous`` (last frame's seed) is kept while it stays eligible and nearly as good (hysteresis:
+    streaks do not hop between samples of equal merit from frame to frame).
+    """
     if not eligible.any():
-        return []
+        return [], None
     n = len(eligible)
     best = int(np.argmax(np.where(eligible, score, -np.inf)))
+    if previous is not None and eligible[previous] and score[previous] >= 0.85 * score[best]:
+        best = previous
     chosen = [best]
     lo, hi = best, best
     while len(chosen) < min(count, n):
@@ -381,7 +389,7 @@ def _pick_streak_anchors(eligible: np.ndarray, score: np.ndarray, count: int) ->
             hi = i
     # order along the contour, so stagger is symmetric about the middle of the run
     offsets = [((i - lo) % n) for i in chosen]
-    return [i for _, i in sorted(zip(offsets, chosen, strict=True))]
+    return [i for _, i in sorted(zip(offsets, chosen, strict=True))], best
 
 
 def streak_overlay(doll: Doll, pose: PoseTrajectory, params: StreakParams) -> Overlay:
@@ -395,6 +403,8 @@ def streak_overlay(doll: Doll, pose: PoseTrajectory, params: StreakParams) -> Ov
         centre = part.polygon.mean(axis=0)
         radius = max(float(np.linalg.norm(part.polygon - centre, axis=1).max()), 1e-6)
         step = min(2.0, 0.25 * params.spacing)
+        seed: int | None = None
+        previous: list[int] = []
         for row in range(1, len(pose)):
             v_world = motion.velocity(name, anchors_local, row)
             R = motion.R[name][row * sub]
@@ -403,12 +413,17 @@ def streak_overlay(doll: Doll, pose: PoseTrajectory, params: StreakParams) -> Ov
             trailing = trailing_mask(anchors_local, v_local, part.polygon, step)
             eligible = trailing & (speed >= max(params.min_speed, 1e-9))
             if not eligible.any():
+                seed, previous = None, []
                 continue
             # fastest first; among equals (a translating part) the most backward point
             direction = v_local / np.maximum(speed, 1e-12)[:, None]
             backness = -np.einsum("ij,ij->i", anchors_local - centre, direction) / radius
             score = speed / max(speed.max(), 1e-12) + 0.25 * backness
-            anchors = _pick_streak_anchors(eligible, score, params.count)
+            kept = seed
+            anchors, seed = _pick_streak_anchors(eligible, score, params.count, seed)
+            if seed == kept and previous and all(eligible[i] for i in previous):
+                anchors = previous  # same seed, same lines: no hopping between neighbours
+            previous = anchors
             middle = (len(anchors) - 1) / 2
             for order, k in enumerate(anchors):
                 rank = abs(order - middle) / max(middle, 1)

@@ -182,3 +182,35 @@ def test_overlay_and_deformation_survive_the_cache_codec(tmp_path):
     dback = dataclass_loader(Deformation)(tmp_path / "d")
     assert np.array_equal(dback.parts["rod"]["bend"], d.parts["rod"]["bend"])
     assert np.array_equal(dback.parts["rod"]["affine"], d.parts["rod"]["affine"])
+
+
+def streak_hops(doll, pose, ov) -> tuple[int, int]:
+    """Frames where a part's streaks start from other outline points than on the frame before
+    (measured in the part's own frame, where the same anchor stays within 2 x gap), and all."""
+    from nodes.kinematics import world_transforms
+
+    hops = total = 0
+    for part in doll.parts:
+        heads: dict[int, list] = {}
+        for s in np.nonzero(ov.depth == part.depth)[0]:
+            heads.setdefault(int(ov.frame[s]), []).append(ov.points[ov.offsets[s]])
+        for r in sorted(heads):
+            if r - 1 not in heads or len(heads[r]) != len(heads[r - 1]):
+                continue
+            total += 1
+            R, t = world_transforms(doll, pose.values[[r - 1, r]], pose.columns)[part.name]
+            a = (np.array(heads[r - 1]) - t[0]) @ R[0]
+            b = (np.array(heads[r]) - t[1]) @ R[1]
+            hops += np.linalg.norm(a[:, None] - b[None], axis=2).min(axis=1).max() > 6
+    return int(hops), total
+
+
+def test_streaks_keep_their_anchors_from_frame_to_frame():
+    from nodes.synth import SynthParams, figure_truth
+
+    truth = figure_truth(SynthParams(figure="walker", frames=60, width=320, height=240))
+    params = StreakParams(spacing=6, gap=2)
+    ov = streak_overlay(truth.doll, truth.pose, params)
+    hops, total = streak_hops(truth.doll, truth.pose, ov)
+    assert total > 100
+    assert hops <= 0.09 * total, f"{hops} of {total} frames hop"  # 12% without hysteresis
