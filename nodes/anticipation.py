@@ -1,25 +1,27 @@
 """cue.anticipation: the anticipation filter of paper §3.1, as ALGORITHMS.md settles it.
 
 Per pose column theta(t) (frames t = 0..N-1, values in the column's units, radians for angles):
-1. Savitzky-Golay derivatives theta', theta'', theta''' (per second, cubic fit over
+1. Savitzky-Golay derivatives theta', theta'', theta''' (per second; cubic fit over
    ``derivative_window`` frames).
 2. Windows: runs of at least ``min_frames`` frames with |theta''| > ``accel_threshold``.
-3. Per window: case 1 (theta' changes sign inside) tau = argmin |theta'|; case 2 tau = argmax |theta'''|.
-   Working interval [tau, tau + omega]: to the window's end, extended to ``min_working_frames``, never
-   past the next window's start or the clip (the frames just outside must exist).
+3. Per window: case 1 (theta' changes sign inside) tau = argmin |theta'|; case 2
+   tau = argmax |theta'''|. Working interval [tau, tau + omega]: to the window's end, extended to
+   ``min_working_frames``, never into the next window or past the clip (the frames just outside
+   must exist).
 4. d = -sign(theta''(tau)); E = emphasis * |theta''(tau)|. ``emphasis`` is in s^2, so E is in the
-   column's own units (rad): this is the paper's E = epsilon |theta''(tau)| with the time scale carried
-   by epsilon's unit, no hidden constant.
+   column's own units (rad): the paper's E = epsilon |theta''(tau)| with the time scale carried by
+   epsilon's unit, no hidden constant.
 5. Landmarks, with rho, s, r fractions of the working interval (0 <= rho < s < r < 1):
    L1 (tau, theta(tau)), L2 (tau + rho omega, theta(tau)), L3 (tau + s omega, theta(tau) + d E),
    L4 (tau + r omega, theta(tau)), L5 (tau + omega, theta(tau + omega)); rho = 0 drops L2.
-6. The new signal over the working interval is a non-uniform Catmull-Rom spline through the landmarks
-   (tangent (v[i+1] - v[i-1]) / (t[i+1] - t[i-1])). At the joins L1 and L5 the neighbours are the
-   input's own samples on either side of the join, so the tangent there is the input's own central
-   difference and the result is C1 with the untouched signal. Where a Catmull-Rom tangent beside the
-   dip would make the curve overshoot L3 (the Fritsch-Carlson condition), it is limited, so L3 is the
-   dip's extreme and the depth of the anticipation is exactly E.
-Outside working intervals the output is the input, bit for bit.
+6. The new signal over the working interval is a non-uniform Catmull-Rom spline through the
+   landmarks (tangent (v[i+1] - v[i-1]) / (t[i+1] - t[i-1])). At the joins L1 and L5 the
+   neighbours are the input's own samples on either side, so the tangent there is the input's
+   central difference; the two end segments are quintic Hermite that also match the input's second
+   difference, so the joins are C2 (inner segments are the Catmull-Rom cubics exactly). Where a
+   Catmull-Rom tangent beside the dip would make the curve overshoot L3 (the Fritsch-Carlson
+   condition), it is limited, so L3 is the dip's extreme and the depth is exactly E.
+Outside working intervals the output is the input, bit for bit. docs/cues.md has the measurements.
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ class AnticipationParams(BaseModel):
         0.5,
         gt=0.0,
         lt=1.0,
-        description="s: the anticipation is deepest (L3) at tau + s*omega; s > 0.5 = long draw-back",
+        description="s: the dip is deepest (L3) at tau + s*omega; s > 0.5 = long draw-back",
         json_schema_extra={"unit": "fraction of the working interval"},
     )
     release: float = Field(

@@ -1,22 +1,24 @@
-"""cue.exaggerate: constrained motion caricature (paper §3.2, eq. 12-14 as ALGORITHMS.md corrects them).
+"""cue.exaggerate: constrained motion caricature (paper §3.2, eq. 12-14 as ALGORITHMS.md
+corrects them).
 
-Within the window [start, end) of a pose trajectory, on the chosen columns q(t) (default: every angle):
+Within the window [start, end) of a pose trajectory, on the chosen columns q(t) (default: every
+angle column):
   mu = mean of q over the window; R rotates the principal axes (PCA of q - mu) onto the coordinate
   axes, r(t) = R (q(t) - mu); s(t) = a least-squares cubic B-spline fit of r(t) with knots every
   ``smooth_frames`` frames (its stiffness); e(t) = r(t) - s(t);
   r'(t) = r(t) + w(t) [ (A - I) s(t) + (B - I) e(t) ],   q' = R^T r' + mu,
-  with A = diag(gain per principal axis: ``exaggeration`` on the first ``axes`` axes, optionally scaled
-  by eigenvalue), B = ``detail_gain`` I, and w(t) a raised-cosine taper, 0 at the window's edges and 1
+  A = diag(gain per principal axis: ``exaggeration`` on the first ``axes`` axes, optionally scaled
+  by eigenvalue), B = ``detail_gain`` I, w(t) a raised-cosine taper, 0 at the window's edges and 1
   from ``taper_frames`` inside.
-Holds (eq. 12-13, p' = p + M^T (q' - q)): M(t) drops the dimensions held at frame t. We use a soft M:
-  each column's change is multiplied by m_j(t), 0 on held frames and rising by a raised cosine to 1
-  over ``hold_ramp_frames`` frames away from them, so a hold boundary has no jump.
+Holds (eq. 12-13, p' = p + M^T (q' - q)): M(t) drops the dimensions held at frame t. We use a soft
+  M: each column's change is multiplied by m_j(t), 0 on held frames and rising by a raised cosine
+  to 1 over ``hold_ramp_frames`` frames away from them, so a hold boundary has no jump.
 The plant (a foot on the floor must not move): a foot's angle alone is not enough once the hip and
   knee angles change, so while a foot is on the floor (``phase`` events with state ``on`` from
   gait.phases) we hold its whole kinematic chain: every selected column of the parts from the root
-  down to the foot (the root's orientation and, if selected, root.x/root.y, then hip, knee, ankle).
-  The planted foot's world polygon is then exactly its input one, by forward kinematics; what is
-  exaggerated is everything that is free at that instant (the swing leg, arms, the root in flight).
+  down to the foot (the root's orientation and, if selected, root.x/root.y, then hip, knee,
+  ankle). The planted foot's world polygon is then exactly its input one, by forward kinematics;
+  what is exaggerated is everything free at that instant (the swing leg, arms, the root in flight).
 Units: frames; every column in its own units (rad; px for root.x/root.y - mixing them in one PCA
 weights px heavily, so select columns of one kind).
 """
@@ -88,12 +90,12 @@ class ExaggerateParams(BaseModel):
         4,
         ge=0,
         le=10000,
-        description="a held column's change rises from 0 to full over this many frames off the hold",
+        description="a held column's change rises from 0 to full over these frames off a hold",
         json_schema_extra={"unit": "frames"},
     )
     hold_chain: bool = Field(
         True,
-        description="a planted foot holds its whole chain from the root (False: the foot's angle only)",
+        description="a planted foot holds its chain from the root (False: the foot's angle only)",
         json_schema_extra={"unit": ""},
     )
     columns: list[str] = Field(
@@ -118,7 +120,7 @@ def window_taper(n: int, taper_frames: int) -> np.ndarray:
 
 
 def hold_weight(held: np.ndarray, ramp_frames: int) -> np.ndarray:
-    """Soft M per column: (T, D) in [0, 1]; 0 where held, raised cosine over ``ramp_frames`` after."""
+    """Soft M per column: (T, D) in [0, 1]; 0 where held, a raised cosine over ``ramp_frames``."""
     held = np.asarray(held, bool)
     T, D = held.shape
     out = np.ones((T, D))

@@ -1,16 +1,18 @@
-"""cue.cartoon_filter: the Cartoon Animation Filter of Wang et al. (SIGGRAPH 2006), the peer method.
+"""cue.cartoon_filter: the Cartoon Animation Filter of Wang et al. (SIGGRAPH 2006), the peer
+method.
 
-x*(t) = x(t) - amplitude * (x conv LoG_sigma)(t), LoG_sigma = d^2/dt^2 of a Gaussian of width sigma
-(the issue's x + x conv -LoG): where x accelerates the output first moves against the acceleration
-(anticipation) and after a stop it overshoots (follow-through). Time in frames (the kernel is in
-frames; ``width_s`` is given in seconds and converted with the trajectory's fps).
-Width: given, or automatic (``width_s`` = 0): the LoG's frequency response -w^2 exp(-sigma^2 w^2 / 2)
-peaks at w = sqrt(2) / sigma, so sigma = sqrt(2) / w_d with w_d the dominant angular frequency of the
-signal's velocity (the largest peak of the first difference's power spectrum).
+x*(t) = x(t) - amplitude * (x conv LoG_sigma)(t), LoG_sigma = d^2/dt^2 of a Gaussian of width
+sigma (the issue's x + x conv -LoG): where x accelerates, the output first moves against the
+acceleration (anticipation) and after a stop it overshoots (follow-through). The kernel is in
+frames; ``width_s`` is given in seconds and converted with the trajectory's fps.
+Width: given, or automatic (``width_s`` = 0): the LoG's frequency response
+-w^2 exp(-sigma^2 w^2 / 2) peaks at w = sqrt(2) / sigma, so sigma = sqrt(2) / w_d with w_d the
+dominant angular frequency of the signal's velocity (the largest peak of the first difference's
+power spectrum).
 Ends: the signal is extended by point reflection (x(-k) = 2 x(0) - x(k)), which keeps a line a line,
 so a constant velocity is returned unchanged (the kernel sums to zero and is symmetric).
-The amplitude is dimensionless, applied to the LoG in frames^-2 times sigma^2 (the kernel is
-normalised as sigma^2 G''), so amplitude 1 moves a unit step by the same fraction at any width.
+The amplitude is dimensionless: the kernel is sigma^2 G'', so amplitude 1 moves a velocity step by
+the same fraction of v sigma at any width.
 """
 
 from __future__ import annotations
@@ -80,7 +82,7 @@ def _reflected(x: np.ndarray, t: int) -> float:
 
 
 def cartoon_filter(x: np.ndarray, sigma_frames: float, amplitude: float) -> np.ndarray:
-    """x* = x - amplitude * (x conv sigma^2 LoG) with point-reflected ends; x (T,), sigma in frames."""
+    """x* = x - amplitude (x conv sigma^2 LoG), point-reflected ends; x (T,), sigma in frames."""
     x = np.asarray(x, dtype=np.float64)
     k = log_kernel(sigma_frames)
     half = len(k) // 2

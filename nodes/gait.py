@@ -1,19 +1,19 @@
 """gait.phases: on/off-floor intervals per foot (paper §3.3, ALGORITHMS.md "gait.phases").
 
 Two independent estimates per foot, compared:
-- quadrature: the foot's angle (its own pose column, relative to the shin) and the shin's world angle
-  are roughly in quadrature, so their turning points (stability sieve, nodes/signal.py) alternate
-  every quarter cycle; the off-floor interval runs from a turning point of one kind (say a foot
-  maximum) to the next turning point of another kind (say a shin minimum). Which kinds open and close
-  the off-floor interval depends on the walking direction and the doll's angle conventions, so it is
-  chosen as the pair of kinds nearest (median frames) to the FK lift-offs and touch-downs.
-- FK contact: the foot's lowest polygon vertex is within ``height_tolerance`` legs of the floor line
-  (image y, down) and that vertex moves slower than ``speed_tolerance`` legs per second.
+- quadrature: the foot's angle (its own pose column, relative to the shin) and the shin's world
+  angle are roughly in quadrature, so their turning points (stability sieve, nodes/signal.py)
+  alternate every quarter cycle; the off-floor interval runs from a turning point of one kind (say
+  a foot maximum) to the next turning point of another kind (say a shin minimum). Which kinds open
+  and close it depends on the walking direction and the doll's angle conventions, so it is chosen
+  as the pair of kinds nearest (median frames) to the FK lift-offs and touch-downs.
+- FK contact: the foot's lowest polygon vertex is within ``height_tolerance`` legs of the floor
+  line (image y, down) and that vertex moves slower than ``speed_tolerance`` legs per second.
 The phase records come from ``source`` (default ``fk``: it measures the floor directly, and the
 sieve cannot place turning points within about a quarter cycle of the clip's ends); each boundary
-says whether the other estimate confirms it within ``agree_frames``, every boundary where they differ
-by more is reported as a ``disagreement`` record, and the quadrature's own intervals are output as
-``quadrature_phase`` records. Measured agreement of the two: docs/cues.md.
+says whether the other estimate confirms it within ``agree_frames``, every boundary where they
+differ by more is reported as a ``disagreement`` record, and the quadrature's own intervals are
+output as ``quadrature_phase`` records. Measured agreement of the two: docs/cues.md.
 Frames are trajectory rows; intervals are [start, end) (nodes/types.py Events conventions).
 """
 
@@ -38,7 +38,7 @@ class GaitParams(BaseModel):
         None,
         ge=-1e6,
         le=1e6,
-        description="image y of the floor line; empty = the 95th percentile of the feet's lowest points",
+        description="image y of the floor line; empty = 95th percentile of the feet's lowest y",
         json_schema_extra={"unit": "px"},
     )
     height_tolerance: float = Field(
@@ -93,7 +93,7 @@ def world_angle(doll: Doll, pose: PoseTrajectory, part: str) -> np.ndarray:
 
 
 def lowest_points(doll: Doll, pose: PoseTrajectory, foot: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame: image y of the foot's lowest vertex (px) and that vertex's velocity (T, 2) px/s."""
+    """Per frame: image y of the foot's lowest vertex (px) and its velocity (T, 2) px/s."""
     R, t = world_transforms(doll, pose.values, pose.columns)[foot]
     poly = np.einsum("tij,kj->tki", R, doll.part(foot).polygon) + t[:, None]
     low_index = np.argmax(poly[:, :, 1], axis=1)

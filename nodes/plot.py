@@ -1,9 +1,9 @@
 """plot.pose: PNG plots of chosen pose columns, before and after, with the events marked.
 
-One panel per column (x: frames, trajectory rows; y: the column's units, degrees for angles), the input
-in grey, ``after`` in colour; from ``events``: anticipation working intervals shaded with their five
-landmarks (L1..L5) and tau, turning points as triangles, off-floor phases of each foot as bars along
-the bottom. matplotlib (Agg backend) is imported only when the node runs.
+One panel per column (x: frames, trajectory rows; y: the column's units, degrees for angles): the
+input in grey, ``after`` in colour; from ``events``: anticipation working intervals shaded with
+their five landmarks (L1..L5) and tau, turning points as triangles, off-floor phases of each foot as
+bars along the bottom. matplotlib (Agg backend) is imported only when the node runs.
 """
 
 from __future__ import annotations
@@ -50,7 +50,8 @@ def _scale(column: str, degrees: bool) -> tuple[float, str]:
 def render_pose_plot(
     before, after=None, events=None, params: PlotParams | None = None, labels=("input", "output")
 ) -> np.ndarray:
-    """BGR uint8 image of the plot (see module doc)."""
+    """BGR uint8 image of the plot (see module doc). ``after`` is one PoseTrajectory or a list of
+    (label, PoseTrajectory) to compare several outputs; ``labels[0]`` names the input."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,14 +78,11 @@ def render_pose_plot(
         k, unit = _scale(col, p.degrees)
         y0 = before.column(col) * k
         ax.plot(frames, y0, color="0.55", lw=1.6, label=labels[0])
-        if after is not None and col in after.columns:
-            ax.plot(
-                np.arange(len(after)),
-                after.column(col) * k,
-                color="tab:red",
-                lw=1.3,
-                label=labels[1],
-            )
+        afters = after if isinstance(after, list) else [] if after is None else [(labels[1], after)]
+        for i, (label, out) in enumerate(afters):
+            if col in out.columns:
+                color = ("tab:red", "tab:blue", "tab:green", "tab:orange")[i % 4]
+                ax.plot(np.arange(len(out)), out.column(col) * k, color=color, lw=1.3, label=label)
         for e in items:
             if e.get("column") != col:
                 continue

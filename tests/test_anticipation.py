@@ -161,3 +161,24 @@ def test_node_rejects_unknown_column() -> None:
     ctx = types.SimpleNamespace(node_id="a", progress=lambda *a, **k: None, log=lambda m: None)
     with pytest.raises(NodeError, match="nope.theta"):
         run_anticipation(ctx, AnticipationParams(columns=["nope.theta"]), pose)
+
+
+def test_plot_node_writes_png(tmp_path) -> None:
+    import cv2
+
+    from nodes.plot import PlotParams, run_plot_pose
+
+    theta = turnarounds()
+    values = np.column_stack([np.zeros_like(theta), np.zeros_like(theta), theta])
+    pose = PoseTrajectory(["root.x", "root.y", "beater.theta"], values, FPS)
+    ctx = types.SimpleNamespace(node_id="p", progress=lambda *a, **k: None, log=lambda m: None)
+    result = run_anticipation(ctx, AnticipationParams(accel_threshold=5.0), pose)
+    path = tmp_path / "plots" / "a.png"
+    image = run_plot_pose(
+        ctx, PlotParams(path=str(path)), pose, after=result["pose"], events=result["events"]
+    )["image"]
+    assert image.pixels.shape == (260, 1400, 3) and image.pixels.dtype == np.uint8
+    on_disk = cv2.imread(str(path))
+    assert np.array_equal(on_disk, image.pixels)
+    # the output curve (red) is drawn: many pixels differ from the white background
+    assert np.mean(np.any(image.pixels < 200, axis=2)) > 0.02

@@ -81,12 +81,16 @@ def test_hold_weight_ramps() -> None:
     assert np.all(np.diff(w[14:19]) > 0) and np.all(np.diff(w[6:11]) < 0)
 
 
-def plant_check(doll, pose, exaggeration: float) -> tuple[float, float]:
+def plant_check(doll, pose, exaggeration: float, hold_chain: bool = True) -> tuple[float, float]:
     """Largest move (px) of a planted foot's FK polygon against the input, while planted; and the
     largest swing-foot change (to show the caricature did something)."""
     states, records, _ = gait_phases(doll, pose, GaitParams())
     out = run_exaggerate(
-        CTX, ExaggerateParams(exaggeration=exaggeration), pose, Events(records), doll
+        CTX,
+        ExaggerateParams(exaggeration=exaggeration, hold_chain=hold_chain),
+        pose,
+        Events(records),
+        doll,
     )["pose"]
     fk0, fk1 = forward_kinematics(doll, pose), forward_kinematics(doll, out)
     planted_move, swing_change = 0.0, 0.0
@@ -104,6 +108,9 @@ def test_walker_planted_foot_stays_put() -> None:
     moved, swing = plant_check(truth.doll, truth.pose, 2.0)
     assert moved < 1.0
     assert swing > 5.0
+    # holding the foot's own angle only is not enough: hip and knee still change under it
+    moved_foot_only, _ = plant_check(truth.doll, truth.pose, 2.0, hold_chain=False)
+    assert moved_foot_only > 5.0
     # the walker's camera is still, so the planted foot is still in the image too
     states, records, _ = gait_phases(truth.doll, truth.pose, GaitParams())
     out = run_exaggerate(

@@ -40,7 +40,7 @@ def test_velocity_step_anticipates_and_overshoots(sigma: float) -> None:
     after = y[80:]
     assert after.max() > x[-1] + 1e-3  # goes past where it stops: overshoot (follow-through)
     assert np.argmax(y) >= 80 and y[81] > x[-1]
-    # expected size of both (continuous time): amplitude * v * sigma^2 * G(0) = v sigma / sqrt(2 pi);
+    # expected size of both (continuous time): amplitude v sigma^2 G(0) = v sigma / sqrt(2 pi);
     # sampling a Gaussian of 2 frames costs about 10 %
     expected = 0.02 * sigma / np.sqrt(2 * np.pi)
     assert -before.min() == pytest.approx(expected, rel=0.15)

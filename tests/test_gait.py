@@ -62,6 +62,19 @@ def test_mocap_walk_phases_match_truth_contact() -> None:
             assert r["fk"] is not None or r["quadrature"] is not None
 
 
+@pytest.mark.skipif(not DATA.is_file(), reason=f"real mocap clip {DATA} is not available")
+def test_synth_bvh_walk_with_panning_camera() -> None:
+    """synth.figure 'bvh' follows the walker with the camera: the floor slides in the image."""
+    from nodes.synth import SynthParams, figure_truth
+
+    truth = figure_truth(
+        SynthParams(figure="bvh", bvh_path=str(DATA), frames=195, width=320, height=240)
+    )
+    states, _, _ = gait_phases(truth.doll, truth.pose, GaitParams())
+    errors = boundary_errors(truth.contact, states)
+    assert len(errors) >= 20 and max(errors) <= 2, errors
+
+
 def test_quadrature_agrees_with_fk_on_interior_boundaries() -> None:
     """The turning-point estimate alone, away from the clip's ends (where the sieve reports no
     turning point), on the synthetic walker: within 3 frames of the FK contact."""
