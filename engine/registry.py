@@ -45,6 +45,8 @@ class PathRole:
 InputFile = Annotated[str, PathRole("input")]
 """A file (or folder) the node reads: resolved against the pipeline file; its content is in "
 "the key."""
+InputDir = Annotated[str, PathRole("input")]
+"""A folder the node reads (same as InputFile: every file below it is hashed into the key)."""
 OutputFile = Annotated[str, PathRole("output")]
 """A file the node writes outside the cache (a user-facing MP4/PNG): resolved, never overwritten
 half-way (write to a temp file beside it, then rename)."""
