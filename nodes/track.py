@@ -70,6 +70,21 @@ class TrackParams(BaseModel):
         description="minimum distance between corners",
         json_schema_extra={"unit": "px"},
     )
+    grid_spacing: int = Field(
+        6,
+        ge=0,
+        le=100,
+        description="spacing of the textured grid points added to the corners for the refinement "
+        "against frame 0 (0: corners only)",
+        json_schema_extra={"unit": "px"},
+    )
+    max_points: int = Field(
+        160,
+        ge=8,
+        le=5000,
+        description="points per part aligned against frame 0",
+        json_schema_extra={"unit": "1"},
+    )
     min_corners: int = Field(
         8,
         ge=3,
@@ -167,6 +182,21 @@ class TrackParams(BaseModel):
         description="a lost part is searched for within margin + this x frames lost of its prediction",
         json_schema_extra={"unit": "px/frame"},
     )
+    track_correlation: float = Field(
+        0.5,
+        ge=-1.0,
+        le=1.0,
+        description="below this correlation of the warped reference with the pixels the part is lost",
+        json_schema_extra={"unit": "1"},
+    )
+    recover_correlation: float = Field(
+        0.7,
+        ge=0.0,
+        le=1.0,
+        description="a lost part is found again only where its warped reference correlates this well "
+        "(zero-mean normalised cross-correlation) with the pixels",
+        json_schema_extra={"unit": "1"},
+    )
     jump_px: float = Field(
         4.0,
         gt=0,
@@ -228,8 +258,8 @@ def raster(polys: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarra
     mask = np.zeros((max(y1 - y0, 1), max(x1 - x0, 1)), np.uint8)
     shift = 4
     pts = [np.round((p - [x0, y0]) * (1 << shift)).astype(np.int32) for p in polys]
-    if pts:
-        cv2.fillPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=shift)
+    for poly in pts:  # one call per polygon: fillPoly fills a list even-odd (overlaps left empty)
+        cv2.fillPoly(mask, [poly], 255, lineType=cv2.LINE_8, shift=shift)
     return mask
 
 
@@ -252,6 +282,7 @@ def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int])
 
 
 PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
+MIN_VOTE_MARGIN = 2  # a depth order is believed once it leads by this many votes
 
 
 def boundary_contrast(
@@ -438,6 +469,44 @@ def harris_corners(
     return pts + np.array([x0, y0], np.float32)
 
 
+def reference_points(
+    gray: np.ndarray,
+    mask: np.ndarray,
+    box: tuple[int, int, int, int],
+    params: TrackParams,
+    corners: np.ndarray,
+) -> np.ndarray:
+    """Points aligned against the reference: the Harris corners plus a grid (``grid_spacing``) of
+    well-textured pixels (Shi-Tomasi strength >= 2x the corner floor) inside ``mask``.
+
+    The grid makes small or half-hidden parts, which have few true corners, well constrained.
+    Image coordinates (N, 2) float64.
+    """
+    import cv2
+
+    x0, y0, x1, y1 = box
+    pts = [np.asarray(corners, np.float64).reshape(-1, 2)]
+    step = params.grid_spacing
+    if step > 0:
+        # small (or mostly hidden) parts get a finer grid: aim for ~80 points
+        step = int(np.clip(np.sqrt(np.count_nonzero(mask) / 80.0), 3, step))
+        strength = cv2.cornerMinEigenVal(gray[y0:y1, x0:x1], 5, 3)
+        inner = cv2.erode(mask, np.ones((3, 3), np.uint8))
+        gy, gx = np.mgrid[step // 2 : y1 - y0 : step, step // 2 : x1 - x0 : step]
+        gx, gy = gx.ravel(), gy.ravel()
+        ok = (inner[gy, gx] > 0) & (strength[gy, gx] >= 2 * params.min_corner_strength)
+        grid = np.stack([gx[ok] + x0, gy[ok] + y0], 1).astype(np.float64)
+        if len(pts[0]) and len(grid):
+            d2 = ((grid[:, None, :] - pts[0][None, :, :]) ** 2).sum(-1).min(1)
+            grid = grid[d2 > 4.0]
+        pts.append(grid)
+    out = np.vstack(pts)
+    if len(out) > params.max_points:
+        keep = np.linspace(0, len(out) - 1, params.max_points).round().astype(int)
+        out = out[keep]
+    return out
+
+
 def lucas_kanade(
     img0: np.ndarray,
     img1: np.ndarray,
@@ -505,9 +574,8 @@ class Tracker:
             kalman = PoseKalman(jerk, meas)
             kalman.reset(np.array([centre[0], centre[1], 0.0, 0.0]))
             A0 = np.array([[1.0, 0, 0], [0, 1.0, 0]])
-            self.parts[name] = PartState(
-                name, poly, centre, pts.astype(np.float64), kalman, A0, A0.copy()
-            )
+            ref_points = reference_points(self.ref_gray, mask, box, params, pts)
+            self.parts[name] = PartState(name, poly, centre, ref_points, kalman, A0, A0.copy())
             self.parts[name].prev_points = pts
         self.transforms = {k: [np.array([[1.0, 0, 0], [0, 1.0, 0]])] for k in self.names}
         self.inliers = {k: [len(self.parts[k].ref_points)] for k in self.names}
@@ -544,12 +612,12 @@ class Tracker:
     def in_front(self, a: str, b: str) -> bool:
         i, j = self.names.index(a), self.names.index(b)
         belief = self.votes + PRIOR_WEIGHT * self.prior
-        return belief[i, j] > belief[j, i]
+        return belief[i, j] >= belief[j, i] + MIN_VOTE_MARGIN
 
     def order(self) -> list[str]:
         """Parts nearest first by the current majority of votes."""
         belief = self.votes + PRIOR_WEIGHT * self.prior
-        wins = (belief > belief.T).sum(1)
+        wins = (belief >= belief.T + MIN_VOTE_MARGIN).sum(1)
         return [self.names[i] for i in sorted(range(len(self.names)), key=lambda i: (-wins[i], i))]
 
     # --- per frame ---------------------------------------------------------------------------------
@@ -629,7 +697,7 @@ class Tracker:
             result = self._refine(state, gray, candidates[tried], nearer)
             tried += 1
             if result is not None:
-                A_ref, n_inl, n_used, resid, photo, visible = result
+                A_ref, n_inl, n_used, resid, photo, visible, zncc = result
                 frac = n_inl / max(n_used, 1)
                 found = n_inl >= p.min_inliers and frac >= p.min_inlier_fraction
                 found = found and visible >= p.min_visible
@@ -638,10 +706,12 @@ class Tracker:
                 if state.lost:
                     found = found and frac >= 0.4 and n_inl >= p.min_inliers + 3
                     found = found and photo <= 0.5 * p.max_photometric * state.noise + 2.0
+                    found = found and zncc >= p.recover_correlation
                 else:
                     found = found and photo <= p.max_photometric * state.noise + 4.0
+                    found = found and zncc >= p.track_correlation
                 conf = frac * min(1.0, visible / 0.5) * np.exp(-(resid**2))
-                key = (found, -photo if found else n_inl)
+                key = (found, zncc if found else n_inl)
                 if best is None or key > best[0]:
                     best = (key, found, A_ref, n_inl, float(np.clip(conf, 0, 1)), photo)
             if tried == 1 and not state.lost:
@@ -710,7 +780,8 @@ class Tracker:
             cover = raster([self.parts[o].polygon for o in front], box0)
             mask[cover > 0] = 0
             eroded = cv2.erode(mask, np.ones((5, 5), np.uint8))
-            points = harris_corners(self.ref_gray, eroded, box0, self.params).astype(np.float64)
+            corners = harris_corners(self.ref_gray, eroded, box0, self.params)
+            points = reference_points(self.ref_gray, eroded, box0, self.params, corners)
         state.mask_cache[front] = (mask, box0, points)
         return mask, box0, points
 
@@ -731,11 +802,12 @@ class Tracker:
 
     def _refine(
         self, state: PartState, gray: np.ndarray, A: np.ndarray, nearer: list[np.ndarray]
-    ) -> tuple[np.ndarray, int, int, float, float, float] | None:
+    ) -> tuple[np.ndarray, int, int, float, float, float, float] | None:
         """Align the part's frame-0 appearance, warped by A, to this frame; refit frame 0 -> t.
 
-        Returns (A, inliers, usable corners, RMS residual px, photometric error grey levels, visible
-        fraction) or None when the part's region is outside the frame.
+        Returns (A, inliers, usable points, RMS residual px, photometric error grey levels (40th
+        percentile), visible fraction, normalised cross-correlation of the warped reference with the
+        pixels) or None when the part's region is outside the frame.
         """
         import cv2
 
@@ -767,16 +839,16 @@ class Tracker:
             visible = float(usable.sum()) / n_keep
             n_used = int(usable.sum())
             if n_used < 3:
-                return A, 0, n_used, 99.0, 255.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible, 0.0
             levels = (p.pyramid_levels if state.lost else 1) if npass == 0 else 0
             q1, ok = lucas_kanade(template, cur, q[usable], q[usable], p, levels)
             src = ref_pts[usable][ok]
             dst = q1[ok] + [x0, y0]
             if len(src) < 3:
-                return A, 0, n_used, 99.0, 255.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible, 0.0
             A_new, inl = ransac_similarity(src, dst, p.refine_px, p.allow_scale, iterations=48)
             if A_new is None:
-                return A, 0, n_used, 99.0, 255.0, visible
+                return A, 0, n_used, 99.0, 255.0, visible, 0.0
             A = A_new
             n_inl = int(inl.sum())
             resid = float(np.sqrt(np.mean(np.sum((apply(A, src[inl]) - dst[inl]) ** 2, 1))))
@@ -784,19 +856,23 @@ class Tracker:
         box = bbox(apply(A, state.polygon), 0, self.size)
         x0, y0, x1, y1 = box
         if x1 - x0 < 2 or y1 - y0 < 2:
-            return A, n_inl, n_used, resid, 255.0, visible
+            return A, n_inl, n_used, resid, 255.0, visible, 0.0
         warped, own, _ = self._warp_reference(A, box, ref_mask, box0)
         if nearer:
             own[raster(nearer, box) > 0] = 0
         m = own[::2, ::2] > 0
         cur = gray[y0:y1:2, x0:x1:2]
-        photo = 255.0
-        if m.any():
+        photo, zncc = 255.0, 0.0
+        if np.count_nonzero(m) > 8:
             # a low percentile, not the mean: robust to a nearer part whose depth is not known yet
             diff = np.abs(cur[m].astype(np.int16) - warped[::2, ::2][m])
             k = int(0.4 * (diff.size - 1))
             photo = float(np.partition(diff, k)[k])
-        return A, n_inl, n_used, resid, photo, visible
+            a_, b_ = cur[m].astype(np.float32), warped[::2, ::2][m].astype(np.float32)
+            a_ -= a_.mean()
+            b_ -= b_.mean()
+            zncc = float((a_ @ b_) / (np.sqrt((a_ @ a_) * (b_ @ b_)) + 1e-6))
+        return A, n_inl, n_used, resid, photo, visible, zncc
 
     def _search(self, state: PartState, gray: np.ndarray, A_pred: np.ndarray) -> list[np.ndarray]:
         """Re-detection of a lost part around its predicted position.
@@ -847,7 +923,8 @@ class Tracker:
         """
         import cv2
 
-        names = [n for n in self.names if not self.parts[n].lost]
+        # only parts found with a clean fit vote: a mis-tracked part would vote for nonsense
+        names = [n for n in self.names if not self.parts[n].lost and self.confidence[n][-1] >= 0.5]
         for ia, a in enumerate(names):
             for b in names[ia + 1 :]:
                 pa, pb = current[a], current[b]

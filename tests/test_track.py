@@ -144,7 +144,21 @@ def test_synth_rigid_figures_accuracy(synth_tracks, figure):
         assert rms(verr) <= vertex_bound, (figure, name, rms(verr))
 
 
-@pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp"])
+def test_synth_walker_accuracy_where_found(synth_tracks):
+    """The walker's far leg is half hidden behind the near one: it may be flagged lost while hidden
+    (never tracked wrongly); wherever it is reported found, the walker bounds hold."""
+    tracks, truth = synth_tracks("walker")
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    err = errors(tracks, truth.world_polygons, use="found")
+    for name, (verr, aerr) in err.items():
+        assert rms(aerr) <= angle_bound, (name, rms(aerr))
+        assert rms(verr) <= vertex_bound, (name, rms(verr))
+        assert verr.max() <= 3 * vertex_bound, (name, verr.max())
+        found = 1 - tracks.lost[name].mean()
+        assert found >= (0.99 if not name.endswith("_far") else 0.6), (name, found)
+
+
+@pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp", "walker"])
 def test_synth_depth_votes_match_truth(synth_tracks, figure):
     tracks, truth = synth_tracks(figure)
     depth = {p.name: p.depth for p in truth.doll.parts}
