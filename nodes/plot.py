@@ -122,7 +122,16 @@ def render_pose_plot(
         ax.grid(alpha=0.25)
         handles, names = ax.get_legend_handles_labels()
         unique = dict(zip(names, handles, strict=True))
-        ax.legend(unique.values(), unique.keys(), fontsize=7, loc="upper right", ncol=4)
+        ax.legend(
+            unique.values(),
+            unique.keys(),
+            fontsize=7,
+            loc="lower right",
+            ncol=6,
+            bbox_to_anchor=(1.0, 1.0),
+            frameon=False,
+            borderaxespad=0.1,
+        )
     axes[-1, 0].set_xlabel(f"frame (fps {before.fps:g})")
     if p.title:
         fig.suptitle(p.title, fontsize=10)
