@@ -146,22 +146,33 @@ def sieve_figure() -> dict:
 
 
 def doll_sheet(doll, poses: list[tuple[str, PoseTrajectory]], frames: list[int], floor_y, png):
-    """Rows of FK doll drawings (image coordinates, y down) at the given frames, one row per pose."""
+    """Rows of FK doll drawings (image coordinates, y down) at the frames, one row per pose."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(poses), len(frames), figsize=(1.9 * len(frames), 3.2 * len(poses)),
-                             sharey=True, squeeze=False)
+    fig, axes = plt.subplots(
+        len(poses),
+        len(frames),
+        figsize=(1.9 * len(frames), 3.2 * len(poses)),
+        sharey=True,
+        squeeze=False,
+    )
     base = forward_kinematics(doll, poses[0][1])
     for row, (label, pose) in enumerate(poses):
         fk = forward_kinematics(doll, pose)
         for ax, f in zip(axes[row], frames, strict=True):
             for part in sorted(doll.parts, key=lambda q: -q.depth):  # far first
                 poly = fk[part.name][f]
-                ax.fill(poly[:, 0], poly[:, 1], alpha=0.75, lw=0.5, ec="k",
-                        color=f"C{doll.names.index(part.name) % 10}")
+                ax.fill(
+                    poly[:, 0],
+                    poly[:, 1],
+                    alpha=0.75,
+                    lw=0.5,
+                    ec="k",
+                    color=f"C{doll.names.index(part.name) % 10}",
+                )
             ax.axhline(floor_y, color="k", lw=0.6)
             cx = base[doll.root.name][f][:, 0].mean()
             ax.set_xlim(cx - 150, cx + 150)
@@ -188,8 +199,13 @@ def caricature_figure(doll, pose, columns, title, png, sheet=None) -> dict:
     img = render_pose_plot(pose, out, events, PlotParams(columns=columns, title=title))
     write_png(png, img)
     if sheet is not None:
-        doll_sheet(doll, [("input", pose), ("monty-python", out)], list(range(60, 100, 4)),
-                   info["floor_y"], sheet)
+        doll_sheet(
+            doll,
+            [("input", pose), ("monty-python", out)],
+            list(range(60, 100, 4)),
+            info["floor_y"],
+            sheet,
+        )
     fk0, fk1 = forward_kinematics(doll, pose), forward_kinematics(doll, out)
     planted = max(
         float(np.linalg.norm(fk1[f] - fk0[f], axis=2).max(1)[on].max()) for f, on in states.items()
