@@ -9,7 +9,7 @@ import subprocess
 import time
 
 import pytest
-from conftest import PYTHON, run_cli, subprocess_env
+from enginetest import PYTHON, run_cli, subprocess_env
 
 from engine import cache as cache_mod
 from engine.fsutil import atomic_output, atomic_write_bytes

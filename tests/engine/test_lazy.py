@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 
-from conftest import PYTHON, subprocess_env
+from enginetest import PYTHON, subprocess_env
 
 DRIVER = """
 import json, sys
