@@ -1,0 +1,23 @@
+# What `make demo` runs: a synthetic metronome -> recovered doll -> anticipation, drag bending and
+# streak-lines -> MP4, side-by-side MP4 and contact sheet under out/demo/.
+pipeline: demo
+nodes:
+  clip:     {type: synth.figure, params: {figure: metronome, frames: 150, seed: 1, noise_sigma: 3}}
+  fit:      {type: snake.fit, inputs: {video: clip.video, contours: clip.contours}}
+  track:    {type: track.parts, inputs: {video: clip.video, polygons: fit}}
+  pivots:   {type: pivot.detect, inputs: {tracks: track}}
+  doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}
+  snap:     {type: cue.anticipation, preset: snappy, inputs: {pose: doll.pose}}
+  bend:     {type: cue.deform, inputs: {doll: doll.doll, pose: snap.pose}}
+  streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: snap.pose}}
+  plot:     {type: plot.pose, inputs: {pose: doll.pose, after: snap.pose, events: snap.events},
+             params: {path: ../out/demo/anticipation.png}}
+  render:
+    type: render.video
+    inputs: {video: clip.video, doll: doll.doll, pose: snap.pose, source_pose: doll.pose,
+             deformation: bend, streaks: streaks}
+    params:
+      path: ../out/demo/demo.mp4
+      side_by_side: ../out/demo/demo-side-by-side.mp4
+      contact_sheet: ../out/demo/demo-contact.png
+  save:     {type: doll.save, inputs: {doll: doll.doll, pose: doll.pose}, params: {path: ../out/demo/doll.json}}
