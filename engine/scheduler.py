@@ -275,8 +275,11 @@ class Progress:
             self._line = False
 
     def message(self, text: str) -> None:
-        if self.quiet:
-            return
+        if not self.quiet:
+            self.warn(text)
+
+    def warn(self, text: str) -> None:
+        """Printed even with --quiet (corrupt objects, tracebacks of crashing nodes)."""
         with self._lock:
             self._clear()
             self.stream.write(text + "\n")
@@ -424,7 +427,7 @@ class Executor:
             if digest not in state.outputs.values():
                 return  # another thread already recomputed it
             what = "missing" if exc.actual is None else f"corrupt (content hash {exc.actual[:12]})"
-            self.progress.message(
+            self.progress.warn(
                 f"cache: object {digest[:12]} of `{node_id}` is {what}: dropped, recomputing "
                 f"`{node_id}`"
             )
@@ -575,7 +578,7 @@ class Executor:
             state.error = f"{type(exc).__name__}: {exc}"
             state.reason = state.error
             tb = traceback.format_exc()
-            self.progress.message(f"{nid}: {type(exc).__name__} in {node.type.id}:\n{tb.rstrip()}")
+            self.progress.warn(f"{nid}: {type(exc).__name__} in {node.type.id}:\n{tb.rstrip()}")
         finally:
             self.progress.done(nid)
             if state.status in ("pending",):

@@ -48,7 +48,7 @@ def test_corrupt_object_is_reported_dropped_and_recomputed(ws, capsys):
     messages = []
 
     class Capture(Progress):
-        def message(self, text):
+        def warn(self, text):
             messages.append(text)
 
     graph = ws.graph(sets=("c.factor=10",))
