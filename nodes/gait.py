@@ -9,11 +9,14 @@ Two independent estimates per foot, compared:
   as the pair of kinds nearest (median frames) to the FK lift-offs and touch-downs.
 - FK contact: the foot's lowest polygon vertex is within ``height_tolerance`` legs of the floor
   line (image y, down) and that vertex moves slower than ``speed_tolerance`` legs per second.
-The phase records come from ``source`` (default ``fk``: it measures the floor directly, and the
-sieve cannot place turning points within about a quarter cycle of the clip's ends); each boundary
-says whether the other estimate confirms it within ``agree_frames``, every boundary where they
-differ by more is reported as a ``disagreement`` record, and the quadrature's own intervals are
-output as ``quadrature_phase`` records. Measured agreement of the two: docs/cues.md.
+The turning points sit a steady few frames from the contact changes (toe-off and heel-strike are
+not exactly the angle extremes), so each kind is shifted by its median lag to the FK changes.
+The phase records come from ``source``: ``combined`` (default) takes the quadrature's boundaries and
+FK's where the quadrature cannot see (the sieve reports no turning point within about a quarter
+cycle of the clip's ends); ``quadrature`` or ``fk`` take one estimate alone. Each boundary says
+whether the other estimate confirms it within ``agree_frames``; every boundary where they differ by
+more is reported as a ``disagreement`` record, and the quadrature's own intervals are output as
+``quadrature_phase`` records. Measured agreement: docs/cues.md.
 Frames are trajectory rows; intervals are [start, end) (nodes/types.py Events conventions).
 """
 
@@ -62,9 +65,10 @@ class GaitParams(BaseModel):
         description="boundaries further apart than this are reported as disagreements",
         json_schema_extra={"unit": "frames"},
     )
-    source: Literal["fk", "quadrature"] = Field(
-        "fk",
-        description="which estimate the phase records come from (the other one checks it)",
+    source: Literal["combined", "quadrature", "fk"] = Field(
+        "combined",
+        description="phases from: the quadrature, with FK where it cannot see (the clip's ends); "
+        "the quadrature only; or FK contact only",
         json_schema_extra={"unit": ""},
     )
 
@@ -191,6 +195,28 @@ def choose_kinds(
     return best
 
 
+def combined_contact(quad: np.ndarray, fk: np.ndarray, margin: int) -> np.ndarray:
+    """The quadrature's boundaries, plus FK's outside the span the quadrature covers (the sieve
+    reports no turning point near the clip's ends)."""
+    lift_q, down_q = transitions(quad)
+    lift_f, down_f = transitions(fk)
+    marks = np.concatenate([lift_q, down_q])
+    if len(marks) == 0:
+        return fk.copy()
+    lo, hi = marks.min() - margin, marks.max() + margin
+    lift = np.concatenate([lift_q, lift_f[(lift_f < lo) | (lift_f > hi)]])
+    down = np.concatenate([down_q, down_f[(down_f < lo) | (down_f > hi)]])
+    return contact_from_boundaries(len(quad), np.sort(lift), np.sort(down))
+
+
+def median_lag(frames: np.ndarray, targets: np.ndarray) -> int:
+    """Median signed frames from each target's nearest event to the target (0 if none)."""
+    if len(frames) == 0 or len(targets) == 0:
+        return 0
+    nearest = frames[np.argmin(np.abs(frames[None, :] - targets[:, None]), axis=1)]
+    return int(np.round(np.median(targets - nearest)))
+
+
 def contact_from_boundaries(n: int, liftoffs: np.ndarray, touchdowns: np.ndarray) -> np.ndarray:
     """On-floor state (n,) from lift-off/touch-down frames (state before the first one inferred)."""
     marks = sorted([(int(f), False) for f in liftoffs] + [(int(f), True) for f in touchdowns])
@@ -286,13 +312,22 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
         if kinds is None:
             quad_state = fk[foot].copy()  # no step in the clip: nothing to calibrate against
         else:
-            quad_state = quadrature_contact(n, events, *kinds)
+            # the turning points sit a steady few frames from the contact changes (heel-strike and
+            # toe-off are not exactly the extremes): shift each kind by its median lag
+            lags = (median_lag(events[kinds[0]], lift_fk), median_lag(events[kinds[1]], down_fk))
+            info.setdefault("lags", {})[foot] = list(lags)
+            shifted = {kinds[0]: events[kinds[0]] + lags[0], kinds[1]: events[kinds[1]] + lags[1]}
+            quad_state = quadrature_contact(n, shifted, *kinds)
         lift_q, down_q = transitions(quad_state)
         records += disagreements(foot, "liftoff", lift_q, lift_fk, p.agree_frames)
         records += disagreements(foot, "touchdown", down_q, down_fk, p.agree_frames)
-        state = quad_state if p.source == "quadrature" else fk[foot]
+        if p.source == "quadrature":
+            state = quad_state
+        elif p.source == "fk" or kinds is None:
+            state = fk[foot]
+        else:
+            state = combined_contact(quad_state, fk[foot], p.agree_frames)
         states[foot] = state
-        lift_q, down_q = transitions(quad_state)
         for on, a, b in runs(state):
             records.append(
                 {

@@ -75,19 +75,34 @@ def test_synth_bvh_walk_with_panning_camera() -> None:
     assert len(errors) >= 20 and max(errors) <= 2, errors
 
 
-def test_quadrature_agrees_with_fk_on_interior_boundaries() -> None:
+def interior_errors(truth: dict, quad: dict, n: int, edge: int = 20) -> list[int]:
+    errors = []
+    for foot, contact in truth.items():
+        for true, found in zip(transitions(contact), transitions(quad[foot]), strict=True):
+            inner = true[(true > edge) & (true < n - edge)]
+            assert len(inner) >= 3
+            errors += [int(np.min(np.abs(found - f))) for f in inner]
+    return errors
+
+
+def test_quadrature_alone_on_interior_boundaries() -> None:
     """The turning-point estimate alone, away from the clip's ends (where the sieve reports no
-    turning point), on the synthetic walker: within 3 frames of the FK contact."""
+    turning point), on the synthetic walker: within 2 frames of truth contact."""
     from nodes.synth import SynthParams, figure_truth
 
     truth = figure_truth(SynthParams(figure="walker", frames=150, width=320, height=240))
-    n = len(truth.pose)
     quad, _, _ = gait_phases(truth.doll, truth.pose, GaitParams(source="quadrature"))
-    for foot, contact in truth.contact.items():
-        for true, found in zip(transitions(contact), transitions(quad[foot]), strict=True):
-            inner = true[(true > 20) & (true < n - 20)]
-            assert len(inner) >= 3
-            assert max(int(np.min(np.abs(found - f))) for f in inner) <= 3
+    assert max(interior_errors(truth.contact, quad, len(truth.pose))) <= 2
+
+
+@pytest.mark.skipif(not DATA.is_file(), reason=f"real mocap clip {DATA} is not available")
+def test_quadrature_alone_on_the_mocap_walk() -> None:
+    from nodes.poseio import PoseLoadParams, load_pose_file
+
+    doll, pose, meta = load_pose_file(PoseLoadParams(path=str(DATA)))
+    quad, _, info = gait_phases(doll, pose, GaitParams(source="quadrature"))
+    assert max(interior_errors(meta["contact"], quad, len(pose))) <= 2
+    assert all(abs(lag) <= 5 for lags in info["lags"].values() for lag in lags)
 
 
 def test_node_events_and_errors() -> None:
