@@ -155,6 +155,8 @@ def explain(node: ResolvedNode, components: dict[str, Any], last: dict[str, Any]
     if not last or "components" not in last:
         return "never run"
     old = last["components"]
+    if last.get("failed") and old == components:
+        return f"failed last time: {_short(last['failed'])}"
     reasons: list[str] = []
     if old.get("type") != components["type"]:
         reasons.append(f"node type changed: {old.get('type')} -> {components['type']}")
@@ -573,10 +575,12 @@ class Executor:
             state.status = "failed"
             state.error = str(exc)
             state.reason = str(exc)
+            self._note_failure(nid, node, state)
         except Exception as exc:  # a bug in a node (or a codec): show where
             state.status = "failed"
             state.error = f"{type(exc).__name__}: {exc}"
             state.reason = state.error
+            self._note_failure(nid, node, state)
             tb = traceback.format_exc()
             self.progress.warn(f"{nid}: {type(exc).__name__} in {node.type.id}:\n{tb.rstrip()}")
         finally:
@@ -586,6 +590,15 @@ class Executor:
             if state.status != "ran" or not state.seconds:
                 state.seconds = time.perf_counter() - start
             self._release(nid)
+
+    def _note_failure(self, nid: str, node: ResolvedNode, state: NodeState) -> None:
+        if state.components is not None:
+            self.new_last[nid] = {
+                "key": state.key,
+                "components": state.components,
+                "display_params": node.display_params,
+                "failed": state.error,
+            }
 
     def _release(self, nid: str) -> None:
         """Forget loaded input values no remaining consumer needs (big artifacts free early)."""

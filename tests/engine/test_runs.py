@@ -61,6 +61,7 @@ def test_failing_node_stops_only_its_descendants(ws):
     }
     assert states["left"].error == "input 2.0 is not acceptable"
     assert "upstream `left`" in states["join"].reason
+    assert ws.plan()["left"].reason == "failed last time: input 2.0 is not acceptable"
     # what succeeded stays cached
     states = ws.run()
     assert {n: s.status for n, s in states.items() if s.status == "cached"}.keys() == {
