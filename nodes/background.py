@@ -208,6 +208,9 @@ def extract_sprites(
     candidates: int = 120,
     pad_px: int = 4,
     occluder_margin_px: float = 2.0,
+    matte_frames: int = 12,
+    matte_band_px: float = 5.0,
+    matte_threshold: float = 30.0,
 ) -> tuple[dict[str, dict], dict]:
     """Each part's BGRA sprite in its local frame, from the least occluded frames.
 
@@ -261,9 +264,16 @@ def extract_sprites(
             "inside": inside,
             "chosen": chosen,
             "visible": {r: visible[r] for r in chosen},
+            "matte_rows": [],
         }
+        if matte_frames > 0:
+            step = max(1, len(rows) // matte_frames)
+            plans[part.name]["matte_rows"] = [int(r) for r in rows[::step][:matte_frames]]
+            plans[part.name]["visible"].update(
+                {r: visible[r] for r in plans[part.name]["matte_rows"]}
+            )
 
-    needed = sorted({r for p in plans.values() for r in p["chosen"]})
+    needed = sorted({r for p in plans.values() for r in p["chosen"] + p["matte_rows"]})
     frames = (
         dict(zip(needed, sample_frames(video, needed, pose.start_frame), strict=True))
         if needed
@@ -304,6 +314,25 @@ def extract_sprites(
         if missing.any():
             texture = cv2.inpaint(texture, missing.astype(np.uint8) * 255, 3, cv2.INPAINT_TELEA)
         alpha = fill_polygons((sh, sw), [part.polygon + origin], antialias=True)
+        rim = matte_rim(
+            texture,
+            inside,
+            {r: frames[r] for r in plan["matte_rows"]},
+            plan["visible"],
+            R,
+            t,
+            origin,
+            matte_band_px,
+            matte_threshold,
+        )
+        rim_fraction = float(rim.sum() / inside.sum())
+        if 0 < rim_fraction < 0.5:  # more would mean the pose, not the outline, is off
+            # the part's texels plus 1 px (its anti-aliased edge), softened
+            region = dilate((inside & ~rim).astype(np.uint8) * 255, 1).astype(np.float32) / 255
+            region *= cv2.GaussianBlur(region, (0, 0), 0.7)
+            alpha = np.round(alpha * region).astype(np.uint8)
+        else:
+            rim_fraction = 0.0
         sprites[part.name] = {
             "rgba": np.dstack([texture, alpha]),
             "origin": [float(origin[0]), float(origin[1])],
@@ -311,8 +340,72 @@ def extract_sprites(
         info[part.name] = {
             "rows": plan["chosen"],
             "coverage": round(coverage, 6),
+            "matted_fraction": round(rim_fraction, 6),
         }
     return sprites, info
+
+
+def matte_rim(
+    texture: np.ndarray,
+    inside: np.ndarray,
+    frames: dict[int, np.ndarray],
+    visible: dict[int, np.ndarray],
+    R: np.ndarray,
+    t: np.ndarray,
+    origin: np.ndarray,
+    band_px: float,
+    threshold: float,
+    min_piece_texels: int = 40,
+) -> np.ndarray:
+    """bool (h, w): texels inside the outline, within ``band_px`` of it, that are not the part.
+
+    A part is rigid, so in its own frame its texels look the same on every frame; what the outline
+    took in by mistake (background or a farther part around a thin rod) changes as the part moves.
+    A texel is matted out when it differs from the sprite texture by more than ``threshold``
+    (grey levels, largest channel) on more than 70% of the frames where it is visible (at least
+    four). Only texels connected to the outside through such texels count (never interior holes);
+    crumbs left between matted texels (pieces under ``min_piece_texels`` cut off from the part's
+    interior) go too.
+    """
+    import cv2
+
+    sh, sw = inside.shape
+    differs = np.zeros((sh, sw), np.int32)
+    seen = np.zeros((sh, sw), np.int32)
+    tex = texture.astype(np.int16)
+    for r, frame in frames.items():
+        warped = cv2.warpAffine(
+            frame,
+            sprite_to_image(R[r], t[r], origin),
+            (sw, sh),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        vis = visible[r]
+        differs += vis & (np.abs(warped.astype(np.int16) - tex).max(2) > threshold)
+        seen += vis
+    band = inside & (dilate((~inside).astype(np.uint8) * 255, band_px) > 0)
+    candidate = band & (seen >= 4) & (differs * 10 > 7 * seen)
+    # keep only what touches the outside (flood from the sprite's transparent margin)
+    grow = (~inside).astype(np.uint8)
+    reach = candidate.astype(np.uint8)
+    count, labels = cv2.connectedComponents(np.maximum(grow, reach), connectivity=4)
+    outside_labels = np.unique(labels[~inside])
+    rim = candidate & np.isin(labels, outside_labels)
+    # what is left in the band after matting: open it (crumbs of the background between matted
+    # texels) and drop pieces cut off from the interior
+    keep = (inside & ~rim).astype(np.uint8)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
+    opened = cv2.morphologyEx(keep, cv2.MORPH_OPEN, kernel) > 0
+    keep = (keep > 0) & (opened | ~band)
+    count, labels = cv2.connectedComponents(keep.astype(np.uint8), connectivity=8)
+    sizes = np.bincount(labels[keep], minlength=count)
+    anchored = set(np.unique(labels[inside & ~band & keep]).tolist())
+    if count > 1:
+        anchored.add(int(np.argmax(sizes[1:]) + 1))  # a part thinner than the band
+    big = {i for i in range(1, count) if sizes[i] >= min_piece_texels}
+    keep &= np.isin(labels, sorted((anchored | big) - {0}))
+    return inside & ~keep
 
 
 # --- node wrappers ----------------------------------------------------------------------------
