@@ -21,7 +21,10 @@ REF_PATTERN = r"^[A-Za-z_][A-Za-z0-9_-]*(\.[A-Za-z_][A-Za-z0-9_-]*)?$"
 
 def params_schema(node_type: NodeType) -> dict[str, Any]:
     """The params model's JSON Schema (pydantic's, with its own ``$defs``)."""
-    schema = node_type.params.model_json_schema()
+    try:
+        schema = node_type.params.model_json_schema()
+    except Exception as exc:  # a param type pydantic cannot describe: stay permissive
+        return {"type": "object", "description": f"(no JSON Schema: {type(exc).__name__}: {exc})"}
     if node_type.params.model_config.get("extra") != "allow":
         schema.setdefault("additionalProperties", False)
     return schema
