@@ -208,9 +208,9 @@ def extract_sprites(
     candidates: int = 120,
     pad_px: int = 4,
     occluder_margin_px: float = 2.0,
-    matte_frames: int = 12,
+    matte_frames: int = 0,
     matte_band_px: float = 5.0,
-    matte_threshold: float = 30.0,
+    matte_threshold: float = 25.0,
 ) -> tuple[dict[str, dict], dict]:
     """Each part's BGRA sprite in its local frame, from the least occluded frames.
 
@@ -362,7 +362,7 @@ def matte_rim(
     A part is rigid, so in its own frame its texels look the same on every frame; what the outline
     took in by mistake (background or a farther part around a thin rod) changes as the part moves.
     A texel is matted out when it differs from the sprite texture by more than ``threshold``
-    (grey levels, largest channel) on more than 70% of the frames where it is visible (at least
+    (grey levels, largest channel) on more than 60% of the frames where it is visible (at least
     four). Only texels connected to the outside through such texels count (never interior holes);
     crumbs left between matted texels (pieces under ``min_piece_texels`` cut off from the part's
     interior) go too.
@@ -385,7 +385,7 @@ def matte_rim(
         differs += vis & (np.abs(warped.astype(np.int16) - tex).max(2) > threshold)
         seen += vis
     band = inside & (dilate((~inside).astype(np.uint8) * 255, band_px) > 0)
-    candidate = band & (seen >= 4) & (differs * 10 > 7 * seen)
+    candidate = band & (seen >= 4) & (differs * 10 > 6 * seen)
     # keep only what touches the outside (flood from the sprite's transparent margin)
     grow = (~inside).astype(np.uint8)
     reach = candidate.astype(np.uint8)
@@ -519,6 +519,14 @@ class SpriteParams(BaseModel):
         "which texels are visible",
         json_schema_extra={"unit": "px"},
     )
+    matte_frames: int = Field(
+        0,
+        ge=0,
+        le=60,
+        description="frames used to matte the outline's rim by rigidity (texels "
+        "that change as the part moves are not the part); 0 = off, use the outline as is",
+        json_schema_extra={"unit": "frames"},
+    )
 
 
 @node(
@@ -546,6 +554,7 @@ def run_sprites(ctx, params: SpriteParams, video, doll, pose):
         params.candidates,
         params.pad_px,
         params.occluder_margin_px,
+        params.matte_frames,
     )
     for name, i in info.items():
         if i["coverage"] < 0.999:

@@ -163,3 +163,33 @@ def test_sprite_node_rejects_a_pose_longer_than_the_clip(clip, ctx):
     out = run_sprites(ctx, SpriteParams(), video, doll, pose)["sprites"]
     assert set(out.parts) == {"body", "arm"}
     assert out.meta["parts"]["arm"]["coverage"] == 1.0
+
+
+def test_a_too_wide_outline_is_matted_back_to_the_part(clip):
+    """An outline 4 px too wide each side (as a rough tracker outline is): the rim it takes in
+    shows whatever is behind, which changes as the part swings, so the sprite's alpha drops it."""
+    video, doll, pose, _ = clip
+    from nodes.kinematics import Doll, Part
+
+    wide_arm = ARM + np.array([[-4, -4], [4, -4], [4, 4], [-4, 4]])
+    wide = Doll(
+        [doll.parts[0], Part("arm", "body", wide_arm, doll.parts[1].pivot, depth=0)], doll.fps
+    )
+    sprites, info = extract_sprites(video, wide, pose, matte_frames=12)
+    s = sprites["arm"]
+    rgba, origin = s["rgba"], np.array(s["origin"])
+    h, w = rgba.shape[:2]
+    true_inside = fill_polygons((h, w), [ARM + origin]) > 0
+    wide_inside = fill_polygons((h, w), [wide_arm + origin]) > 0
+    from nodes.background import dilate
+
+    rim = wide_inside & ~(dilate(true_inside.astype(np.uint8) * 255, 1) > 0)
+    # the pivot end barely moves (what is behind it hardly changes): judge the swinging half
+    far = np.arange(h)[:, None] - origin[1] > 50
+    matted = (rgba[..., 3][rim & far] < 128).mean()
+    core = true_inside & ~(dilate((~true_inside).astype(np.uint8) * 255, 1) > 0)
+    kept = (rgba[..., 3][core] == 255).mean()
+    print(f"rim matted {matted:.3f}, core kept {kept:.3f}")
+    assert matted > 0.4  # half the rim: a heuristic, off by default (matte_frames=0)
+    assert kept > 0.95
+    assert 0.1 < info["arm"]["matted_fraction"] < 0.5
