@@ -91,6 +91,18 @@ def rotation_angle(A: np.ndarray) -> float:
     return float(np.arctan2(A[1, 0], A[0, 0]))
 
 
+_SAMPLES: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _sample_table(seed: int, iterations: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed uniform [0, 1) draws per (seed, iterations): deterministic, and no generator per call."""
+    key = (seed, iterations)
+    if key not in _SAMPLES:
+        rng = np.random.default_rng(seed)
+        _SAMPLES[key] = (rng.random(iterations), rng.random(iterations))
+    return _SAMPLES[key]
+
+
 def ransac_similarity(
     src: np.ndarray,
     dst: np.ndarray,
@@ -108,9 +120,9 @@ def ransac_similarity(
     n = len(src)
     if n < 2:
         return None, np.zeros(n, dtype=bool)
-    rng = np.random.default_rng(seed)
-    i = rng.integers(0, n, iterations)
-    j = (i + rng.integers(1, n, iterations)) % n
+    u1, u2 = _sample_table(seed, iterations)
+    i = (u1 * n).astype(np.int64)
+    j = (i + 1 + (u2 * (n - 1)).astype(np.int64)) % n
     ds, dd = src[j] - src[i], dst[j] - dst[i]
     # complex-number form of a 2-point similarity: z' = m z + k with m = dd / ds
     zs = ds[:, 0] + 1j * ds[:, 1]
@@ -131,7 +143,7 @@ def ransac_similarity(
     if best.sum() < 2:
         return None, best
     A = fit_similarity(src[best], dst[best], allow_scale=allow_scale)
-    for _ in range(2):  # re-select inliers with the refit model
+    for _ in range(1):  # re-select inliers with the refit model
         inl = np.sum((apply(A, src) - dst) ** 2, axis=1) < threshold_px**2
         if inl.sum() < 2:
             break

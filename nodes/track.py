@@ -436,10 +436,24 @@ class PartState:
     last_good: np.ndarray
     lost: bool = False
     lost_since: int = -1
-    prev_points: np.ndarray | None = None  # Harris corners of the previous frame (image coords)
+    prev_points: np.ndarray | None = None  # the part's points found in the previous frame
     noise: float = 4.0  # typical |current - warped reference| over the part (grey levels)
     mask_cache: dict = field(default_factory=dict)
     events: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Fit:
+    """One alignment of a part's frame-0 appearance to the current frame."""
+
+    A: np.ndarray  # 2x3 frame 0 -> frame t
+    inliers: int = 0
+    used: int = 0  # reference points usable (in frame, not under nearer parts)
+    residual: float = 99.0  # RMS of the inlier matches (px)
+    photometric: float = 255.0  # 40th percentile of |pixels - warped reference| (grey levels)
+    visible: float = 0.0  # usable / reference points
+    correlation: float = 0.0  # ZNCC of the warped reference with the pixels
+    points: np.ndarray | None = None  # inlier matches' positions in this frame (image coords)
 
 
 def harris_corners(
@@ -632,7 +646,8 @@ class Tracker:
             nearer = [
                 current[o] for o in current if self.in_front(o, name) and not self.parts[o].lost
             ]
-            found, A, n_inl, conf = self._track_part(state, gray, nearer)
+            found, fit, conf = self._track_part(state, gray, nearer)
+            A, n_inl = fit.A, fit.inliers
             if found:
                 if state.lost:
                     state.events.append(
@@ -659,17 +674,20 @@ class Tracker:
             self.inliers[name].append(int(n_inl))
             self.confidence[name].append(float(conf) if found else 0.0)
             self.lost[name].append(not found)
-            # corners for the next frame's inter-frame step, masked by nearer parts
+            # the part's points as found in this frame seed the next frame's inter-frame step;
+            # few of them (a small or half-hidden part): Harris corners of this frame instead
+            state.prev_points = None
             if found:
-                state.prev_points = self._corners_now(gray, current[name], nearer)
-            else:
-                state.prev_points = None
+                state.prev_points = fit.points
+                if fit.points is None or len(fit.points) < 30:
+                    state.prev_points = self._corners_now(gray, current[name], nearer)
         self._vote_depth(gray, current)
         self.prev_gray = gray
 
     def _corners_now(
         self, gray: np.ndarray, poly: np.ndarray, nearer: list[np.ndarray]
     ) -> np.ndarray:
+        """Harris corners of this frame inside a polygon, minus what nearer parts cover."""
         box = bbox(poly, 0, self.size)
         mask = raster([poly], box)
         if nearer:
@@ -678,8 +696,8 @@ class Tracker:
 
     def _track_part(
         self, state: PartState, gray: np.ndarray, nearer: list[np.ndarray]
-    ) -> tuple[bool, np.ndarray, int, float]:
-        """Find the part in this frame: (found, transform, inliers, confidence)."""
+    ) -> tuple[bool, Fit, float]:
+        """Find the part in this frame: (found, best fit, confidence in [0, 1])."""
         p = self.params
         if state.lost:
             # coast: no acceleration, decaying velocity, so the prediction never runs away
@@ -697,40 +715,39 @@ class Tracker:
             result = self._refine(state, gray, candidates[tried], nearer)
             tried += 1
             if result is not None:
-                A_ref, n_inl, n_used, resid, photo, visible, zncc = result
-                frac = n_inl / max(n_used, 1)
-                found = n_inl >= p.min_inliers and frac >= p.min_inlier_fraction
-                found = found and visible >= p.min_visible
+                fit = result
+                frac = fit.inliers / max(fit.used, 1)
+                found = fit.inliers >= p.min_inliers and frac >= p.min_inlier_fraction
+                found = found and fit.visible >= p.min_visible
                 # the warped reference must look like the pixels (to within the part's usual error);
                 # a part coming back must match clearly: no recovery onto a look-alike
                 if state.lost:
-                    found = found and frac >= 0.4 and n_inl >= p.min_inliers + 3
-                    found = found and photo <= 0.5 * p.max_photometric * state.noise + 2.0
-                    found = found and zncc >= p.recover_correlation
+                    found = found and frac >= 0.4 and fit.inliers >= p.min_inliers + 3
+                    found = found and fit.photometric <= 0.5 * p.max_photometric * state.noise + 2.0
+                    found = found and fit.correlation >= p.recover_correlation
                 else:
-                    found = found and photo <= p.max_photometric * state.noise + 4.0
-                    found = found and zncc >= p.track_correlation
-                conf = frac * min(1.0, visible / 0.5) * np.exp(-(resid**2))
-                key = (found, zncc if found else n_inl)
+                    found = found and fit.photometric <= p.max_photometric * state.noise + 4.0
+                    found = found and fit.correlation >= p.track_correlation
+                conf = frac * min(1.0, fit.visible / 0.5) * np.exp(-(fit.residual**2))
+                key = (found, fit.correlation if found else fit.inliers)
                 if best is None or key > best[0]:
-                    best = (key, found, A_ref, n_inl, float(np.clip(conf, 0, 1)), photo)
+                    best = (key, found, fit, float(np.clip(conf, 0, 1)))
             if tried == 1 and not state.lost:
                 # a jump away from the prediction, or a poor photometric fit, may be a false match
                 # (periodic texture, a passing part): also try the prediction and the last pose
-                suspicious = best is None or not best[1] or best[5] > 1.5 * state.noise + 2.0
-                if best is not None and best[1]:
-                    jump = np.abs(
-                        apply(best[2], state.polygon) - apply(A_pred, state.polygon)
-                    ).max()
-                    suspicious = suspicious or jump > p.jump_px
+                suspicious = best is None or not best[1]
+                if not suspicious:
+                    fit = best[2]
+                    jump = np.abs(apply(fit.A, state.polygon) - apply(A_pred, state.polygon)).max()
+                    suspicious = jump > p.jump_px or fit.photometric > 1.5 * state.noise + 2.0
                 if suspicious:
                     candidates += [A_pred, state.A]
         if best is None:
-            return False, state.A, 0, 0.0
-        _key, found, A_ref, n_inl, conf, photo = best
+            return False, Fit(state.A), 0.0
+        _key, found, fit, conf = best
         if found:
-            state.noise = 0.9 * state.noise + 0.1 * photo
-        return found, A_ref, n_inl, conf
+            state.noise = 0.9 * state.noise + 0.1 * fit.photometric
+        return found, fit, conf
 
     def _interframe(
         self, state: PartState, gray: np.ndarray, A_pred: np.ndarray
@@ -802,12 +819,10 @@ class Tracker:
 
     def _refine(
         self, state: PartState, gray: np.ndarray, A: np.ndarray, nearer: list[np.ndarray]
-    ) -> tuple[np.ndarray, int, int, float, float, float, float] | None:
+    ) -> Fit | None:
         """Align the part's frame-0 appearance, warped by A, to this frame; refit frame 0 -> t.
 
-        Returns (A, inliers, usable points, RMS residual px, photometric error grey levels (40th
-        percentile), visible fraction, normalised cross-correlation of the warped reference with the
-        pixels) or None when the part's region is outside the frame.
+        Returns the fit, or None when the part's region is outside the frame.
         """
         import cv2
 
@@ -839,24 +854,25 @@ class Tracker:
             visible = float(usable.sum()) / n_keep
             n_used = int(usable.sum())
             if n_used < 3:
-                return A, 0, n_used, 99.0, 255.0, visible, 0.0
+                return Fit(A, 0, n_used, visible=visible)
             levels = (p.pyramid_levels if state.lost else 1) if npass == 0 else 0
             q1, ok = lucas_kanade(template, cur, q[usable], q[usable], p, levels)
             src = ref_pts[usable][ok]
             dst = q1[ok] + [x0, y0]
             if len(src) < 3:
-                return A, 0, n_used, 99.0, 255.0, visible, 0.0
+                return Fit(A, 0, n_used, visible=visible)
             A_new, inl = ransac_similarity(src, dst, p.refine_px, p.allow_scale, iterations=48)
             if A_new is None:
-                return A, 0, n_used, 99.0, 255.0, visible, 0.0
+                return Fit(A, 0, n_used, visible=visible)
             A = A_new
             n_inl = int(inl.sum())
             resid = float(np.sqrt(np.mean(np.sum((apply(A, src[inl]) - dst[inl]) ** 2, 1))))
+            tracked = dst[inl]
         # photometric error of the final pose over the visible part (every second pixel)
         box = bbox(apply(A, state.polygon), 0, self.size)
         x0, y0, x1, y1 = box
         if x1 - x0 < 2 or y1 - y0 < 2:
-            return A, n_inl, n_used, resid, 255.0, visible, 0.0
+            return Fit(A, n_inl, n_used, resid, visible=visible)
         warped, own, _ = self._warp_reference(A, box, ref_mask, box0)
         if nearer:
             own[raster(nearer, box) > 0] = 0
@@ -872,7 +888,7 @@ class Tracker:
             a_ -= a_.mean()
             b_ -= b_.mean()
             zncc = float((a_ @ b_) / (np.sqrt((a_ @ a_) * (b_ @ b_)) + 1e-6))
-        return A, n_inl, n_used, resid, photo, visible, zncc
+        return Fit(A, n_inl, n_used, resid, photo, visible, zncc, tracked)
 
     def _search(self, state: PartState, gray: np.ndarray, A_pred: np.ndarray) -> list[np.ndarray]:
         """Re-detection of a lost part around its predicted position.
@@ -987,6 +1003,46 @@ class Tracker:
         )
 
 
+def prefetch(frames, depth: int = 4):
+    """Iterate ``frames`` with decoding run ahead in a background thread (PyAV and OpenCV release
+    the GIL), so decode overlaps tracking on a second core. Holds at most ``depth`` frames."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for frame in frames:
+                while not stop.is_set():
+                    try:
+                        q.put(frame, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as exc:  # re-raised in the consumer
+            q.put(exc)
+
+    thread = threading.Thread(target=produce, name="track-decode", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+
+
 def track_parts(
     frames,
     polygons: dict[str, np.ndarray],
@@ -1001,7 +1057,7 @@ def track_parts(
 
     if params.threads:
         cv2.setNumThreads(params.threads)
-    it = iter(frames)
+    it = prefetch(frames)
     first = next(it, None)
     if first is None:
         raise NodeError("video: the clip has no frames to track")
