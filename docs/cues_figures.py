@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from nodes.anticipation import AnticipationParams, anticipate, window_record  # noqa: E402
-from nodes.caricature import ExaggerateParams, exaggerate, held_mask  # noqa: E402
+from nodes.caricature import ExaggerateParams, run_exaggerate  # noqa: E402
 from nodes.cartoon import automatic_sigma, cartoon_filter  # noqa: E402
 from nodes.gait import GaitParams, gait_phases  # noqa: E402
 from nodes.kinematics import PoseTrajectory, forward_kinematics  # noqa: E402
@@ -189,13 +190,11 @@ def doll_sheet(doll, poses: list[tuple[str, PoseTrajectory]], frames: list[int],
 def caricature_figure(doll, pose, columns, title, png, sheet=None) -> dict:
     states, records, info = gait_phases(doll, pose, GaitParams())
     events = Events(records)
-    chosen = pose.angle_columns()
-    idx = [pose.columns.index(c) for c in chosen]
-    held, _ = held_mask(chosen, len(pose), events, doll, True)
-    params = ExaggerateParams(exaggeration=2.2, detail_gain=1.2, hold_ramp_frames=3)
-    values = pose.values.copy()
-    values[:, idx] = exaggerate(pose.values[:, idx], held, params)
-    out = pose.with_values(values)
+    monty_python = ExaggerateParams(
+        exaggeration=2.2, detail_gain=1.2, hold_ramp_frames=3, plant="root"
+    )  # the preset
+    ctx = types.SimpleNamespace(node_id="x", progress=lambda *a, **k: None, log=lambda m: None)
+    out = run_exaggerate(ctx, monty_python, pose, events, doll)["pose"]
     img = render_pose_plot(pose, out, events, PlotParams(columns=columns, title=title))
     write_png(png, img)
     if sheet is not None:

@@ -14,16 +14,23 @@ Holds (eq. 12-13, p' = p + M^T (q' - q)): M(t) drops the dimensions held at fram
   M: each column's change is multiplied by m_j(t), 0 on held frames and rising by a raised cosine
   to 1 over ``hold_ramp_frames`` frames away from them, so a hold boundary has no jump.
 The plant (a foot on the floor must not move): a foot's angle alone is not enough once the hip and
-  knee angles change, so while a foot is on the floor (``phase`` events with state ``on`` from
-  gait.phases) we hold its whole kinematic chain: every selected column of the parts from the root
-  down to the foot (the root's orientation and, if selected, root.x/root.y, then hip, knee,
-  ankle). The planted foot's world polygon is then exactly its input one, by forward kinematics;
-  what is exaggerated is everything free at that instant (the swing leg, arms, the root in flight).
+  knee angles change (``plant: foot`` does only that, and the foot slides). While a foot is on the
+  floor (``phase`` events with state ``on`` from gait.phases):
+  ``plant: chain`` (default) holds its whole kinematic chain: every selected column of the parts
+  from the root down to the foot (the root's orientation, root.x/root.y if selected, hip, knee,
+  ankle). Forward kinematics then puts the planted foot exactly where it was; what is exaggerated is
+  everything free at that instant (the swing leg, arms, the root when no foot is down).
+  ``plant: root`` lets the root's orientation be exaggerated too, and solves the plant by moving the
+  root: the stance hip counter-turns by the root's change D (the leg keeps its world pose) and the
+  root is translated so that the hip stays where it was (plant_by_moving_root). Exact in single
+  support and when both hips share a pivot; otherwise off by |D| x the hips' distance.
 Units: frames; every column in its own units (rad; px for root.x/root.y - mixing them in one PCA
 weights px heavily, so select columns of one kind).
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -93,9 +100,11 @@ class ExaggerateParams(BaseModel):
         description="a held column's change rises from 0 to full over these frames off a hold",
         json_schema_extra={"unit": "frames"},
     )
-    hold_chain: bool = Field(
-        True,
-        description="a planted foot holds its chain from the root (False: the foot's angle only)",
+    plant: Literal["chain", "root", "foot"] = Field(
+        "chain",
+        description="how a planted foot stays put: chain = hold its chain from the root; root = "
+        "the root turns freely, the stance hip counter-turns and the root moves; foot = hold the "
+        "foot's own angle only (it slides)",
         json_schema_extra={"unit": ""},
     )
     columns: list[str] = Field(
@@ -201,37 +210,89 @@ def exaggerate(values: np.ndarray, held: np.ndarray | None, p: ExaggerateParams)
 
 
 # --- holds from gait.phases -------------------------------------------------------------------
-def held_mask(
-    columns: list[str], n: int, events, doll, hold_chain: bool
-) -> tuple[np.ndarray, list[str]]:
-    """(n, len(columns)) bool: which chosen column is held at which frame; and notes for the log."""
+def leg_chain(doll, foot: str) -> list[str]:
+    """Parts from the root down to ``foot`` (inclusive), root first."""
+    if foot not in doll.names:
+        raise NodeError(f"cue.exaggerate: phase event for foot {foot!r}, not a doll part")
+    chain = []
+    part = foot
+    while part is not None:
+        chain.append(part)
+        part = doll.part(part).parent
+    return chain[::-1]
+
+
+def planted_frames(events, n: int) -> dict[str, np.ndarray]:
+    """Foot -> (n,) bool, on the floor (``phase`` records with state ``on``)."""
+    planted: dict[str, np.ndarray] = {}
+    for rec in events.of_kind("phase") if events is not None else []:
+        if rec.get("state") == "on":
+            a, b = max(0, int(rec["start"])), min(n, int(rec["end"]))
+            planted.setdefault(rec["foot"], np.zeros(n, bool))[a:b] = True
+    return planted
+
+
+def held_mask(columns: list[str], n: int, events, doll, plant: str) -> tuple[np.ndarray, list[str]]:
+    """(n, len(columns)) bool: which chosen column is held at which frame; and notes for the log.
+
+    chain: the planted foot's chain from the root (root.x, root.y and every theta); root: the same
+    but the root's orientation stays free; foot (or no doll): the foot's own angle only."""
     held = np.zeros((n, len(columns)), bool)
     notes = []
-    if events is None:
-        return held, notes
     index = {c: j for j, c in enumerate(columns)}
-    for rec in events.of_kind("phase"):
-        if rec.get("state") != "on":
-            continue
-        foot = rec["foot"]
-        if doll is not None and hold_chain:
-            if foot not in doll.names:
-                raise NodeError(f"cue.exaggerate: phase event for foot {foot!r}, not a doll part")
-            chain = []
-            part = foot
-            while part is not None:
-                chain.append(part)
-                part = doll.part(part).parent
+    planted = planted_frames(events, n)
+    for foot, on in planted.items():
+        if doll is not None and plant != "foot":
+            chain = leg_chain(doll, foot)
+            if plant == "root":
+                chain = chain[1:]
             names = [f"{p}.theta" for p in chain] + ["root.x", "root.y"]
         else:
             names = [f"{foot}.theta"]
-        a, b = max(0, int(rec["start"])), min(n, int(rec["end"]))
         for name in names:
             if name in index:
-                held[a:b, index[name]] = True
-    if doll is None and hold_chain and events.of_kind("phase"):
+                held[on, index[name]] = True
+    if doll is None and plant != "foot" and planted:
         notes.append("no doll connected: holding each planted foot's own angle only")
     return held, notes
+
+
+def plant_by_moving_root(
+    doll, before: np.ndarray, after: np.ndarray, columns: list[str], planted: dict, ramp: int
+) -> np.ndarray:
+    """``plant: root``: the root's orientation changed by D(t); each planted leg's hip counter-turns
+    by D (so the leg keeps its world pose) and the root moves so the stance hip stays where it was:
+    c' = c + (R(theta) - R(theta')) h, h the hip's pivot in the root's frame (mean over planted
+    legs). Both fade out by a raised cosine over ``ramp`` frames after lift-off (and in before
+    touch-down), where the foot is in the air. before/after: (T, D) pose values."""
+    from nodes.kinematics import rotation
+
+    out = after.copy()
+    root = doll.root.name
+    j_theta = columns.index(f"{root}.theta")
+    delta = after[:, j_theta] - before[:, j_theta]
+    if not np.any(delta) or not planted:
+        return out
+    R0, R1 = rotation(before[:, j_theta]), rotation(after[:, j_theta])
+    shift_sum = np.zeros((len(before), 2))
+    weight_sum = np.zeros(len(before))
+    planted_sum = np.zeros((len(before), 2))
+    planted_count = np.zeros(len(before))
+    for foot, on in planted.items():
+        hip = leg_chain(doll, foot)[1]
+        w = 1.0 - hold_weight(on[:, None], ramp)[:, 0]  # 1 on the floor, fading off it
+        out[:, columns.index(f"{hip}.theta")] -= w * delta
+        shift = np.einsum("tij,j->ti", R0 - R1, doll.part(hip).pivot)
+        shift_sum += w[:, None] * shift
+        weight_sum += w
+        planted_sum[on] += shift[on]
+        planted_count[on] += 1
+    any_planted = planted_count > 0
+    shift = shift_sum / np.maximum(weight_sum, 1.0)[:, None]
+    shift[any_planted] = planted_sum[any_planted] / planted_count[any_planted, None]
+    out[:, columns.index("root.x")] += shift[:, 0]
+    out[:, columns.index("root.y")] += shift[:, 1]
+    return out
 
 
 @node(
@@ -254,10 +315,15 @@ def run_exaggerate(ctx, params: ExaggerateParams, pose, events=None, doll=None):
             f"cue.exaggerate: window start {params.start} is past the clip ({len(pose)})"
         )
     idx = [pose.columns.index(c) for c in columns]
-    held, notes = held_mask(columns, len(pose), events, doll, params.hold_chain)
+    held, notes = held_mask(columns, len(pose), events, doll, params.plant)
     for note in notes:
         ctx.log(note)
     values = pose.values.copy()
     values[:, idx] = exaggerate(pose.values[:, idx], held, params)
+    if params.plant == "root" and doll is not None and f"{doll.root.name}.theta" in columns:
+        planted = planted_frames(events, len(pose))
+        values = plant_by_moving_root(
+            doll, pose.values, values, pose.columns, planted, params.hold_ramp_frames
+        )
     ctx.progress(1, 1, "exaggerated")
     return {"pose": pose.with_values(values)}

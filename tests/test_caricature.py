@@ -81,13 +81,13 @@ def test_hold_weight_ramps() -> None:
     assert np.all(np.diff(w[14:19]) > 0) and np.all(np.diff(w[6:11]) < 0)
 
 
-def plant_check(doll, pose, exaggeration: float, hold_chain: bool = True) -> tuple[float, float]:
+def plant_check(doll, pose, exaggeration: float, plant: str = "chain") -> tuple[float, float]:
     """Largest move (px) of a planted foot's FK polygon against the input, while planted; and the
     largest swing-foot change (to show the caricature did something)."""
     states, records, _ = gait_phases(doll, pose, GaitParams())
     out = run_exaggerate(
         CTX,
-        ExaggerateParams(exaggeration=exaggeration, hold_chain=hold_chain),
+        ExaggerateParams(exaggeration=exaggeration, plant=plant),
         pose,
         Events(records),
         doll,
@@ -109,8 +109,10 @@ def test_walker_planted_foot_stays_put() -> None:
     assert moved < 1.0
     assert swing > 5.0
     # holding the foot's own angle only is not enough: hip and knee still change under it
-    moved_foot_only, _ = plant_check(truth.doll, truth.pose, 2.0, hold_chain=False)
+    moved_foot_only, _ = plant_check(truth.doll, truth.pose, 2.0, plant="foot")
     assert moved_foot_only > 5.0
+    moved_root, _ = plant_check(truth.doll, truth.pose, 2.0, plant="root")
+    assert moved_root < 1.0
     # the walker's camera is still, so the planted foot is still in the image too
     states, records, _ = gait_phases(truth.doll, truth.pose, GaitParams())
     out = run_exaggerate(
@@ -131,3 +133,21 @@ def test_mocap_walk_planted_foot_stays_put() -> None:
     moved, swing = plant_check(doll, pose, 2.0)
     assert moved < 1.0
     assert swing > 10.0
+    moved_root, _ = plant_check(doll, pose, 2.0, plant="root")
+    assert moved_root < 1.0
+
+
+@pytest.mark.skipif(not DATA.is_file(), reason=f"real mocap clip {DATA} is not available")
+def test_mocap_walk_root_plant_turns_the_torso_without_jumps() -> None:
+    from nodes.poseio import PoseLoadParams, load_pose_file
+
+    doll, pose, _ = load_pose_file(PoseLoadParams(path=str(DATA)))
+    _, records, _ = gait_phases(doll, pose, GaitParams())
+    params = ExaggerateParams(exaggeration=2.0, plant="root")
+    out = run_exaggerate(CTX, params, pose, Events(records), doll)["pose"]
+    torso_in, torso_out = pose.column("torso.theta"), out.column("torso.theta")
+    assert np.ptp(torso_out) > 1.5 * np.ptp(torso_in)  # the root is exaggerated too
+    gain = 1 + abs(params.exaggeration - 1)
+    for column in pose.columns:  # root.x/root.y move with the plant, without jumps
+        step_in = np.max(np.abs(np.diff(pose.column(column))))
+        assert np.max(np.abs(np.diff(out.column(column)))) <= gain * step_in + 1e-9, column
