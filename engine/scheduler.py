@@ -266,10 +266,42 @@ class Progress:
         self._last: dict[str, float] = {}
         self._started: dict[str, float] = {}
         self._line = False
+        self._ticker: threading.Thread | None = None
+
+    HEARTBEAT_S = 30.0  # a node silent this long gets a "still running" line (logs)
 
     def start(self, node_id: str) -> None:
         with self._lock:
             self._started[node_id] = time.monotonic()
+            if self._ticker is None and not self.quiet:
+                self._ticker = threading.Thread(
+                    target=self._tick, name="cuegraph-progress", daemon=True
+                )
+                self._ticker.start()
+
+    def _tick(self) -> None:
+        """Heartbeat for nodes that report no progress: elapsed time on the bar line / in logs."""
+        while True:
+            time.sleep(0.5 if self.tty else 1.0)
+            now = time.monotonic()
+            with self._lock:
+                if not self._started:  # nothing running: stop (start() makes a new one)
+                    self._ticker = None
+                    return
+                running = [
+                    (nid, now - t0)
+                    for nid, t0 in self._started.items()
+                    if now - self._last.get(nid, t0) >= (2.0 if self.tty else self.HEARTBEAT_S)
+                ]
+                for nid, elapsed in running[:1] if self.tty else running:
+                    if self.tty:
+                        self.stream.write(f"\r\x1b[K{nid}: running {elapsed:4.0f} s"[:200])
+                        self._line = True
+                    else:
+                        self.stream.write(f"{nid}: still running ({elapsed:.0f} s)\n")
+                        self._last[nid] = now
+                if running:
+                    self.stream.flush()
 
     def _clear(self) -> None:
         if self._line:
