@@ -1,20 +1,21 @@
 """snake.fit: shrink-wrap rough user outlines onto part boundaries on the first frame (paper §2).
 
-``method: snake`` (ALGORITHMS.md "snake.fit"): the rough outline (lying outside the part) is resampled
-densely and relaxed as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
-``(A + gamma I) x' = gamma x + F_edge(x) + balloon * g(x) * n_in(x)``, where A holds the elasticity
-(alpha) and rigidity (beta), F_edge pulls points up the gradient of the edge map (the colour gradient
-of the Gaussian-smoothed frame, normalised), and the inward balloon is damped by
-``g = 1 / (1 + (edge / edge_threshold)^2)`` so that it stalls on strong edges. It stops when no point
-moves more than ``tolerance`` px over a few iterations, then the polygon is simplified with
-``cv2.approxPolyDP``.
+``method: snake`` (ALGORITHMS.md "snake.fit"): the rough outline (lying outside the part) is
+resampled densely and relaxed as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
+``(A + gamma I) x' = gamma x + F_edge(x) + balloon * g(x) * n_in(x)`` (A circulant: solved by FFT),
+where A holds the elasticity (alpha) and rigidity (beta), F_edge pulls points up the gradient of the
+normalised edge map (colour gradient of the Gaussian-smoothed frame), and the inward balloon is
+scaled by g: with ``colour`` on, g = background likeness (colours seen along the outline, which
+lies outside the part) damped on strong edges; else g = (1 - edge / edge_threshold)^2 clipped at 0.
+Loops are cut as they form; the snake stops when the area it sweeps stops changing, its points are
+snapped to the edge ridge within ``snap`` px along the normal, and the polygon is simplified with
+``cv2.approxPolyDP``. A snake that shrinks to nothing is an error naming the part.
 
 ``method: grabcut``: cv2.grabCut seeded by the outline (outside = background, the outline's inner
 band = probable background, its core = probable foreground); the largest component's contour.
 
-Overlapping parts: the region of another part that this part's outline encloses (a beater drawn over
-its base) is ambiguous; see ``fit_contours`` for how the other outlines are used.
-Coordinates: image pixels, x right, y down, on the first frame of the clip.
+Overlapping parts: see ``fit_contours`` for how the other outlines are used. docs/snake.md has the
+measurements. Coordinates: image pixels, x right, y down, on the outlines' frame of the clip.
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def bilinear(field: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def remove_loops(points: np.ndarray, max_passes: int = 20) -> np.ndarray:
-    """Cut the loops of a closed polyline that crosses itself: keep the longer side of each crossing.
+    """Cut the loops of a closed polyline that crosses itself (keep the longer side of a crossing).
 
     A balloon snake pinned on a long edge (a floor line) can fold over itself; the fold's normals
     point outwards and the balloon would inflate it. Edges i -> i+1 and j -> j+1 crossing means
@@ -145,7 +146,7 @@ def internal_row(count: int, alpha: float, beta: float) -> np.ndarray:
 
 
 def solve_circulant(row: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """x with C x = rhs for the symmetric circulant C whose first row is ``row`` (FFT, O(N log N))."""
+    """x with C x = rhs for the symmetric circulant C whose first row is ``row`` (FFT)."""
     return np.real(np.fft.ifft(np.fft.fft(rhs, axis=0) / np.fft.fft(row)[:, None], axis=0))
 
 
@@ -316,7 +317,7 @@ def relax_snake(
 ) -> tuple[np.ndarray, int]:
     """Shrink a closed snake from ``outline`` onto the strong edges of ``edges`` (h, w).
 
-    ``blocked`` (h, w) in [0, 1] scales the edge map down where edges are not this part's (1 = keep).
+    ``blocked`` (h, w) in [0, 1] scales the edge map down where edges are not this part's.
     ``likeness`` (h, w) in [0, 1] (background_likeness) scales the balloon: it runs over what looks
     like the surroundings and stops where the part's own colours begin.
     Returns the final snake (N, 2) and the number of iterations run.

@@ -22,8 +22,14 @@ DATA = Path(__file__).parent / "data"
 FAST_BOB = dict(window=21, pyramid_levels=4, track_correlation=0.3, max_photometric=6.0)
 
 
-def recover(shared_data: Path, clip: str, path: str, stop: int | None = None,
-            snake: SnakeParams | None = None, **track):
+def recover(
+    shared_data: Path,
+    clip: str,
+    path: str,
+    stop: int | None = None,
+    snake: SnakeParams | None = None,
+    **track,
+):
     from nodes.pivots import PivotParams, detect_pivots
     from nodes.track import TrackParams, track_parts
 
@@ -69,18 +75,32 @@ def pivot_distance_spread(tracks, pivot: np.ndarray) -> float:
 
 PENDULUMS = [
     pytest.param(
-        "pendulum_bauble", "pendulum_bauble/pendulum_bauble.mp4", None,
-        marks=pytest.mark.xfail(strict=True, reason=(
-            "measured: pivot.detect claims no world pivot (radius spread 7.7%, roles differ by "
-            "171 px): the smooth bauble's tracked rotation (-11..+14 deg) is not the swing's; a "
-            "circle fitted to the tracked centroid gives r = 1530 px above the frame, 0.5% spread")),
+        "pendulum_bauble",
+        "pendulum_bauble/pendulum_bauble.mp4",
+        None,
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason=(
+                "measured: pivot.detect claims no world pivot (radius spread 7.7%, roles differ by "
+                "171 px): the smooth bauble's tracked rotation (-11..+14 deg) is not the "
+                "swing's; a circle fitted to the tracked centroid gives r = 1530 px above the "
+                "frame, 0.5% spread"
+            ),
+        ),
         id="bauble",
     ),
     pytest.param(
-        "pendulum_globe", "pendulum_globe/film1_vga.mp4", 600,
-        marks=pytest.mark.xfail(strict=True, reason=(
-            "measured (frames 0-599): no world pivot (radius spread 58%): the ball spins about its "
-            "string, so its tracked rotation (345 deg range) is not the swing's")),
+        "pendulum_globe",
+        "pendulum_globe/film1_vga.mp4",
+        600,
+        marks=pytest.mark.xfail(
+            strict=True,
+            reason=(
+                "measured (frames 0-599): no world pivot (radius spread 58%): the ball spins "
+                "about its "
+                "string, so its tracked rotation (345 deg range) is not the swing's"
+            ),
+        ),
         id="globe",
     ),
 ]
@@ -105,9 +125,13 @@ def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:
     Edge-only balloon (colour=False): the toy's parts touch parts of the same red and yellow, so
     the colour balloon eats the foot (measured: it keeps 10% of the outline's area).
     """
-    _, polygons, _, graph = recover(shared_data, "toy_robot_lego",
-                                    "toy_robot_lego/small_robot.mp4", None,
-                                    SnakeParams(colour=False))
+    _, polygons, _, graph = recover(
+        shared_data,
+        "toy_robot_lego",
+        "toy_robot_lego/small_robot.mp4",
+        None,
+        SnakeParams(colour=False),
+    )
     assert set(polygons) == {"propeller", "arm", "foot", "body"}
     accepted = [(e["a"], e["b"]) for e in graph.edges if e["accepted"]]
     assert accepted == [], f"pivots claimed on a still toy: {accepted}"

@@ -26,7 +26,7 @@ IOU_BOUND = 0.90
 
 
 def offset_outline(polygon: np.ndarray, offset: float, wobble: float, seed: int) -> np.ndarray:
-    """A loose outline ``offset`` +- ``wobble`` px outside a convex polygon (radial from its centre)."""
+    """An outline offset +- wobble px outside a convex polygon (radially from its centre)."""
     rng = np.random.default_rng(seed)
     dense = resample_closed(polygon, 2.0)
     centre = polygon.mean(axis=0)
