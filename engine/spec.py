@@ -95,6 +95,14 @@ def load_yaml(text: str, file: str) -> Document:
 
         def build(node: yaml.Node, path: tuple) -> Any:
             doc.values[path] = _mark(file, node.start_mark)
+            if isinstance(node, yaml.MappingNode | yaml.SequenceNode) and node.tag not in (
+                "tag:yaml.org,2002:map",
+                "tag:yaml.org,2002:seq",
+                "tag:yaml.org,2002:omap",
+            ):
+                raise UserError(
+                    Problem(_mark(file, node.start_mark), f"YAML: tag {node.tag!r} is not allowed")
+                )
             if isinstance(node, yaml.MappingNode):
                 try:
                     loader.flatten_mapping(node)

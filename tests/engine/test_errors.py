@@ -286,3 +286,17 @@ def test_plan_reports_the_same_errors(cli_main, capsys, tmp_path):
     assert cli_main("plan", "p.yaml") == 2
     want = at(GOOD, "2}}")
     assert f"p.yaml:{want}: error: node 'b': param 'factor'" in capsys.readouterr().err
+
+
+def test_object_tags_are_refused(cli_main, capsys, tmp_path):
+    text = "nodes:\n  a: !!python/object:os.system {type: toy.const}\n"
+    check(cli_main, capsys, tmp_path, text, at(text, "!!python"), "tag", "not allowed")
+    text = "nodes:\n  a: {type: !!python/name:os.system x}\n"
+    check(cli_main, capsys, tmp_path, text, at(text, "!!python"), "YAML")
+
+
+def test_plan_on_a_fresh_folder_leaves_no_cache(cli_main, capsys, tmp_path):
+    (tmp_path / "p.yaml").write_text(GOOD)
+    assert cli_main("plan", "p.yaml") == 0
+    assert "a  toy.const  run     never run" in capsys.readouterr().out
+    assert not (tmp_path / ".cuegraph").exists()
