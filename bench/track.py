@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import sys
 import tempfile
@@ -23,12 +24,22 @@ sys.path.insert(0, str(REPO))
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 
-CASES = [("metronome", 640, 480), ("walker", 640, 480), ("metronome", 1280, 720), ("walker", 1280, 720)]
+CASES = [
+    ("metronome", 640, 480),
+    ("walker", 640, 480),
+    ("metronome", 1280, 720),
+    ("walker", 1280, 720),
+]
 
 
 def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path) -> dict:
     params = SynthParams(
-        figure=figure, width=width, height=height, frames=frames, noise_sigma=3.0, compression="h264"
+        figure=figure,
+        width=width,
+        height=height,
+        frames=frames,
+        noise_sigma=3.0,
+        compression="h264",
     )
     video, _rough, truth = synthesize(params, workdir / f"{figure}_{width}")
     polygons = {n: p[0] for n, p in truth.world_polygons.items()}
@@ -36,9 +47,9 @@ def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path)
     for _ in video.frames():
         pass
     decode = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     n = len(tracks)
     lost = {k: int(v.sum()) for k, v in tracks.lost.items() if v.any()}
     return {
@@ -50,6 +61,8 @@ def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path)
         "fps_tracking_only": n / max(total - decode, 1e-9),
         "fps_decode_only": n / decode,
         "seconds": total,
+        "cpu_ms_per_frame_with_decode": 1000 * cpu / n,
+        "load_average_1min": os.getloadavg()[0],
         "lost_frames": lost,
     }
 
@@ -64,13 +77,18 @@ def main() -> None:
             r = bench_case(figure, w, h, args.frames, Path(tmp))
             results.append(r)
             print(
-                f"{figure:10s} {w}x{h} {r['parts']} parts: {r['fps_with_decode']:6.1f} fps with decode, "
-                f"{r['fps_tracking_only']:6.1f} tracking only, decode alone {r['fps_decode_only']:6.1f}"
+                f"{figure:10s} {w}x{h} {r['parts']} parts: "
+                f"{r['fps_with_decode']:6.1f} fps with decode, "
+                f"{r['fps_tracking_only']:6.1f} tracking only, "
+                f"decode alone {r['fps_decode_only']:6.1f}; "
+                f"CPU {r['cpu_ms_per_frame_with_decode']:.1f} ms/frame "
+                f"(load {r['load_average_1min']:.1f})"
             )
     goals = {"metronome_640x480": 60.0, "walker_640x480": 30.0}
     out = {
         "bench": "track.parts",
-        "machine": {"cpus": __import__("os").cpu_count(), "python": platform.python_version()},
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+        "note": "wall-clock fps depend on what else runs: see load_average_1min and the CPU time",
         "goals_fps_with_decode": goals,
         "results": results,
     }

@@ -95,7 +95,7 @@ _SAMPLES: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
 
 def _sample_table(seed: int, iterations: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed uniform [0, 1) draws per (seed, iterations): deterministic, and no generator per call."""
+    """Fixed uniform [0, 1) draws per (seed, iterations): deterministic, no generator per call."""
     key = (seed, iterations)
     if key not in _SAMPLES:
         rng = np.random.default_rng(seed)

@@ -3,13 +3,13 @@
 Per part and frame (ALGORITHMS.md "track.parts"; docs/tracking.md):
 1. a Kalman filter (state: position, velocity, acceleration of the part's centroid, angle and log
    scale; paper eq. 2) predicts the part's similarity transform;
-2. Harris corners inside the part's previous polygon (minus what nearer parts cover) are followed into
-   this frame with pyramidal Lucas-Kanade, seeded by the prediction; a RANSAC similarity of those
-   matches is the inter-frame estimate;
-3. refinement against the reference: the part's frame-0 appearance is warped by the estimate into the
-   current frame, its frame-0 Harris corners are aligned to the current frame by LK, and a RANSAC
-   similarity frame-0 -> frame t is refit (twice). Errors do not accumulate: frame 600 is measured
-   against frame 0 exactly as frame 10 is.
+2. the part's corners in the previous frame (inside its polygon, minus what nearer parts cover)
+   are followed into this frame with pyramidal Lucas-Kanade, seeded by the prediction; a RANSAC
+   similarity of those matches is the inter-frame estimate;
+3. refinement against the reference: the part's frame-0 appearance is warped by the estimate into
+   the current frame, its frame-0 Harris corners (plus a grid of textured points) are aligned to
+   the current frame by LK, and a RANSAC similarity frame 0 -> frame t is refit (twice). Errors
+   do not accumulate: frame 600 is measured against frame 0 exactly as frame 10 is.
 Depth: where two tracked polygons overlap, the current pixels are compared with both parts' warped
 reference appearance; the one that matches is in front (votes in ``PartTracks.occlusion``); the
 current majority decides what each part masks out.
@@ -89,7 +89,7 @@ class TrackParams(BaseModel):
         8,
         ge=3,
         le=500,
-        description="a part needs at least this many corners on frame 0 (else: no texture to track)",
+        description="a part needs this many corners on frame 0 (else: no texture to track)",
         json_schema_extra={"unit": "1"},
     )
     window: int = Field(
@@ -129,7 +129,7 @@ class TrackParams(BaseModel):
     )
     allow_scale: bool = Field(
         True,
-        description="fit similarities (rotation, uniform scale, translation); false fits rigid motions",
+        description="fit similarities (rotation, uniform scale, shift); false: rigid motions",
         json_schema_extra={"unit": "bool"},
     )
     margin: float = Field(
@@ -179,21 +179,22 @@ class TrackParams(BaseModel):
         8.0,
         ge=0,
         le=500,
-        description="a lost part is searched for within margin + this x frames lost of its prediction",
+        description="a lost part is searched within margin + this x frames lost of its prediction",
         json_schema_extra={"unit": "px/frame"},
     )
     track_correlation: float = Field(
         0.5,
         ge=-1.0,
         le=1.0,
-        description="below this correlation of the warped reference with the pixels the part is lost",
+        description="below this correlation of warped reference and pixels the part is lost",
         json_schema_extra={"unit": "1"},
     )
     recover_correlation: float = Field(
         0.7,
         ge=0.0,
         le=1.0,
-        description="a lost part is found again only where its warped reference correlates this well "
+        description="a lost part is found again only where its warped reference correlates "
+        "this well "
         "(zero-mean normalised cross-correlation) with the pixels",
         json_schema_extra={"unit": "1"},
     )
@@ -241,7 +242,7 @@ def polygon_area(poly: np.ndarray) -> float:
 
 
 def bbox(points: np.ndarray, margin: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
-    """Integer box (x0, y0, x1, y1), exclusive end, around points grown by margin, clipped to size."""
+    """Integer box (x0, y0, x1, y1), end exclusive, around points grown by margin, clipped."""
     w, h = size
     x0 = int(np.clip(np.floor(points[:, 0].min() - margin), 0, w))
     y0 = int(np.clip(np.floor(points[:, 1].min() - margin), 0, h))
@@ -295,9 +296,10 @@ def boundary_contrast(
     """Colour contrast across ``poly``'s outline where it runs inside ``other`` (and across a line
     ``2 * offset`` px further inside ``poly``, as the texture's own baseline).
 
-    ``smooth`` is a box-filtered BGR float image. Returns (edge, baseline) contrasts per sample (grey
-    levels). If ``poly`` is in front of ``other``, its outline separates two different textures there;
-    if it is behind, the outline is invisible and the edge contrast is no stronger than the baseline.
+    ``smooth`` is a box-filtered BGR float image. Returns (edge, baseline) contrasts per sample
+    (grey levels). If ``poly`` is in front of ``other``, its outline separates two different
+    textures there; if it is behind, the outline is invisible and the edge contrast is no stronger
+    than the baseline.
     """
     import cv2
 
@@ -345,7 +347,7 @@ def boundary_contrast(
 
 def _signed_area(poly: np.ndarray) -> float:
     x, y = poly[:, 0], poly[:, 1]
-    # image coords (y down): positive for clockwise-on-screen polygons, whose outward normal is (dy, -dx)
+    # image coords (y down): positive for clockwise-on-screen polygons (outward normal (dy, -dx))
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
@@ -390,7 +392,7 @@ def first_frame_depth(
 # --- Kalman filter: constant acceleration per pose parameter (paper eq. 2) ----------------------
 @dataclass
 class PoseKalman:
-    """Independent constant-acceleration filters on (x, y, theta, log_scale) of a part, 1 frame steps.
+    """Constant-acceleration filters on (x, y, theta, log_scale) of a part, steps of 1 frame.
 
     Units: px, rad, log scale; per frame. ``scale`` converts the px noises to each parameter.
     """
@@ -575,8 +577,9 @@ class Tracker:
             pts = harris_corners(self.ref_gray, mask, box, params)
             if len(pts) < params.min_corners:
                 raise NodeError(
-                    f"part {name!r}, frame 0: only {len(pts)} corners inside the outline (need at least "
-                    f"{params.min_corners}); the outline covers no texture to track (a flat or blank region?)"
+                    f"part {name!r}, frame 0: only {len(pts)} corners inside the outline (need at "
+                    f"least {params.min_corners}); the outline covers no texture to track "
+                    "(a flat or blank region?)"
                     " - check the outline, or lower min_corners / corner_quality"
                 )
             centre = poly.mean(0)
@@ -618,11 +621,12 @@ class Tracker:
                 )
                 if iou > self.params.same_part_iou:
                     raise NodeError(
-                        f"parts {a!r} and {b!r}, frame 0: the two outlines are the same part (overlap IoU "
-                        f"{iou:.2f} > same_part_iou {self.params.same_part_iou}); remove one of them"
+                        f"parts {a!r} and {b!r}, frame 0: the two outlines are the same part "
+                        f"(overlap IoU {iou:.2f} > same_part_iou {self.params.same_part_iou}); "
+                        "remove one of them"
                     )
 
-    # --- depth belief ------------------------------------------------------------------------------
+    # --- depth belief -----------------------------------------------------------------------------
     def in_front(self, a: str, b: str) -> bool:
         i, j = self.names.index(a), self.names.index(b)
         belief = self.votes + PRIOR_WEIGHT * self.prior
@@ -634,7 +638,7 @@ class Tracker:
         wins = (belief >= belief.T + MIN_VOTE_MARGIN).sum(1)
         return [self.names[i] for i in sorted(range(len(self.names)), key=lambda i: (-wins[i], i))]
 
-    # --- per frame ---------------------------------------------------------------------------------
+    # --- per frame --------------------------------------------------------------------------------
     def step(self, frame: np.ndarray) -> None:
         import cv2
 
@@ -651,7 +655,8 @@ class Tracker:
             if found:
                 if state.lost:
                     state.events.append(
-                        f"part {name!r}: lost at frame {state.lost_since}, recovered at frame {self.frame}"
+                        f"part {name!r}: lost at frame {state.lost_since}, "
+                        f"recovered at frame {self.frame}"
                     )
                     state.kalman.reset(similarity_params(A, state.centre))
                     state.lost = False
@@ -752,7 +757,7 @@ class Tracker:
     def _interframe(
         self, state: PartState, gray: np.ndarray, A_pred: np.ndarray
     ) -> np.ndarray | None:
-        """Previous frame -> this frame similarity from Harris corners + LK + RANSAC, composed onto A."""
+        """Previous -> this frame similarity (Harris corners, LK, RANSAC), composed onto A."""
         pts = state.prev_points
         if pts is None or len(pts) < 3:
             return None
@@ -805,7 +810,7 @@ class Tracker:
     def _warp_reference(
         self, A: np.ndarray, box: tuple, ref_mask: np.ndarray, box0: tuple
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Frame-0 grey and own-mask warped by A into ``box`` of the current frame; A in box coords."""
+        """Frame-0 grey and own-mask warped by A into ``box`` of this frame; and A in box coords."""
         import cv2
 
         x0, y0, x1, y1 = box
@@ -931,7 +936,7 @@ class Tracker:
         return [found]
 
     def _vote_depth(self, gray: np.ndarray, current: dict[str, np.ndarray]) -> None:
-        """Where two found parts overlap, the one whose warped reference matches the pixels is in front.
+        """Where two found parts overlap, the one whose warped reference matches is in front.
 
         Only overlap pixels that the two parts' motions since frame 0 map to different frame-0
         positions (more than 1.5 px apart) are informative: there the front part's reference matches
@@ -986,7 +991,8 @@ class Tracker:
         for s in self.parts.values():
             if s.lost:
                 events.append(
-                    f"part {s.name!r}: lost at frame {s.lost_since} and not found again by the clip's end"
+                    f"part {s.name!r}: lost at frame {s.lost_since} and not found again by the "
+                    "clip's end"
                 )
         return PartTracks(
             names=list(self.names),
@@ -1085,7 +1091,7 @@ def track_parts(
     outputs={"tracks": "PartTracks"},
 )
 def run_track_parts(ctx, params: TrackParams, video, polygons: Contours) -> dict:
-    """Track each outlined part through the clip: Kalman + Harris/LK/RANSAC, refined against frame 0."""
+    """Track each outlined part through the clip (Kalman, Harris/LK/RANSAC, refined on frame 0)."""
     start = int(polygons.frame)
     if start >= video.frame_count:
         raise NodeError(
@@ -1093,7 +1099,8 @@ def run_track_parts(ctx, params: TrackParams, video, polygons: Contours) -> dict
         )
     if video.frame_count - start < 2:
         raise NodeError(
-            f"video: the clip has {video.frame_count - start} frame from frame {start}; tracking needs at least 2"
+            f"video: the clip has {video.frame_count - start} frame from frame {start}; "
+            "tracking needs at least 2"
         )
     if polygons.size is not None and tuple(polygons.size) != (video.width, video.height):
         raise NodeError(

@@ -2,8 +2,8 @@
 
 Each part is a polygon with its own texture, moved by a known similarity per frame (frame-0 image
 coordinates -> frame t), composited back to front over a textured background, with Gaussian noise,
-written through H.264 (nodes.video.VideoWriter). Independent of nodes/synth.py on purpose: the tracker
-is tested on motion it cannot have been tuned to by the figure generator.
+written through H.264 (nodes.video.VideoWriter). Independent of nodes/synth.py on purpose: the
+tracker is tested on motion it cannot have been tuned to by the figure generator.
 """
 
 from __future__ import annotations
@@ -103,7 +103,7 @@ def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
 def metronome_parts(
     w: int = 320, h: int = 240, amplitude_deg: float = 28.0, period: float = 40.0
 ) -> list[ClipPart]:
-    """A fixed trapezoid base and a beater swinging about a pivot near the base's bottom, in front."""
+    """A fixed trapezoid base and, in front, a beater swinging about a pivot near its bottom."""
     sx, sy = w / 320, h / 240
     base = np.array([[120, 60], [200, 60], [230, 225], [90, 225]], float) * [sx, sy]
     pivot = np.array([160 * sx, 190 * sy])
