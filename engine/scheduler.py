@@ -732,10 +732,10 @@ def resume_command(argv: list[str]) -> str:
         if skip:
             skip = False
             continue
-        if arg in ("--force", "--from", "--json"):
+        if arg in ("--force", "--from"):
             skip = True
             continue
-        if arg.startswith(("--force=", "--from=", "--json=")):
+        if arg.startswith(("--force=", "--from=")):
             continue
         out.append(arg)
         del i
