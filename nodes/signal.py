@@ -16,16 +16,18 @@ Where ALGORITHMS.md leaves room (measured on noisy sinusoids, docs/cues.md):
   periodic peaks stop being stable at tau = one period, as they should.
 - The end samples never select or cut (a turning point needs a sample on each side), and a class's
   turning points are those at least ``lo`` (its smallest tau) from either end: closer than that the
-  sieve cannot tell a turning point from the clip's edge.
+  sieve cannot tell a turning point from the clip's edge. The chosen class reports only those at
+  least max(lo, tau0 / 2) from the ends (``edge_guard``).
 - Admissible classes have >= 2 maxima and >= 2 minima that interleave (a surviving noise satellite
   leaves two maxima with no minimum between them). ALGORITHMS.md's "longest interval" favours
   the sparse, large-tau classes where few extrema remain; we choose the admissible class that
   holds the most turning points stable for the most taus: (hi - lo + 1) x (number of turning
-  points); ties: the larger tau.
-- tau0 is the median spacing of consecutive turning points of the class, clipped into [lo, hi]
-  (frames; a filter width that selects exactly these turning points). The class's smallest tau is
-  where the last noise satellite died (1 on a clean signal), not the half cycle the paper finds
-  empirically; the spacing is.
+  points), preferring regular classes (no gap between consecutive turning points longer than 3x
+  their median gap: a noise pair that outlives its neighbours at large tau leaves one); ties: the
+  larger tau.
+- tau0 is the mean spacing of consecutive turning points of the class (frames). The class's
+  smallest tau is where the last noise satellite died (1 on a clean signal), not the half cycle
+  the paper finds empirically; the spacing is.
 Times are trajectory rows (frames); values in the column's own units.
 """
 
@@ -47,6 +49,7 @@ class TurningPoints:
     maxima: np.ndarray
     minima: np.ndarray
     interval: tuple[int, int]  # the selected stable tau interval, inclusive
+    edge_guard: int = 1  # no turning point is reported closer than this to either end (frames)
 
 
 def survival_distance(z: np.ndarray) -> np.ndarray:
@@ -126,7 +129,7 @@ def stability_sieve(z: np.ndarray) -> TurningPoints:
     ends = cuts + [tau_max]
     # admissible classes: >= 2 maxima and >= 2 minima survive, and they interleave (a surviving
     # noise satellite leaves two maxima with no minimum between, or the reverse)
-    best, best_score = (1, 1), -1
+    best, best_key = (1, 1), None
     for lo, hi in zip(starts, ends, strict=True):
         if lo > hi:
             continue
@@ -136,17 +139,24 @@ def stability_sieve(z: np.ndarray) -> TurningPoints:
         if len(maxima) < 2 or len(minima) < 2 or not _alternate(maxima, minima):
             continue
         score = (hi - lo + 1) * (len(maxima) + len(minima))  # taus x turning points held stable
-        if score >= best_score:  # ties: the larger tau
-            best, best_score = (int(lo), int(hi)), score
+        gaps = np.diff(np.sort(np.concatenate([maxima, minima])))
+        regular = gaps.max() <= 3.0 * np.median(gaps)
+        key = (regular, score)
+        if best_key is None or key >= best_key:  # ties: the larger tau
+            best, best_key = (int(lo), int(hi)), key
     guard = max(1, best[0])
     maxima = _merge_ties(z, _inside(_selected(d_max, guard), guard, n))
     minima = _merge_ties(-z, _inside(_selected(d_min, guard), guard, n))
-    # tau0: the half-width the turning points command (median spacing of consecutive ones), kept
-    # inside the class so that it is a filter width that selects exactly them
-    spacing = np.diff(np.sort(np.concatenate([maxima, minima])))
-    tau0 = float(np.median(spacing)) if len(spacing) else float(best[0])
-    tau0 = float(np.clip(tau0, best[0], best[1]))
-    return TurningPoints(tau0, maxima, minima, best)
+    # tau0: the half-width the turning points command: their mean spacing (noise makes consecutive
+    # spacings alternate short/long, so a median would pick the short ones)
+    frames = np.sort(np.concatenate([maxima, minima]))
+    tau0 = (frames[-1] - frames[0]) / (len(frames) - 1) if len(frames) > 1 else float(best[0])
+    tau0 = float(tau0)
+    # near an end the window is clipped on one side: there, report only what lies at least half
+    # of tau0 inside (a noise sample next to the end otherwise passes for a turning point)
+    guard = max(guard, int(round(tau0 / 2)))
+    maxima, minima = _inside(maxima, guard, n), _inside(minima, guard, n)
+    return TurningPoints(tau0, maxima, minima, best, guard)
 
 
 # --- node -------------------------------------------------------------------------------------

@@ -65,7 +65,7 @@ def test_noisy_sinusoids_10db(period: float, cycles: float, phase: float, seed: 
             assume(abs(sample_extremum(z, x, period, sign) - x) <= 2)
     tp = stability_sieve(z)
     assert abs(tp.tau0 - period / 2) <= 0.25 * period / 2, (tp.tau0, period / 2)
-    guard = tp.interval[0]
+    guard = tp.edge_guard
     for true, found in ((true_max, tp.maxima), (true_min, tp.minima)):
         missed, spurious = check_found(true, found, n, guard)
         assert not missed, f"missed true extrema {missed}"
@@ -85,7 +85,7 @@ def test_clean_signal_turning_points_never_move() -> None:
         # every interior local extremum of the clean signal away from the ends is reported unmoved
         local_max = [i for i in range(1, n - 1) if z[i] > z[i - 1] and z[i] >= z[i + 1]]
         local_min = [i for i in range(1, n - 1) if z[i] < z[i - 1] and z[i] <= z[i + 1]]
-        g = tp.interval[0]
+        g = tp.edge_guard
         assert set(i for i in local_max if g <= i < n - g) <= set(tp.maxima.tolist())
         assert set(i for i in local_min if g <= i < n - g) <= set(tp.minima.tolist())
 
@@ -97,7 +97,8 @@ def test_equal_peaks_give_half_period() -> None:
     z = np.abs(((t + 9) % period) - period / 2)  # triangle: peaks at 27 + 36k, troughs at 9 + 36k
     tp = stability_sieve(z)
     assert abs(tp.tau0 - period / 2) <= 0.25 * period / 2
-    assert tp.maxima.tolist() == [27, 63, 99, 135]
+    assert tp.edge_guard == 9  # tau0 / 2: the peak at 135, 8 frames from the end, is not reported
+    assert tp.maxima.tolist() == [27, 63, 99]
     assert tp.minima.tolist() == [9, 45, 81, 117]
 
 
@@ -131,4 +132,9 @@ def test_node_outputs_events_per_column() -> None:
     assert [r["column"] for r in records] == ["a.theta", "b.theta"]
     assert abs(records[0]["tau0"] - 15) <= 0.25 * 15
     assert abs(records[1]["tau0"] - 12) <= 0.25 * 12
-    assert len(records[0]["maxima"]) == 4 and len(records[0]["minima"]) == 4
+    for record, z in zip(records, (values[:, 2], values[:, 3]), strict=True):
+        guard = int(round(record["tau0"] / 2))
+        local_max = [i for i in range(guard, 120 - guard) if z[i] >= z[i - 1] and z[i] > z[i + 1]]
+        local_min = [i for i in range(guard, 120 - guard) if z[i] <= z[i - 1] and z[i] < z[i + 1]]
+        assert record["maxima"] == local_max and record["minima"] == local_min
+        assert len(local_max) >= 3 and len(local_min) >= 3
