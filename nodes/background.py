@@ -200,6 +200,14 @@ def sprite_to_image(R: np.ndarray, t: np.ndarray, origin: np.ndarray) -> np.ndar
     return M
 
 
+def part_speed(polygons: np.ndarray) -> np.ndarray:
+    """(T,) largest vertex displacement per frame (px/frame, central differences) of (T, K, 2)."""
+    if len(polygons) < 2:
+        return np.zeros(len(polygons))
+    step = np.linalg.norm(np.gradient(polygons, axis=0), axis=2)
+    return step.max(1)
+
+
 def extract_sprites(
     video,
     doll: Doll,
@@ -247,13 +255,17 @@ def extract_sprites(
                 hidden = [(polys[q.name][r] - t[r]) @ R[r] + origin for q in nearer]
                 ok &= ~(dilate(fill_polygons((sh, sw), hidden), occluder_margin_px) > 0)
             visible[int(r)] = ok
+        # among frames that show about as much (within 1% of the part), take the one where the
+        # part moves least: the least motion blur
+        speed = part_speed(polys[part.name])
+        quantum = max(1, int(0.01 * inside.sum()))
         chosen: list[int] = []
         have = np.zeros((sh, sw), bool)
         for _ in range(max_frames):
             gains = {r: int((m & ~have).sum()) for r, m in visible.items() if r not in chosen}
             if not gains:
                 break
-            best = max(gains, key=lambda r: (gains[r], -r))
+            best = max(gains, key=lambda r: (gains[r] // quantum, -speed[r], gains[r], -r))
             if gains[best] == 0:
                 break
             chosen.append(best)

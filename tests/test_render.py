@@ -262,3 +262,52 @@ def test_bend_agrees_with_the_deform_modules_mapping():
     pts = rng.uniform(-40, 90, (30, 2))
     ours = PartDeformation(part["axis"], part["length"], 9.0, part["affine"][1]).forward(pts)
     assert np.abs(ours - deform.deform_points(pts, part, 1)).max() < 1e-9
+
+
+def test_real_clip_bauble_moved_leaves_no_trace(shared_data, tmp_path):
+    """Real footage (red bauble on a white wall): a one-part doll from colour segmentation, the
+    bob rendered mirrored left-right; nothing red or dark may remain where it was."""
+    from nodes.kinematics import Doll, Part, PoseTrajectory
+
+    path = shared_data / "pendulum_bauble" / "pendulum_bauble.mp4"
+    fps, w, h, _ = probe(path)
+    video = Video(path, fps, w, h, 45)
+
+    def red(frame):
+        f = frame.astype(int)
+        return (f[..., 2] > 110) & (f[..., 2] - f[..., 1] > 50) & (f[..., 2] - f[..., 0] > 50)
+
+    def bob(frame):  # the bauble, its dark shading and its cap: whatever is not the pale wall
+        f = frame.astype(int)
+        return red(frame) | (f.mean(2) < 120) | (f[..., 2] - f[..., 1] > 40)
+
+    centres, radii = [], []
+    for frame in video.frames():
+        ys, xs = np.nonzero(bob(frame))
+        centres.append([xs.mean(), ys.mean()])
+        radii.append(np.sqrt(len(xs) / np.pi))
+    centres = np.array(centres)
+    radius = float(np.max(radii)) + 6  # motion blur, the cap on top, compression
+    angles = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    circle = np.stack([np.cos(angles), np.sin(angles)], 1) * radius + [0.0, -3.0]
+    doll = Doll([Part("bob", None, circle, None, depth=0)], fps)
+    source = PoseTrajectory(doll.pose_columns(), np.c_[centres, np.zeros(len(centres))], fps)
+    mirrored = source.values.copy()
+    mirrored[:, 0] = w - 1 - mirrored[:, 0]
+    new = source.with_values(mirrored)
+    out = tmp_path / "bauble.mp4"
+    sprites, info = extract_sprites(video, doll, source)
+    sprite_row = info["bob"]["rows"][0]
+    reference = red(video.frame(sprite_row)).sum()  # the red the sprite holds
+    render_clip(video, doll, new, source, out, crf=16, sprites=sprites)
+    new_polys = forward_kinematics(doll, new)["bob"]
+    left_red, left_dark, kept = 0, 0, []
+    for r, frame in enumerate(open_video(out).frames()):
+        near_new = dilate(fill_polygons((h, w), [new_polys[r]]), 3) > 0
+        grey = frame.astype(int).mean(2)
+        left_red = max(left_red, int((red(frame) & ~near_new).sum()))
+        left_dark = max(left_dark, int(((grey < 110) & ~near_new).sum()))
+        kept.append(red(frame).sum() / reference)
+    assert left_red <= 3, f"{left_red} red pixels left outside the moved bauble"
+    assert left_dark <= 3, f"{left_dark} dark pixels left outside the moved bauble"
+    assert 0.9 < min(kept) and max(kept) < 1.1, kept  # the whole bauble, at its new place
