@@ -23,8 +23,11 @@ def ws(tmp_path: Path) -> Workspace:
 
 @pytest.fixture
 def cli_main(monkeypatch, tmp_path: Path):
-    """Run the CLI in-process with the toy nodes in the default registries; returns (rc, out, "
-    "err)."""
+    """Run the CLI in-process with the toy nodes in the default registries (removed afterwards)."""
+    from engine.registry import REGISTRY
+    from engine.types import TYPES
+
+    had_types = set(TYPES.names())
     toy_nodes.register()
     monkeypatch.setattr(cli, "_LOADED", True)
     monkeypatch.chdir(tmp_path)
@@ -37,4 +40,8 @@ def cli_main(monkeypatch, tmp_path: Path):
         fastpath.PROCESS_START = time.time()  # as if a new process started now
         return cli.main(list(args))
 
-    return call
+    yield call
+    for type_id in [t for t in REGISTRY.ids() if t.startswith("toy.")]:
+        REGISTRY.remove(type_id)
+    for name in set(TYPES.names()) - had_types:
+        TYPES._types.pop(name, None)

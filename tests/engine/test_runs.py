@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 DIAMOND = """\
 pipeline: diamond
@@ -77,19 +76,22 @@ def test_parallel_jobs_give_the_same_results(ws, tmp_path):
         "  slow2: {type: toy.sleep, inputs: {x: right}, params: {seconds: 0.3, tag: s2}}\n"
     )
     ws.write("p.yaml", text)
-    t0 = time.perf_counter()
+    import toy_nodes
+
+    def overlap() -> bool:
+        (_, s1, e1), (_, s2, e2) = toy_nodes.SLEEPS[-2:]
+        return s1 < e2 and s2 < e1
+
     one = ws.run(jobs=1)
-    serial = time.perf_counter() - t0
+    assert not overlap()
     from engine.cache import Cache
 
     ws.cache = Cache(tmp_path / "cache2")
-    t0 = time.perf_counter()
     two = ws.run(jobs=2)
-    parallel = time.perf_counter() - t0
+    assert overlap()  # the two independent branches ran at the same time
     assert {n: (s.status, s.key, s.outputs) for n, s in one.items()} == {
         n: (s.status, s.key, s.outputs) for n, s in two.items()
     }
-    assert parallel < serial - 0.15, (serial, parallel)
     assert {s.status for s in ws.run(jobs=2).values()} == {"cached"}
 
 

@@ -17,6 +17,8 @@ from engine.fsutil import atomic_output
 from engine.registry import REGISTRY, InputFile, NodeError, OutputFile, Registry, node
 from engine.types import TYPES, ArtifactType, TypeRegistry
 
+SLEEPS: list[tuple[str, float, float]] = []  # (node id, start, end) of toy.sleep runs, in-process
+
 
 def _save_number(value, directory: Path) -> None:
     (directory / "value.json").write_text(json.dumps(value))
@@ -264,7 +266,9 @@ def register(registry: Registry | None = None, types: TypeRegistry | None = None
     )
     def sleep(ctx, params, x):
         """Sleep, then pass x through."""
+        start = time.monotonic()
         time.sleep(params.seconds)
+        SLEEPS.append((ctx.node_id, start, time.monotonic()))
         return {"out": x}
 
     @node(
