@@ -458,6 +458,22 @@ def build_graph(
                             f"artifact type '{base}'",
                         )
                     )
+    # two nodes writing the same user-facing file would overwrite each other
+    writers: dict[Path, str] = {}
+    for rn in resolved.values():
+        for name, path in rn.output_files.items():
+            if path in writers:
+                origin = rn.origins.get(name)
+                mark = origin.locate() if origin is not None else rn.spec.mark
+                problems.append(
+                    Problem(
+                        mark,
+                        f"node '{rn.id}': param '{name}': {rn.display_params.get(name)} is also "
+                        f"written by node '{writers[path]}'",
+                    )
+                )
+            else:
+                writers[path] = rn.id
     # cycles (on the edges we could wire)
     preds = {
         nid: sorted({up for refs in rn.inputs.values() for up, _ in refs})

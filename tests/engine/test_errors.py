@@ -300,3 +300,11 @@ def test_plan_on_a_fresh_folder_leaves_no_cache(cli_main, capsys, tmp_path):
     assert cli_main("plan", "p.yaml") == 0
     assert "a  toy.const  run     never run" in capsys.readouterr().out
     assert not (tmp_path / ".cuegraph").exists()
+
+
+def test_two_nodes_writing_one_file(cli_main, capsys, tmp_path):
+    text = GOOD + (
+        "  w1: {type: toy.write, inputs: {x: a}, params: {path: out/x.txt}}\n"
+        "  w2: {type: toy.write, inputs: {x: b}, params: {path: out/../out/x.txt}}\n"
+    )
+    check(cli_main, capsys, tmp_path, text, at(text, "out/../"), "also written by node 'w1'")

@@ -68,3 +68,15 @@ def test_noop_run_loads_no_artifact(ws, monkeypatch):
     assert loads == []
     ws.run(sets=("b.factor=5",))
     assert len(loads) == 1  # `a`'s output, loaded once for `b`
+    ws.write(
+        "p.yaml",
+        "nodes:\n  a: {type: toy.const}\n"
+        + "".join(
+            f"  b{i}: {{type: toy.scale, inputs: {{x: a}}, params: {{factor: {10 + i}}}}}\n"
+            for i in range(3)
+        ),
+    )
+    loads.clear()
+    states = ws.run()
+    assert [states[f"b{i}"].status for i in range(3)] == ["ran"] * 3
+    assert len(loads) == 1  # three consumers, one load
