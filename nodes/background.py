@@ -52,6 +52,17 @@ def dilate(mask: np.ndarray, radius_px: float) -> np.ndarray:
     return cv2.dilate(mask, kernel)
 
 
+def erode(mask: np.ndarray, radius_px: float) -> np.ndarray:
+    """Erode a uint8 mask by a disc of ``radius_px``."""
+    import cv2
+
+    r = int(np.ceil(radius_px))
+    if r <= 0:
+        return mask
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.erode(mask, kernel)
+
+
 def cover_mask(
     shape: tuple[int, int], polygons: dict[str, np.ndarray], row: int, margin_px: float
 ) -> np.ndarray:

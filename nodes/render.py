@@ -30,7 +30,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
-from nodes.background import SUBPIXEL, SUBPIXEL_SHIFT, dilate, fill_polygons
+from nodes.background import SUBPIXEL, SUBPIXEL_SHIFT, dilate, erode, fill_polygons
 from nodes.kinematics import Doll, PoseTrajectory, world_transforms
 
 
@@ -271,6 +271,7 @@ class PartFrame:
 class CompositeSettings:
     erase_margin_px: float = 3.0
     feather_px: float = 1.0
+    live_texture: bool = True
 
 
 def _box_union(boxes, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -322,6 +323,56 @@ def _warp_sprite(
     maps = src.astype(np.float32)
     return cv2.remap(
         sprite.premul,
+        maps[..., 0],
+        maps[..., 1],
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(0, 0, 0, 0),
+    )
+
+
+def _live_layer(
+    src_rgba: np.ndarray,
+    sprite: PreparedSprite,
+    pf: PartFrame,
+    roi_origin: tuple[int, int],
+    x0: int,
+    y0: int,
+    w: int,
+    h: int,
+) -> np.ndarray:
+    """The source frame's own pixels of a part carried from its source pose to its new pose.
+
+    ``src_rgba`` (ROI of the source, float32 BGRA): colour premultiplied by where the part is
+    visible in the source, that visibility in the alpha channel. Returns it warped into the box at
+    (x0, y0) of the new pose, float32 (h, w, 4).
+    """
+    import cv2
+
+    ox, oy = roi_origin
+    if pf.deformation is None:
+        A = pf.R_new @ pf.R_src.T
+        M = np.empty((2, 3))
+        M[:, :2] = A
+        M[:, 2] = A @ (ox, oy) + pf.t_new - A @ pf.t_src - (x0, y0)
+        return cv2.warpAffine(
+            src_rgba,
+            M,
+            (w, h),
+            flags=cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=(0, 0, 0, 0),
+        )
+    grid = np.stack(
+        np.meshgrid(
+            np.arange(x0, x0 + w, dtype=np.float64), np.arange(y0, y0 + h, dtype=np.float64)
+        ),
+        -1,
+    )
+    local = pf.deformation.inverse((grid - pf.t_new) @ pf.R_new)
+    maps = (local @ pf.R_src.T + pf.t_src - (ox, oy)).astype(np.float32)
+    return cv2.remap(
+        src_rgba,
         maps[..., 0],
         maps[..., 1],
         cv2.INTER_LINEAR,
@@ -416,6 +467,27 @@ def composite_frame(
         layer = _warp_sprite(sprites[name], pf, px0, py0, px1 - px0, py1 - py0)
         a = layer[..., 3:4]
         rgb = layer[..., :3]
+        if pf.changed and settings.live_texture:
+            # where the source frame shows this part, carry its own pixels along (same lighting,
+            # blur and grain as the footage); the sprite fills what the source hides
+            nearer = [src_outline[n] for n in parts if sprites[n].depth < sprites[name].depth]
+            seen = fill_polygons((h, w), [src_outline[name] - (x0, y0)])
+            seen = erode(seen, 1.0)
+            if nearer:
+                hidden = fill_polygons((h, w), [p - (x0, y0) for p in nearer])
+                seen[dilate(hidden, settings.erase_margin_px) > 0] = 0
+            vis = seen.astype(np.float32)[..., None] / 255.0
+            live = _live_layer(
+                np.concatenate([src_roi * vis, vis], axis=2),
+                sprites[name],
+                pf,
+                (x0, y0),
+                px0,
+                py0,
+                px1 - px0,
+                py1 - py0,
+            )
+            rgb = a * live[..., :3] + (1 - live[..., 3:4]) * rgb
         if not pf.changed:
             # its own source pixels, except where a changed nearer part hid it
             nearer = [holes[n] for n in changed if sprites[n].depth < sprites[name].depth]
@@ -598,6 +670,8 @@ def render_clip(
     from nodes.kinematics import forward_kinematics
 
     settings = settings or CompositeSettings()
+    if full_redraw:  # checking sprites: every part from its sprite, no live pixels
+        settings = CompositeSettings(settings.erase_margin_px, settings.feather_px, False)
     if pose.start_frame + len(pose) > video.frame_count or pose.start_frame < 0:
         raise NodeError(
             f"pose: rows cover clip frames {pose.start_frame}..{pose.start_frame + len(pose) - 1}"
@@ -719,6 +793,12 @@ class RenderParams(BaseModel):
         description="softness of the seam between plate and source pixels",
         json_schema_extra={"unit": "px"},
     )
+    live_texture: bool = Field(
+        True,
+        description="a moved part keeps the source frame's own pixels where the source shows it "
+        "(same lighting, blur and grain as the footage); the sprite fills only what is hidden",
+        json_schema_extra={"unit": ""},
+    )
     full_redraw: bool = Field(
         False,
         description="draw every part from its sprite on every frame, even where the pose "
@@ -773,7 +853,7 @@ def run_render(
     from nodes.video import Video
 
     out = Path(ctx.workdir) / "render.mp4"
-    settings = CompositeSettings(params.erase_margin_px, params.feather_px)
+    settings = CompositeSettings(params.erase_margin_px, params.feather_px, params.live_texture)
     sbs_tmp = Path(ctx.workdir) / "side_by_side.mp4" if params.side_by_side else None
     stats = render_clip(
         video,

@@ -296,18 +296,57 @@ def test_real_clip_bauble_moved_leaves_no_trace(shared_data, tmp_path):
     mirrored[:, 0] = w - 1 - mirrored[:, 0]
     new = source.with_values(mirrored)
     out = tmp_path / "bauble.mp4"
-    sprites, info = extract_sprites(video, doll, source)
-    sprite_row = info["bob"]["rows"][0]
-    reference = red(video.frame(sprite_row)).sum()  # the red the sprite holds
-    render_clip(video, doll, new, source, out, crf=16, sprites=sprites)
+    render_clip(video, doll, new, source, out, crf=16)
     new_polys = forward_kinematics(doll, new)["bob"]
     left_red, left_dark, kept = 0, 0, []
-    for r, frame in enumerate(open_video(out).frames()):
+    rendered = open_video(out).frames()
+    for r, (frame, original) in enumerate(zip(rendered, video.frames(), strict=True)):
         near_new = dilate(fill_polygons((h, w), [new_polys[r]]), 3) > 0
         grey = frame.astype(int).mean(2)
         left_red = max(left_red, int((red(frame) & ~near_new).sum()))
         left_dark = max(left_dark, int(((grey < 110) & ~near_new).sum()))
-        kept.append(red(frame).sum() / reference)
+        # the source frame's own bauble (its blur, its light) carried to the new place
+        kept.append(red(frame).sum() / red(original).sum())
     assert left_red <= 3, f"{left_red} red pixels left outside the moved bauble"
     assert left_dark <= 3, f"{left_dark} dark pixels left outside the moved bauble"
     assert 0.9 < min(kept) and max(kept) < 1.1, kept  # the whole bauble, at its new place
+
+
+def test_moved_part_keeps_the_footages_light_with_live_texture(tmp_path):
+    """Flickering light: a moved part drawn from the current frame's own pixels follows the
+    flicker; drawn from the sprite (one frame's light) it would not."""
+    from nodes.kinematics import world_points
+    from nodes.render import CompositeSettings
+    from nodes.video import VideoWriter
+    from tests.render_clip import background, render_truth_frame, swing_pose, two_part_doll
+
+    W, H, T = 320, 240, 16
+    doll = two_part_doll(centre=(W / 2, H * 0.42))
+    pose = swing_pose(doll, T)
+    bg = background(W, H)
+    gain = 1 + 0.2 * np.sin(np.arange(T) * 1.3)
+    path = tmp_path / "flicker.mp4"
+    with VideoWriter(path, doll.fps, W, H, crf=12) as writer:
+        for r in range(T):
+            f = render_truth_frame(doll, pose, r, bg).astype(float) * gain[r]
+            writer.write(np.clip(f, 0, 255).astype(np.uint8))
+    video = Video(path, doll.fps, W, H, T)
+    new = moved_pose(pose)
+    errors = {}
+    for live in (True, False):
+        out = tmp_path / f"live{live}.mp4"
+        render_clip(video, doll, new, pose, out, settings=CompositeSettings(live_texture=live))
+        err = []
+        for r, frame in enumerate(open_video(out).frames()):
+            expect = np.clip(render_truth_frame(doll, new, r, bg).astype(float) * gain[r], 0, 255)
+            # a patch on the arm, 60-90 px from the pivot
+            pts = world_points(
+                doll, new, "arm", np.array([[x, y] for x in (-4, 0, 4) for y in range(60, 91, 5)])
+            )[r]
+            xy = np.round(pts).astype(int)
+            got = frame[xy[:, 1], xy[:, 0]].astype(float)
+            err.append(np.abs(got.mean(0) - expect[xy[:, 1], xy[:, 0]].mean(0)).max())
+        errors[live] = float(np.mean(err))
+    # resampling a rotated 6 px checker alone costs ~10 grey levels on these 21 points
+    assert errors[True] < 14.0, errors
+    assert errors[True] < 0.5 * errors[False], errors
