@@ -12,6 +12,10 @@ Structure (docs/pivots.md):
 - root (``root: auto``): the part that turns least in the world (RMS of its world angle since the
   first frame), ties (within 0.5 deg) broken by the most pivot edges; it hangs from the world when
   it has an accepted world pivot;
+- root angle: its tracked world rotation; for a root hung from the world by an arc-fitted pivot
+  (pivot.detect ``source: arc``: a bob that spins on its string or shows no rotation to track), the
+  angle of its centroid about the pivot instead, so FK swings the centroid along the arc (the FK
+  residual of its polygon then includes the spin; ``root_centroid_rms`` is the centroid's);
 - depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
   broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
 """
@@ -26,6 +30,8 @@ from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import (
     WORLD,
     apply_transforms,
+    arc_angles,
+    centroid_path,
     polygon_centroid,
     tracked_frames,
     transform_angles,
@@ -249,6 +255,15 @@ def build_doll(
         a[valid[n]] = transform_angles(tracks.transforms[n][valid[n]])
         phi[n] = fill_lost(a[:, None], valid[n])[:, 0]
         phi[n] = phi[n] - phi[n][np.argmax(valid[n])]
+    from_arc = world_edge is not None and world_edge.get("source") == "arc"
+    if from_arc:
+        # the root's own rotation is not the swing (a spinning or smooth bob): its world angle is
+        # the angle of its centroid about the pivot, so FK carries the centroid along the arc
+        psi = np.zeros(T)
+        path = centroid_path(tracks.transforms[root][valid[root]], ref[root])
+        psi[valid[root]] = arc_angles(path, origin0)
+        phi[root] = fill_lost(psi[:, None], valid[root])[:, 0]
+        phi[root] = phi[root] - phi[root][np.argmax(valid[root])]
     A_root = np.where(np.isfinite(tracks.transforms[root]), tracks.transforms[root], 0.0)
     if world_edge is not None:
         c = np.tile(origin0, (T, 1))
@@ -281,11 +296,18 @@ def build_doll(
         root_rule="requested" if params.root != "auto" else "least world rotation",
         origin_frame0=[float(origin0[0]), float(origin0[1])],
         hung_from_world=world_edge is not None,
+        root_angle="arc" if from_arc else "tracked rotation",
         interpolated_frames=interpolated,
         start_frame=int(tracks.start_frame),
     )
+    if from_arc:
+        c_fk = fk[root].mean(axis=1)[valid[root]]
+        c_tr = tracks.polygons(root).mean(axis=1)[valid[root]]
+        err = np.linalg.norm(c_fk - c_tr, axis=1)
+        residual["root_centroid_rms"] = float(np.sqrt(np.mean(err**2)))
     report = {
         "root": root,
+        "root_angle": "arc" if from_arc else "tracked rotation",
         "parents": parents,
         "depth": depth,
         "fk_residual_px": residual,
@@ -326,6 +348,12 @@ def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGra
     ctx.log(f"root {report['root']!r}{hung}; {tree}")
     fk = report["fk_residual_px"]
     ctx.log(f"FK reproduces the tracked polygons to {fk['rms']:.2f} px RMS, {fk['max']:.2f} px max")
+    if report["root_angle"] == "arc":
+        ctx.log(
+            f"root {report['root']!r}: angle from the arc of its centroid about the world pivot "
+            f"(its own tracked rotation is not the swing); FK centroid within "
+            f"{fk['root_centroid_rms']:.2f} px RMS of the tracked one"
+        )
     for n, k in report["interpolated_frames"].items():
         ctx.log(f"part {n!r}: {k} untracked frames interpolated in the pose")
     return {"doll": doll, "pose": pose}
