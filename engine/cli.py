@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from engine import fastpath  # first: it notes the process start and the initial sys.path
 from engine.errors import UserError
 
 PLUGIN_ERRORS: list[str] = []
@@ -193,8 +194,6 @@ def _write_report(
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from engine import fastpath
-
     start = time.perf_counter()
     cache = _cache(args)
     memo = fastpath.memo_path(cache.root, args.pipeline, args.set or [], args.until)

@@ -37,6 +37,7 @@ from typing import Any
 VERSION = 1
 ENV_VARS = ("CUEGRAPH_PRESETS", "CUEGRAPH_PLUGINS", "CUEGRAPH_NO_ENTRY_POINTS", "PYTHONPATH")
 PROCESS_START = time.time()
+START_SYS_PATH = list(sys.path)  # as the process started (plugins may extend sys.path later)
 
 
 def _stamp(path: str) -> list[int] | None:
@@ -90,7 +91,7 @@ def memo_path(cache_root: Path, pipeline: str, sets: list[str], until: str | Non
 def _path_dirs() -> list[list[Any]]:
     """sys.path, with the mtime of installation folders (pip install/uninstall changes it)."""
     out: list[list[Any]] = []
-    for entry in sys.path:
+    for entry in START_SYS_PATH:
         stamp = None
         if entry.rstrip(os.sep).endswith(("site-packages", "dist-packages")):
             try:
