@@ -196,6 +196,7 @@ def run_turning_points(ctx, params: TurningPointsParams, pose):
                 "column": name,
                 "tau0": int(tp.tau0),
                 "stable_interval": [int(tp.interval[0]), int(tp.interval[1])],
+                "edge_guard": int(tp.edge_guard),
                 "maxima": [int(f) for f in tp.maxima],
                 "minima": [int(f) for f in tp.minima],
             }
