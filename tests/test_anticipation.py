@@ -182,3 +182,22 @@ def test_plot_node_writes_png(tmp_path) -> None:
     assert np.array_equal(on_disk, image.pixels)
     # the output curve (red) is drawn: many pixels differ from the white background
     assert np.mean(np.any(image.pixels < 200, axis=2)) > 0.02
+
+
+def test_tracking_noise_does_not_add_windows() -> None:
+    """1 deg of per-frame noise (worse than our tracker) on the metronome: one window per turn."""
+    from nodes.synth import SynthParams, figure_truth
+
+    truth = figure_truth(SynthParams(figure="metronome", frames=150, width=320, height=240))
+    theta = truth.pose.column("beater.theta")
+    _, clean = anticipate(theta, FPS, AnticipationParams())
+    noisy = theta + np.random.default_rng(0).normal(0, np.radians(1.0), len(theta))
+    _, windows = anticipate(noisy, FPS, AnticipationParams())
+    taus = [w.tau for w in windows if not w.skipped]
+    assert len(taus) == len([w for w in clean if not w.skipped]) >= 7
+    turns = [
+        i
+        for i in range(1, len(theta) - 1)
+        if (theta[i] - theta[i - 1]) * (theta[i + 1] - theta[i]) <= 0
+    ]
+    assert all(min(abs(t - u) for u in turns) <= 1 for t in taus)
