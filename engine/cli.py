@@ -116,8 +116,7 @@ def _print_user_error(exc: UserError) -> None:
         else:
             _err(f"error: {problem.message}")
     if PLUGIN_ERRORS and any("unknown node type" in p.message for p in exc.problems):
-        for note in PLUGIN_ERRORS:
-            _err(f"note: {note}")
+        _err("note: a plugin failed to load (see the warning above); its node types are missing")
 
 
 def _display_path(path: str) -> str:
@@ -127,7 +126,8 @@ def _display_path(path: str) -> str:
 def _load_graph(args: argparse.Namespace):
     from engine.graph import load_graph
 
-    load_plugins(args.debug)
+    for error in load_plugins(args.debug):
+        _err(f"warning: {error}")
     return load_graph(
         args.pipeline,
         _registry(),
