@@ -1,4 +1,4 @@
-"""Synthetic articulated figures with exact truth: the test material every later stage is measured on.
+"""Synthetic articulated figures with exact truth: the material every later stage is measured on.
 
 A figure is a ``Doll`` (textured rigid polygons, pivots, depth ranks) and a pose trajectory p(t)
 (nodes/kinematics.py conventions: image pixels, x right, y down, radians). The truth polygons and
@@ -6,7 +6,8 @@ pivots come from ``forward_kinematics`` of that doll and pose, so they are exact
 
 Figures are designed in a 640x480 "design space" and scaled (uniformly, centred) to the requested
 frame size. Pure functions: ``figure_truth`` (no pixels), ``render_frames`` (streamed BGR uint8),
-``rough_outlines`` (first-frame outlines 6-15 px loose, irregular), ``synthesize`` (writes the clip).
+``rough_outlines`` (first-frame outlines 6-15 px loose, irregular), ``synthesize`` (writes the
+clip).
 The node ``synth.figure`` wraps ``synthesize``.
 """
 
@@ -67,7 +68,8 @@ class SynthParams(BaseModel):
         0,
         ge=0,
         le=1_000_000,
-        description="first motion frame of the clip (the clip covers motion frames start .. start+frames-1)",
+        description="first motion frame of the clip "
+        "(the clip covers motion frames start .. start+frames-1)",
         json_schema_extra={"unit": "frames"},
     )
     seed: int = Field(
@@ -93,7 +95,8 @@ class SynthParams(BaseModel):
     )
     texture: Literal["rich", "sparse", "flat"] = Field(
         "rich",
-        description="part texture: rich (blotches, checks, noise), sparse (few features), flat (one colour, mild shading)",
+        description="part texture: rich (blotches, checks, noise), sparse (few features), "
+        "flat (one colour, mild shading)",
         json_schema_extra={"unit": ""},
     )
     noise_sigma: float = Field(
@@ -119,7 +122,8 @@ class SynthParams(BaseModel):
     )
     compression: Literal["none", "h264"] = Field(
         "h264",
-        description="h264: write an H.264 MP4 through a real codec; none: lossless PNG frames folder",
+        description="h264: write an H.264 MP4 through a real codec; "
+        "none: lossless FFV1 Matroska (clip.mkv)",
         json_schema_extra={"unit": ""},
     )
     crf: int = Field(
@@ -131,17 +135,20 @@ class SynthParams(BaseModel):
     )
     bvh_path: InputFile | None = Field(
         None,
-        description="BVH file driving figure 'bvh' (e.g. ../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh)",
+        description="BVH file driving figure 'bvh' "
+        "(e.g. ../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh)",
         json_schema_extra={"unit": ""},
     )
     bvh_plane: str = Field(
         "auto",
-        description="projection plane for figure 'bvh': auto | travel | frontal | xy | zy (see nodes/bvh.py)",
+        description="projection plane for figure 'bvh': "
+        "auto | travel | frontal | xy | zy (see nodes/bvh.py)",
         json_schema_extra={"unit": ""},
     )
     bvh_follow: bool = Field(
         True,
-        description="figure 'bvh': camera pans with the root's mean velocity so the walker stays in frame",
+        description="figure 'bvh': camera pans with the root's mean velocity "
+        "so the walker stays in frame",
         json_schema_extra={"unit": ""},
     )
     bvh_height: float = Field(
@@ -413,29 +420,17 @@ def _walker_parts(s: float) -> tuple[list[Part], dict]:
     return parts, dims
 
 
-def _gait(
+def _feet(
     t: np.ndarray,
-    s: float,
-    amp: float,
-    speed: float,
     step: float,
+    period: float,
+    duty: float,
     x_start: float,
     landing_y: callable,
-    meta: dict,
-) -> tuple:
-    """Walker pose with planted feet.
-
-    Each foot alternates stance (duty fraction of a cycle, ankle fixed at its landing point, sole flat)
-    and swing (eased arc to its next landing). Landing j (feet alternate, near foot on even j) is at
-    x = x_start + step (j + duty), y = landing_y(j) (ankle height). The hip moves at 2 step / period and
-    keeps the leg within reach; thigh and shin come from exact two-link IK, so FK puts the stance ankle
-    exactly on its landing point.
-    """
-    parts, dims = _walker_parts(s)
-    l1, l2, ah = dims["thigh"], dims["shin"], dims["ankle_h"]
-    period = 1.1 / speed
-    duty = 0.62
-    v = 2 * step / period
+    l2: float,
+    amp: float,
+) -> tuple[dict, dict, dict]:
+    """Ankle positions (T, 2), stance flags and world foot angles per foot ('near', 'far')."""
     ankles, contact, foot_world = {}, {}, {}
     for name, offset in (("near", 0.0), ("far", 0.5)):
         cyc = t / period - offset
@@ -457,19 +452,108 @@ def _gait(
         foot_world[name] = np.where(
             stance, 0.0, 0.55 * np.sin(np.pi * sw) * (1 - sw) - 0.1 * np.sin(np.pi * sw)
         )
-    hip_x = x_start + v * t
-    # the line through the landing points under the hip, and the largest hip height keeping reach
+    return ankles, contact, foot_world
+
+
+def _hip_line(
+    t: np.ndarray,
+    hip_x: np.ndarray,
+    s: float,
+    step: float,
+    period: float,
+    duty: float,
+    x_start: float,
+    landing_y: callable,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(line_y, bob): the line through the landing points under the hip, and the hip's bob (px)."""
     slope = (landing_y(2) - landing_y(0)) / (2 * step)
     line_y = landing_y(0) + (hip_x - (x_start + step * duty)) * slope
     bob = -5.0 * s * np.cos(4 * np.pi * (t / period - duty / 2))  # highest (y least) at mid-stance
-    reach = 0.985 * (l1 + l2)
-    h = np.inf
-    for name in ("near", "far"):
-        a = ankles[name]
+    return line_y, bob
+
+
+def _hip_height(
+    s: float,
+    step: float,
+    period: float,
+    duty: float,
+    x_start: float,
+    landing_y: callable,
+    legs: tuple[float, float],
+    amp: float,
+    vary: bool,
+) -> callable:
+    """Hip height above line + bob, as a function of time (px, y up), keeping both ankles in reach.
+
+    H(t) = min over the feet of sqrt(reach^2 - dx^2) - e (e: ankle below line + bob) is the highest
+    hip keeping every ankle within 98.5% of the leg; it is periodic in the gait cycle, so it is
+    sampled on one cycle. ``vary`` False: the constant min H. True: a smooth lower envelope of H
+    (a min filter of half-width a, then a Hann kernel of the same support: <= H everywhere).
+    """
+    reach = 0.985 * (legs[0] + legs[1])
+    n = 512
+    tc = (2 + np.arange(n) / n) * period  # one cycle, away from t = 0 (nothing special there)
+    ankles, _, _ = _feet(tc, step, period, duty, x_start, landing_y, legs[1], amp)
+    hip_x = x_start + 2 * step / period * tc
+    line_y, bob = _hip_line(tc, hip_x, s, step, period, duty, x_start, landing_y)
+    bound = np.full(n, np.inf)
+    for a in ankles.values():
         dx = a[:, 0] - hip_x
         e = a[:, 1] - (line_y + bob)
-        h = min(h, float(np.min(np.sqrt(np.maximum(reach**2 - dx**2, 0)) + e)))
-    hip = np.stack([hip_x, line_y + bob - h], 1)
+        bound = np.minimum(bound, np.sqrt(np.maximum(reach**2 - dx**2, 0.0)) - e)
+    if not vary:
+        level = float(bound.min())
+        return lambda t: np.full(np.shape(t), level)
+    half = n // 8
+    idx = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None]) % n
+    low = bound[idx].min(axis=1)
+    kernel = np.hanning(2 * half + 3)[1:-1]
+    kernel /= kernel.sum()
+    envelope = (low[idx] * kernel[None]).sum(axis=1)
+
+    def height(t: np.ndarray) -> np.ndarray:
+        phase = np.mod(np.asarray(t, float) / period, 1.0) * n
+        i0 = np.floor(phase).astype(int) % n
+        f = phase - np.floor(phase)
+        # linear interpolation can exceed the envelope's samples only by its curvature (< 0.01 px)
+        return envelope[i0] * (1 - f) + envelope[(i0 + 1) % n] * f - 0.01
+
+    return height
+
+
+def _gait(
+    t: np.ndarray,
+    s: float,
+    amp: float,
+    speed: float,
+    step: float,
+    x_start: float,
+    landing_y: callable,
+    meta: dict,
+    vary_height: bool = False,
+) -> tuple:
+    """Walker pose with planted feet.
+
+    Each foot alternates stance (duty fraction of a cycle, ankle fixed at its landing point, sole
+    flat) and swing (eased arc to its next landing). Landing j (feet alternate, near foot on even j)
+    is at x = x_start + step (j + duty), y = landing_y(j) (ankle height). The hip moves at
+    2 step / period and keeps the leg within reach (``_hip_height``; ``vary_height``: the height
+    follows the gait phase, as on stairs); thigh and shin come from exact two-link IK, so FK puts
+    the stance ankle exactly on its landing point.
+    """
+    parts, dims = _walker_parts(s)
+    l1, l2, ah = dims["thigh"], dims["shin"], dims["ankle_h"]
+    period = 1.1 / speed
+    duty = 0.62
+    v = 2 * step / period
+    ankles, contact, foot_world = _feet(t, step, period, duty, x_start, landing_y, l2, amp)
+    hip_x = x_start + v * t
+    line_y, bob = _hip_line(t, hip_x, s, step, period, duty, x_start, landing_y)
+    # hip height over the line: from the constraint over one whole gait cycle (a fine grid, so the
+    # truth at a frame does not depend on the clip's length); constant for the walker, varying
+    # with the gait phase on stairs (the hip drops as the leading foot reaches down a step)
+    height = _hip_height(s, step, period, duty, x_start, landing_y, (l1, l2), amp, vary_height)
+    hip = np.stack([hip_x, line_y + bob - height(t)], 1)
     th_torso = 0.06 + 0.03 * np.sin(4 * np.pi * t / period + 0.5)
     c = hip - np.einsum("tij,j->ti", rotation(th_torso), dims["hip_from_c"])
     cols = [c[:, 0], c[:, 1], th_torso]
@@ -525,7 +609,7 @@ def _fig_stairs(t: np.ndarray, amp: float, speed: float, duration: float) -> tup
     # landing j is on tread j + 1 (tread 0 is the top landing), ankle a little behind its middle
     meta = {"stairs": geo, "floor_y": top, "far_parts": ["thigh_far", "shin_far", "foot_far"]}
     x_start = x0 + d * (1 + 0.4) - d * 0.62
-    return _gait(t, s, amp, speed, d, x_start, landing_y, meta)
+    return _gait(t, s, amp, speed, d, x_start, landing_y, meta, vary_height=True)
 
 
 # --- truth -----------------------------------------------------------------------------------
@@ -555,7 +639,7 @@ def _scale_figure(parts: list[Part], values: np.ndarray, s: float, offset: np.nd
 
 
 def figure_truth(params: SynthParams) -> GroundTruth:
-    """Doll, p(t), world polygons/pivots per frame, foot contact and meta of the figure (no pixels)."""
+    """Doll, p(t), world polygons/pivots per frame, foot contact and meta (no pixels)."""
     t = (params.start + np.arange(params.frames)) / params.fps
     duration = (params.start + params.frames) / params.fps
     amp, speed = params.amplitude, params.speed
@@ -679,7 +763,7 @@ _PALETTE = np.array(
 
 
 def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: float) -> np.ndarray:
-    """Value noise in [0, 1] of (h, w) with feature size ~cell px (bicubic upsampled random grid)."""
+    """Value noise in [0, 1] of (h, w), feature size ~cell px (bicubic upsampled random grid)."""
     import cv2
 
     gh, gw = max(2, int(h / cell) + 2), max(2, int(w / cell) + 2)
@@ -689,7 +773,7 @@ def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: float) -> np.n
 
 
 def _part_sprite(part: Part, index: int, texture: str, seed: int, dark: bool) -> tuple:
-    """(bgr float32 (h, w, 3), alpha float32 (h, w), origin (2,)) of a part in its local frame."""
+    """(bgr float32 (h, w, 3), origin (2,)): a part's texture over its local bounding box."""
     import cv2
 
     rng = np.random.default_rng([seed, 1000 + index])
@@ -729,14 +813,50 @@ def _part_sprite(part: Part, index: int, texture: str, seed: int, dark: bool) ->
             cv2.circle(img, center, int(rng.uniform(2, 4)), color.tolist(), -1, cv2.LINE_AA)
     if dark:
         img *= 0.6
-    mask = np.zeros((h, w), np.uint8)
-    pts = np.round((part.polygon + origin) * 16).astype(np.int32)
-    cv2.fillPoly(mask, [pts], 255, cv2.LINE_AA, shift=4)
-    return np.clip(img, 0, 255), mask.astype(np.float32) / 255.0, origin
+    return np.clip(img, 0, 255), origin
+
+
+COVERAGE_SUPERSAMPLE = 8  # sub-pixels per pixel side of the coverage raster
+
+
+def _inset(polygon: np.ndarray, d: float) -> np.ndarray:
+    """Move every vertex of a closed polygon ``d`` px inwards (miter of its two edges' normals)."""
+    p = polygon
+    area = 0.5 * (np.dot(p[:, 0], np.roll(p[:, 1], -1)) - np.dot(p[:, 1], np.roll(p[:, 0], -1)))
+
+    def normal(e: np.ndarray) -> np.ndarray:
+        e = e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-12)
+        n = np.stack([-e[:, 1], e[:, 0]], 1)  # left of the edge: inside when area > 0
+        return n if area > 0 else -n
+
+    n1, n2 = normal(p - np.roll(p, 1, axis=0)), normal(np.roll(p, -1, axis=0) - p)
+    scale = np.maximum(1.0 + (n1 * n2).sum(1), 0.2)  # miter length 2 / (1 + cos), capped
+    return p + d * (n1 + n2) / scale[:, None]
+
+
+def coverage(polygon: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Fraction of each pixel's area inside ``polygon``, float32 (h, w) for size (w, h).
+
+    Pixel (i, j) (row i, column j) is the unit square centred on image point (x, y) = (j, i). The
+    polygon is filled on a raster 8x finer (sub-pixel centres inside count) and averaged down;
+    fillPoly also fills the sub-pixels its edges touch (+0.5 sub-pixel), so the polygon is first
+    moved in by half a sub-pixel. Measured: the coverage sums to the shoelace area within
+    0.03 px x perimeter, its centroid within 0.07 px of the polygon's (tests/test_synth.py).
+    The alpha of every rendered part: its edge sits on its truth polygon.
+    """
+    import cv2
+
+    w, h = size
+    k = COVERAGE_SUPERSAMPLE
+    fine = np.zeros((h * k, w * k), np.uint8)
+    # sub-pixel (a, b) centre = image point (x, y) = ((a + 0.5) / k - 0.5, (b + 0.5) / k - 0.5)
+    pts = np.round(((_inset(polygon, 0.5 / k) + 0.5) * k - 0.5) * 16).astype(np.int32)
+    cv2.fillPoly(fine, [pts], 1, cv2.LINE_8, shift=4)
+    return fine.reshape(h, k, w, k).mean(axis=(1, 3), dtype=np.float32)
 
 
 def _background(params: SynthParams, width: int, height: int, meta: dict) -> np.ndarray:
-    """Textured background (muted wall clutter and a floor or staircase), BGR float32 (height, width, 3)."""
+    """Textured background (muted wall clutter, a floor or staircase), BGR float32 (h, w, 3)."""
     import cv2
 
     rng = np.random.default_rng([params.seed, 7])
@@ -792,7 +912,11 @@ def _affine_local_to_sprite_world(R: np.ndarray, t: np.ndarray, origin: np.ndarr
 
 
 def render_frames(params: SynthParams, truth: GroundTruth) -> Iterator[np.ndarray]:
-    """Stream the clip's frames, BGR uint8 (height, width, 3); parts drawn back to front by depth."""
+    """Stream the clip's frames, BGR uint8 (height, width, 3); parts drawn back to front by depth.
+
+    Each part's alpha is its truth polygon's pixel coverage (``coverage``); its colour is the
+    part's texture warped by its pose (bilinear). Then blur, noise, uint8.
+    """
     import cv2
 
     doll, pose = truth.doll, truth.pose
@@ -824,7 +948,7 @@ def render_frames(params: SynthParams, truth: GroundTruth) -> Iterator[np.ndarra
                 background, M_pan, (W, H), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
             )
         for p in order:
-            img, alpha, origin = sprites[p.name]
+            img, origin = sprites[p.name]
             R, t = world[p.name][0][i], world[p.name][1][i]
             M = _affine_local_to_sprite_world(R, t, origin)
             poly = truth.world_polygons[p.name][i]
@@ -839,9 +963,7 @@ def render_frames(params: SynthParams, truth: GroundTruth) -> Iterator[np.ndarra
             col = cv2.warpAffine(
                 img, Mroi, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
             )
-            a = cv2.warpAffine(
-                alpha, Mroi, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT
-            )
+            a = coverage(poly - [x0, y0], size)
             roi = frame[y0:y1, x0:x1]
             roi += (col - roi) * a[..., None]
         if params.flicker > 0:
@@ -878,7 +1000,7 @@ def loose_outline(
     hi: float = 13.5,
     step: float = 0.5,
 ) -> np.ndarray:
-    """An irregular outline lying lo..hi px outside ``polygon`` (image coords), like a hand-drawn one.
+    """An irregular outline lo..hi px outside ``polygon`` (image coords), like a hand-drawn one.
 
     The outline is the level set distance(x, polygon) = offset(x), where offset varies smoothly
     between lo and hi (a few random sinusoids), traced on a ``step`` px grid and simplified.
@@ -915,7 +1037,7 @@ def loose_outline(
 
 
 def rough_outlines(params: SynthParams, truth: GroundTruth) -> Contours:
-    """Outlines of every part on the clip's first frame, 6-15 px loose outside the part, irregular."""
+    """Outlines of every part on the clip's first frame, 6-15 px loose outside it, irregular."""
     parts = {}
     for i, p in enumerate(truth.doll.parts):
         rng = np.random.default_rng([params.seed, 500 + i])

@@ -214,9 +214,11 @@ def test_rendered_frames_deterministic_and_codec_paths(tmp_path) -> None:
 
 
 def test_texture_levels_give_decreasing_corners() -> None:
+    """Harris corners on the body (away from its edges and from the arm over it), counted above
+    one absolute threshold (2% of the rich body's strongest response) for every texture."""
     import cv2
 
-    counts = {}
+    responses = {}
     for texture in ("rich", "sparse", "flat"):
         params = SynthParams(figure="contraption", frames=1, texture=texture, noise_sigma=0, blur=0)
         truth = figure_truth(params)
@@ -224,9 +226,16 @@ def test_texture_levels_give_decreasing_corners() -> None:
         mask = np.zeros(frame.shape[:2], np.uint8)
         cv2.fillPoly(mask, [np.round(truth.world_polygons["body"][0]).astype(np.int32)], 255)
         mask = cv2.erode(mask, np.ones((9, 9), np.uint8))
-        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        pts = cv2.goodFeaturesToTrack(grey, 500, 0.02, 4, mask=mask, useHarrisDetector=True)
-        counts[texture] = 0 if pts is None else len(pts)
+        for name in ("arm1", "arm2"):  # nearer parts over the body: their corners are no texture
+            near = np.zeros_like(mask)
+            cv2.fillPoly(near, [np.round(truth.world_polygons[name][0]).astype(np.int32)], 255)
+            mask[cv2.dilate(near, np.ones((9, 9), np.uint8)) > 0] = 0
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        harris = cv2.cornerHarris(grey, 3, 3, 0.04)
+        peaks = (harris == cv2.dilate(harris, np.ones((5, 5), np.uint8))) & (mask > 0)
+        responses[texture] = harris[peaks]
+    threshold = 0.02 * responses["rich"].max()
+    counts = {k: int((v > threshold).sum()) for k, v in responses.items()}
     assert counts["rich"] > 40 and counts["rich"] > 2 * counts["sparse"] > 2 * counts["flat"], (
         counts
     )
@@ -270,3 +279,45 @@ def test_bvh_figure_walks(shared_data) -> None:
     assert feet_x.min() >= 0 and feet_x.max() <= 319  # the following camera keeps it in frame
     frame = next(render_frames(params, truth))
     assert frame.shape == (240, 320, 3)
+
+
+@pytest.mark.parametrize("figure", ["metronome", "walker", "lamp"])
+def test_rendered_alpha_is_the_truth_polygon(figure: str) -> None:
+    """Each part's alpha (pixel (i, j) = unit square centred on (x, y) = (j, i)) sums to its truth
+    polygon's area within 0.05 px x perimeter and has the polygon's centroid within 0.1 px
+    (the old anti-aliased fill: +0.6 px x perimeter, centroid 0.24 px off on the beater)."""
+    from nodes.synth import _polygon_centroid, coverage
+
+    truth = figure_truth(SynthParams(figure=figure, frames=1))
+    for name, polys in truth.world_polygons.items():
+        poly = polys[0]
+        x0, y0 = np.floor(poly.min(0)).astype(int) - 3
+        x1, y1 = np.ceil(poly.max(0)).astype(int) + 3
+        alpha = coverage(poly - [x0, y0], (x1 - x0, y1 - y0)).astype(np.float64)
+        x, y = poly[:, 0], poly[:, 1]
+        area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+        perimeter = np.hypot(*np.diff(np.vstack([poly, poly[:1]]), axis=0).T).sum()
+        excess = (alpha.sum() - area) / perimeter
+        assert abs(excess) < 0.05, f"{figure}/{name}: alpha exceeds the area by {excess:.3f} px"
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        centre = np.array([(xx * alpha).sum(), (yy * alpha).sum()]) / alpha.sum()
+        shift = np.abs(centre - _polygon_centroid(poly)).max()
+        assert shift < 0.1, f"{figure}/{name}: alpha centroid {shift:.3f} px off"
+
+
+def test_stairs_one_frame_and_upright_gait() -> None:
+    """A 1-frame stairs clip renders; over two strides the knees bend like a descent (median
+    flexion < 80 deg, the old constant-hip walker crouched at 106) and the hip height varies."""
+    one = figure_truth(SynthParams(figure="stairs", frames=1))
+    assert len(one.pose) == 1
+    truth = figure_truth(SynthParams(figure="stairs", frames=132))
+    cols = truth.pose.columns
+    knees = np.concatenate(
+        [truth.pose.values[:, cols.index(f"shin_{s}.theta")] for s in ("near", "far")]
+    )
+    flexion = np.degrees(np.abs(knees))
+    assert np.median(flexion) < 80, f"median knee flexion {np.median(flexion):.1f} deg"
+    hip_y = truth.world_pivots["thigh_near"][:, 1]
+    frames = np.arange(len(hip_y))
+    detrended = hip_y - np.polyval(np.polyfit(frames, hip_y, 1), frames)
+    assert np.ptp(detrended) > 10, f"hip height varies by {np.ptp(detrended):.1f} px only"
