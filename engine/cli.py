@@ -51,9 +51,8 @@ def load_plugins(debug: bool = False) -> list[str]:
                 import traceback
 
                 traceback.print_exc()
-            PLUGIN_ERRORS.append(
-                f"plugin {name} ({value}) failed to load: {type(exc).__name__}: {exc}"
-            )
+            label = name if name == value else f"{name} ({value})"
+            PLUGIN_ERRORS.append(f"plugin {label} failed to load: {type(exc).__name__}: {exc}")
     return PLUGIN_ERRORS
 
 
