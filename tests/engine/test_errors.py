@@ -308,3 +308,19 @@ def test_two_nodes_writing_one_file(cli_main, capsys, tmp_path):
         "  w2: {type: toy.write, inputs: {x: b}, params: {path: out/../out/x.txt}}\n"
     )
     check(cli_main, capsys, tmp_path, text, at(text, "out/../"), "also written by node 'w1'")
+
+
+def test_broken_plugin_is_a_warning_and_a_note(cli_main, capsys, tmp_path, monkeypatch):
+    from engine import cli
+
+    monkeypatch.setattr(cli, "_LOADED", False)
+    monkeypatch.setattr(cli, "PLUGIN_ERRORS", [])
+    monkeypatch.setenv("CUEGRAPH_NO_ENTRY_POINTS", "1")
+    monkeypatch.setenv("CUEGRAPH_PLUGINS", "toy_nodes:register,no_such_plugin_module:register")
+    (tmp_path / "p.yaml").write_text(GOOD)
+    assert cli_main("plan", "p.yaml") == 0
+    err = capsys.readouterr().err
+    assert "warning: plugin no_such_plugin_module:register failed to load: ModuleNotFoundError" in err
+    (tmp_path / "p.yaml").write_text(GOOD.replace("toy.scale", "other.scale"))
+    assert cli_main("plan", "p.yaml") == 2
+    assert "note: a plugin failed to load" in capsys.readouterr().err
