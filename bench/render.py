@@ -104,6 +104,7 @@ def child(frames: int, clip_dir: Path, side_by_side: bool) -> dict:
         "render_fps": round(frames / t_render, 1),
         "decode_only_fps": round(frames / t_decode, 1),
         "rerendered_frames": stats["rerendered_frames"],
+        "composite_ms_per_frame": round(1000 * stats["composite_s"] / frames, 2),
         "mean_roi_fraction": round(stats["mean_roi_fraction"], 4),
         "rss_before_render_mb": round(rss_before, 1),
         "peak_rss_mb": round(peak_rss_mb(), 1),
@@ -145,7 +146,8 @@ def main() -> None:
                 r = runs[-1]
                 print(
                     f"{frames:4d} frames {'+sbs' if sbs else '    '}: {r['render_fps']:6.1f} fps "
-                    f"(decode alone {r['decode_only_fps']:.0f}), "
+                    f"(decode alone {r['decode_only_fps']:.0f}, compositing "
+                    f"{r['composite_ms_per_frame']:.1f} ms/frame), "
                     f"ROI {100 * r['mean_roi_fraction']:.1f}% of frame, "
                     f"peak RSS {r['peak_rss_mb']:.0f} MB "
                     f"(+{r['render_rss_growth_mb']:.1f} MB while rendering)"

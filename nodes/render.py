@@ -297,8 +297,22 @@ def _new_outline(sprite: PreparedSprite, pf: PartFrame) -> np.ndarray:
     return local @ pf.R_new.T + pf.t_new
 
 
+def _deformed_local(pf: PartFrame, x0: int, y0: int, w: int, h: int) -> np.ndarray:
+    """Undeformed local coordinates (h, w, 2) of the pixels of the box at (x0, y0)."""
+    xs = np.arange(x0, x0 + w, dtype=np.float64)
+    ys = np.arange(y0, y0 + h, dtype=np.float64)
+    grid = np.stack(np.meshgrid(xs, ys), -1)
+    return pf.deformation.inverse((grid - pf.t_new) @ pf.R_new)  # R^T (p - t), then undeform
+
+
 def _warp_sprite(
-    sprite: PreparedSprite, pf: PartFrame, x0: int, y0: int, w: int, h: int
+    sprite: PreparedSprite,
+    pf: PartFrame,
+    x0: int,
+    y0: int,
+    w: int,
+    h: int,
+    local: np.ndarray | None = None,
 ) -> np.ndarray:
     """The part's premultiplied BGRA at its new pose in the box at (x0, y0), float32 (h, w, 4)."""
     import cv2
@@ -315,12 +329,9 @@ def _warp_sprite(
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(0, 0, 0, 0),
         )
-    xs = np.arange(x0, x0 + w, dtype=np.float64)
-    ys = np.arange(y0, y0 + h, dtype=np.float64)
-    grid = np.stack(np.meshgrid(xs, ys), -1)
-    local = (grid - pf.t_new) @ pf.R_new  # R^T (p - t)
-    src = pf.deformation.inverse(local) + sprite.origin
-    maps = src.astype(np.float32)
+    if local is None:
+        local = _deformed_local(pf, x0, y0, w, h)
+    maps = (local + sprite.origin).astype(np.float32)
     return cv2.remap(
         sprite.premul,
         maps[..., 0],
@@ -340,6 +351,7 @@ def _live_layer(
     y0: int,
     w: int,
     h: int,
+    local: np.ndarray | None = None,
 ) -> np.ndarray:
     """The source frame's own pixels of a part carried from its source pose to its new pose.
 
@@ -363,13 +375,8 @@ def _live_layer(
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(0, 0, 0, 0),
         )
-    grid = np.stack(
-        np.meshgrid(
-            np.arange(x0, x0 + w, dtype=np.float64), np.arange(y0, y0 + h, dtype=np.float64)
-        ),
-        -1,
-    )
-    local = pf.deformation.inverse((grid - pf.t_new) @ pf.R_new)
+    if local is None:
+        local = _deformed_local(pf, x0, y0, w, h)
     maps = (local @ pf.R_src.T + pf.t_src - (ox, oy)).astype(np.float32)
     return cv2.remap(
         src_rgba,
@@ -464,7 +471,9 @@ def composite_frame(
         px1, py1 = min(bx[2], x1), min(bx[3], y1)
         if px1 <= px0 or py1 <= py0:
             continue
-        layer = _warp_sprite(sprites[name], pf, px0, py0, px1 - px0, py1 - py0)
+        box = (px0, py0, px1 - px0, py1 - py0)
+        local = None if pf.deformation is None else _deformed_local(pf, *box)
+        layer = _warp_sprite(sprites[name], pf, *box, local=local)
         a = layer[..., 3:4]
         rgb = layer[..., :3]
         if pf.changed and settings.live_texture:
@@ -482,10 +491,8 @@ def composite_frame(
                 sprites[name],
                 pf,
                 (x0, y0),
-                px0,
-                py0,
-                px1 - px0,
-                py1 - py0,
+                *box,
+                local=local,
             )
             rgb = a * live[..., :3] + (1 - live[..., 3:4]) * rgb
         if not pf.changed:
@@ -664,6 +671,8 @@ def render_clip(
 
     ``plate``/``sprites`` are computed from ``video`` + ``source_pose`` when not given.
     """
+    import time
+
     import cv2
 
     from nodes.background import extract_sprites, plate_from_polygons
@@ -706,15 +715,18 @@ def render_clip(
     rerendered = 0
     roi_area = 0
     written = 0
+    composite_s = 0.0
     W, H = video.width, video.height
     sbs = ThreadedWriter(side_by_side_path, video.fps, 2 * W, H, crf) if side_by_side_path else None
     try:
         with ThreadedWriter(out_path, video.fps, W, H, crf) as writer:
             frames = video.frames(pose.start_frame, pose.start_frame + T)
             for r, ((clip, parts), source) in enumerate(zip(plan, frames, strict=False)):
+                t0 = time.perf_counter()
                 frame, roi = composite_frame(
                     source, plate_f, prepared, parts, strokes.get(clip, []), settings
                 )
+                composite_s += time.perf_counter() - t0
                 writer.write(frame)
                 written += 1
                 if sbs is not None:
@@ -736,6 +748,7 @@ def render_clip(
     return {
         "frames": T,
         "rerendered_frames": rerendered,
+        "composite_s": composite_s,
         "mean_roi_fraction": roi_area / max(1, T) / (W * H),
         "thumbs": thumbs,
     }
