@@ -86,7 +86,7 @@ class TrackParams(BaseModel):
         json_schema_extra={"unit": "1"},
     )
     min_corners: int = Field(
-        8,
+        5,
         ge=3,
         le=500,
         description="a part needs this many corners on frame 0 (else: no texture to track)",
@@ -650,7 +650,7 @@ class Tracker:
             nearer = [
                 current[o] for o in current if self.in_front(o, name) and not self.parts[o].lost
             ]
-            found, fit, conf = self._track_part(state, gray, nearer)
+            found, fit, conf = self._track_part(state, gray, nearer, current)
             A, n_inl = fit.A, fit.inliers
             if found:
                 if state.lost:
@@ -699,10 +699,37 @@ class Tracker:
             mask[raster(nearer, box) > 0] = 0
         return harris_corners(gray, mask, box, self.params)
 
+    def _judge(self, state: PartState, fit: Fit | None, strict: bool) -> tuple[bool, float, tuple]:
+        """(found, confidence, ranking key) of a fit; ``strict`` for a part coming back."""
+        p = self.params
+        if fit is None:
+            return False, 0.0, (False, -1.0)
+        frac = fit.inliers / max(fit.used, 1)
+        found = fit.inliers >= p.min_inliers and frac >= p.min_inlier_fraction
+        found = found and fit.visible >= p.min_visible
+        # the warped reference must look like the pixels (to within the part's usual error);
+        # a part coming back must match clearly: no recovery onto a look-alike
+        if strict:
+            found = found and frac >= 0.4 and fit.inliers >= p.min_inliers + 3
+            found = found and fit.photometric <= 0.5 * p.max_photometric * state.noise + 2.0
+            found = found and fit.correlation >= p.recover_correlation
+        else:
+            found = found and fit.photometric <= p.max_photometric * state.noise + 4.0
+            found = found and fit.correlation >= p.track_correlation
+        conf = float(np.clip(frac * min(1.0, fit.visible / 0.5) * np.exp(-(fit.residual**2)), 0, 1))
+        return found, conf, (found, fit.correlation if found else fit.inliers / 1e4)
+
     def _track_part(
-        self, state: PartState, gray: np.ndarray, nearer: list[np.ndarray]
+        self,
+        state: PartState,
+        gray: np.ndarray,
+        nearer: list[np.ndarray],
+        placed: dict[str, np.ndarray],
     ) -> tuple[bool, Fit, float]:
-        """Find the part in this frame: (found, best fit, confidence in [0, 1])."""
+        """Find the part in this frame: (found, best fit, confidence in [0, 1]).
+
+        ``placed``: polygons of the parts already tracked in this frame.
+        """
         p = self.params
         if state.lost:
             # coast: no acceleration, decaying velocity, so the prediction never runs away
@@ -717,26 +744,11 @@ class Tracker:
         best: tuple | None = None
         tried = 0
         while tried < len(candidates):
-            result = self._refine(state, gray, candidates[tried], nearer)
+            fit = self._refine(state, gray, candidates[tried], nearer)
             tried += 1
-            if result is not None:
-                fit = result
-                frac = fit.inliers / max(fit.used, 1)
-                found = fit.inliers >= p.min_inliers and frac >= p.min_inlier_fraction
-                found = found and fit.visible >= p.min_visible
-                # the warped reference must look like the pixels (to within the part's usual error);
-                # a part coming back must match clearly: no recovery onto a look-alike
-                if state.lost:
-                    found = found and frac >= 0.4 and fit.inliers >= p.min_inliers + 3
-                    found = found and fit.photometric <= 0.5 * p.max_photometric * state.noise + 2.0
-                    found = found and fit.correlation >= p.recover_correlation
-                else:
-                    found = found and fit.photometric <= p.max_photometric * state.noise + 4.0
-                    found = found and fit.correlation >= p.track_correlation
-                conf = frac * min(1.0, fit.visible / 0.5) * np.exp(-(fit.residual**2))
-                key = (found, fit.correlation if found else fit.inliers)
-                if best is None or key > best[0]:
-                    best = (key, found, fit, float(np.clip(conf, 0, 1)))
+            found, conf, key = self._judge(state, fit, strict=state.lost)
+            if fit is not None and (best is None or key > best[0]):
+                best = (key, found, fit, conf)
             if tried == 1 and not state.lost:
                 # a jump away from the prediction, or a poor photometric fit, may be a false match
                 # (periodic texture, a passing part): also try the prediction and the last pose
@@ -747,12 +759,55 @@ class Tracker:
                     suspicious = jump > p.jump_px or fit.photometric > 1.5 * state.noise + 2.0
                 if suspicious:
                     candidates += [A_pred, state.A]
+        if best is None or not best[1]:
+            hypothesis = self._depth_hypotheses(state, gray, nearer, placed, candidates[0])
+            if hypothesis is not None:
+                best = hypothesis
         if best is None:
             return False, Fit(state.A), 0.0
         _key, found, fit, conf = best
         if found:
             state.noise = 0.9 * state.noise + 0.1 * fit.photometric
         return found, fit, conf
+
+    def _depth_hypotheses(
+        self,
+        state: PartState,
+        gray: np.ndarray,
+        nearer: list[np.ndarray],
+        placed: dict[str, np.ndarray],
+        A_start: np.ndarray,
+    ) -> tuple | None:
+        """The part cannot be found as things are masked: try each overlapping part whose depth
+        order with it is undecided as the nearer one. A clean fit under that hypothesis is found,
+        and counts as seeing that part in front (MIN_VOTE_MARGIN votes, so the belief follows)."""
+        me = self.names.index(state.name)
+        poly_now = apply(A_start, state.polygon)
+        lo, hi = poly_now.min(0), poly_now.max(0)
+        lo0, hi0 = state.polygon.min(0), state.polygon.max(0)
+        options = []
+        for o in self.names:
+            if o == state.name or self.in_front(o, state.name) or self.in_front(state.name, o):
+                continue
+            other = self.parts[o]
+            poly_o = placed.get(o)
+            if poly_o is None:
+                poly_o = apply(other.A, other.polygon)
+            overlap_now = np.all(np.minimum(hi, poly_o.max(0)) > np.maximum(lo, poly_o.min(0)))
+            p0 = other.polygon
+            overlap0 = np.all(np.minimum(hi0, p0.max(0)) > np.maximum(lo0, p0.min(0)))
+            if overlap_now or overlap0:
+                options.append((o, poly_o))
+        best = None
+        for o, poly_o in options[:4]:
+            fit = self._refine(state, gray, A_start, nearer + [poly_o], extra_front=(o,))
+            found, conf, key = self._judge(state, fit, strict=True)
+            if found and (best is None or key > best[0][0]):
+                best = ((key, found, fit, conf), o)
+        if best is None:
+            return None
+        self.votes[self.names.index(best[1]), me] += MIN_VOTE_MARGIN
+        return best[0]
 
     def _interframe(
         self, state: PartState, gray: np.ndarray, A_pred: np.ndarray
@@ -783,7 +838,9 @@ class Tracker:
             return None
         return compose(M, state.A)
 
-    def _reference_mask(self, state: PartState) -> tuple[np.ndarray, tuple, np.ndarray]:
+    def _reference_mask(
+        self, state: PartState, extra_front: tuple[str, ...] = ()
+    ) -> tuple[np.ndarray, tuple, np.ndarray]:
         """The part's own frame-0 pixels (outline minus parts now believed in front of it).
 
         Returns (uint8 mask over box0, box0, (N, 2) Harris corners of frame 0 inside that mask).
@@ -791,7 +848,11 @@ class Tracker:
         """
         import cv2
 
-        front = tuple(o for o in self.names if o != state.name and self.in_front(o, state.name))
+        front = tuple(
+            o
+            for o in self.names
+            if o != state.name and (self.in_front(o, state.name) or o in extra_front)
+        )
         cached = state.mask_cache.get(front)
         if cached is not None:
             return cached
@@ -823,7 +884,12 @@ class Tracker:
         return warped, own, A_box
 
     def _refine(
-        self, state: PartState, gray: np.ndarray, A: np.ndarray, nearer: list[np.ndarray]
+        self,
+        state: PartState,
+        gray: np.ndarray,
+        A: np.ndarray,
+        nearer: list[np.ndarray],
+        extra_front: tuple[str, ...] = (),
     ) -> Fit | None:
         """Align the part's frame-0 appearance, warped by A, to this frame; refit frame 0 -> t.
 
@@ -832,7 +898,7 @@ class Tracker:
         import cv2
 
         p = self.params
-        ref_mask, box0, ref_pts = self._reference_mask(state)
+        ref_mask, box0, ref_pts = self._reference_mask(state, extra_front)
         n_keep = max(len(ref_pts), 1)
         keep = np.ones(len(ref_pts), bool)
         n_inl, resid = 0, 99.0
