@@ -17,24 +17,41 @@ from nodes.io import load_contours, read_video
 from nodes.snake import SnakeParams, fit_contours, polygon_iou
 
 DATA = Path(__file__).parent / "data"
-# smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation (measured: the
-# defaults lose the bauble in 97 of 305 frames mid-swing; these lose it in 2)
-FAST_BOB = dict(window=21, pyramid_levels=4, track_correlation=0.3, max_photometric=6.0)
+# smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation while tracking and
+# when recovering (measured with the current track.parts: FAST_BOB without the two correlation
+# settings loses the bauble in 276 of 305 frames; with them in 0, centroid within 4.4 px median,
+# 9.9 px max, of the red pixels' centroid, which leaves out the metal cap)
+FAST_BOB = dict(
+    window=21,
+    pyramid_levels=4,
+    track_correlation=0.1,
+    recover_correlation=0.5,
+    max_photometric=6.0,
+)
+# a ball that spins on its string: its texture never looks like the reference frame again, so no
+# correlation floor while tracking, and rigid motions (similarities shrink the polygon to a point:
+# measured scale 0.11 by frame 300)
+SPINNING_BOB = dict(FAST_BOB, track_correlation=-1.0, recover_correlation=0.2, allow_scale=False)
 
 
 def recover(
     shared_data: Path,
     clip: str,
     path: str,
-    stop: int | None = None,
+    frames: int | None = None,
     snake: SnakeParams | None = None,
     **track,
 ):
+    """The chain from the outlines' frame (the contours JSON's "frame") for ``frames`` frames."""
     from nodes.pivots import PivotParams, detect_pivots
     from nodes.track import TrackParams, track_parts
 
-    video, _ = read_video(shared_data / path, stop=stop)
-    contours = load_contours(DATA / f"{clip}.contours.json", size=video.size)
+    contours = load_contours(DATA / f"{clip}.contours.json")
+    start = contours.frame
+    video, _ = read_video(
+        shared_data / path, start=start, stop=None if frames is None else start + frames
+    )
+    contours.frame, contours.size = 0, video.size  # frame relative to the clip's range
     polygons = fit_contours(video.frame(0), contours, snake or SnakeParams())
     tracks = track_parts(video.frames(), polygons, TrackParams(**track), fps=video.fps)
     return video, polygons, tracks, detect_pivots(tracks, PivotParams())
@@ -75,30 +92,20 @@ def pivot_distance_spread(tracks, pivot: np.ndarray) -> float:
 
 PENDULUMS = [
     pytest.param(
-        "pendulum_bauble",
-        "pendulum_bauble/pendulum_bauble.mp4",
-        None,
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason=(
-                "measured: pivot.detect claims no world pivot (radius spread 7.7%, roles differ by "
-                "171 px): the smooth bauble's tracked rotation (-11..+14 deg) is not the "
-                "swing's; a circle fitted to the tracked centroid gives r = 1530 px above the "
-                "frame, 0.5% spread"
-            ),
-        ),
-        id="bauble",
+        "pendulum_bauble", "pendulum_bauble/pendulum_bauble.mp4", None, FAST_BOB, id="bauble"
     ),
     pytest.param(
         "pendulum_globe",
         "pendulum_globe/film1_vga.mp4",
         600,
+        SPINNING_BOB,
         marks=pytest.mark.xfail(
             strict=True,
             reason=(
-                "measured (frames 0-599): no world pivot (radius spread 58%): the ball spins "
-                "about its "
-                "string, so its tracked rotation (345 deg range) is not the swing's"
+                "measured (frames 122-721): track.parts loses the spinning ball in 306 of 600 "
+                "frames (its texture never matches frame 122 again; looser settings hold it but "
+                "drift: centroid-distance spread 180-226%); on the tracked frames the arc gives a "
+                "world pivot at (281, -130) px, radius 254 px, distance spread 2.6% (max-min)/mean"
             ),
         ),
         id="globe",
@@ -106,17 +113,30 @@ PENDULUMS = [
 ]
 
 
-@pytest.mark.parametrize("clip, path, stop", PENDULUMS)
-def test_pendulum_world_pivot_above_frame(shared_data: Path, clip: str, path: str, stop) -> None:
-    video, _, tracks, graph = recover(shared_data, clip, path, stop, **FAST_BOB)
+@pytest.mark.parametrize("clip, path, frames, track", PENDULUMS)
+def test_pendulum_world_pivot_above_frame(
+    shared_data: Path, clip: str, path: str, frames, track: dict
+) -> None:
+    from nodes.doll import DollParams, build_doll
+
+    video, _, tracks, graph = recover(shared_data, clip, path, frames, **track)
     lost = int(tracks.lost["bob"].sum())
-    assert lost <= 0.05 * len(tracks), f"bob lost in {lost} of {len(tracks)} frames"
     edge = world_edge(graph)
     assert edge["accepted"], "; ".join(graph.messages)
     pivot = np.asarray(edge["pivot"], float)
-    assert pivot[1] < 0, f"world pivot at {pivot}: not above the frame"
     spread = pivot_distance_spread(tracks, pivot)
+    # the issue's bounds: one world pivot above the frame, the bob's distance to it within 3%
+    assert lost <= 0.05 * len(tracks), f"bob lost in {lost} of {len(tracks)} frames"
+    assert pivot[1] < 0, f"world pivot at {pivot}: not above the frame"
     assert spread <= 0.03, f"bob-pivot distance varies by {100 * spread:.1f}%"
+    # the bob's own rotation is not the swing: the pivot comes from the arc, and the doll hangs from
+    # it with the arc's angle, so FK swings the centroid along the tracked path
+    assert edge["source"] == "arc", edge["why"]
+    doll, pose, report = build_doll(tracks, graph, DollParams())
+    assert doll.hung_from_world() and report["root_angle"] == "arc"
+    assert np.allclose(doll.root.pivot, pivot)
+    centroid_rms = report["fk_residual_px"]["root_centroid_rms"]
+    assert centroid_rms <= 0.01 * edge["radius_px"], f"FK centroid off by {centroid_rms:.1f} px"
 
 
 def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:
