@@ -182,6 +182,19 @@ def _summary(rows: list[tuple[str, str, float, str]]) -> None:
     out.flush()
 
 
+def _print_output_files(files: list[str]) -> None:
+    """Where the user-facing files of this run are (relative to the working directory if inside)."""
+    if not files:
+        return
+    cwd = Path.cwd()
+    sys.stdout.write("outputs:\n")
+    for f in files:
+        path = Path(f)
+        shown = path.relative_to(cwd) if path.is_relative_to(cwd) else path
+        sys.stdout.write(f"  {shown}\n")
+    sys.stdout.flush()
+
+
 def _write_report(
     path: str, pipeline: str, ok: bool, seconds: float, nodes: dict[str, Any]
 ) -> None:
@@ -204,6 +217,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             seconds = time.perf_counter() - start
             if not args.quiet:
                 _summary([(nid, "cached", 0.0, "") for nid in nodes])
+                _print_output_files([f for n in nodes.values() for f in n.get("files", [])])
             if args.json:
                 report = {
                     nid: {
@@ -235,7 +249,14 @@ def cmd_run(args: argparse.Namespace) -> int:
             memo,
             cache.root,
             watch,
-            {nid: {"key": s.key, "outputs": s.outputs} for nid, s in states.items()},
+            {
+                nid: {
+                    "key": s.key,
+                    "outputs": s.outputs,
+                    "files": [str(p) for p in graph.nodes[nid].output_files.values()],
+                }
+                for nid, s in states.items()
+            },
             [str(p) for nid in states for p in graph.nodes[nid].output_files.values()],
             read_stamps(),
         )
@@ -252,6 +273,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                 extra = f"  {state.reason}"
             rows.append((nid, state.status, state.seconds, extra))
         _summary(rows)
+    if ok and not args.quiet:
+        _print_output_files(
+            [str(p) for nid in states for p in graph.nodes[nid].output_files.values()]
+        )
     if args.json:
         _write_report(
             args.json, args.pipeline, ok, seconds, {nid: s.report() for nid, s in states.items()}
