@@ -4,7 +4,8 @@ Runs the demo chain through the node functions (synthetic metronome -> snake.fit
 pivot.detect -> doll.build -> anticipation + drag bending + streak-lines -> render.video) and
 writes docs/render-contact.png, docs/render-closeup.png, docs/render-plate-sprites.png.
 
-    .venv/bin/python bench/render_figures.py
+    .venv/bin/python bench/render_figures.py [--skip-demo]   (--skip-demo: only the truth-doll
+    figures, render-ghosts.png and render-walker.png)
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ def main() -> None:
         ctx = types.SimpleNamespace(
             node_id="fig", workdir=tmp, progress=lambda *a, **k: None, log=lambda m: None
         )
+        if "--skip-demo" in sys.argv:
+            _extra_figures(ctx, tmp)
+            return
         video, contours, _ = synthesize(
             SynthParams(figure="metronome", frames=150, seed=1, noise_sigma=3), tmp / "clip"
         )
@@ -104,7 +108,91 @@ def main() -> None:
             ] = comp
             tiles.append(canvas)
         cv2.imwrite(str(DOCS / "render-plate-sprites.png"), np.hstack(tiles))
-    print("wrote docs/render-contact.png, docs/render-closeup.png, docs/render-plate-sprites.png")
+        _extra_figures(ctx, tmp)
+    print(
+        "wrote docs/render-contact.png, render-closeup.png, render-plate-sprites.png, "
+        "render-ghosts.png, render-walker.png"
+    )
+
+
+def _extra_figures(ctx, tmp: Path) -> None:
+    """Ghosting on the metronome and the exaggerated walker (truth dolls: no tracking needed)."""
+    if True:
+        # ghosting (silhouette echoes) on the truth doll, source | rendered
+        from nodes.augment import GhostParams, run_ghosts
+
+        truth_doll, truth_pose = _truth("metronome", tmp / "metro")
+        ghosts = run_ghosts(ctx, GhostParams(mode="silhouette"), truth_doll, truth_pose)["overlay"]
+        metro = _video(tmp / "metro")
+        _pair_still(
+            metro,
+            truth_doll,
+            truth_pose,
+            truth_pose,
+            [ghosts],
+            tmp,
+            DOCS / "render-ghosts.png",
+            row=40,
+            box=(140, 120, 500, 470),
+            labels=("source", "ghosts (silhouette echoes)"),
+        )
+
+        # the walker, joint angles exaggerated 1.5x about their means (truth doll)
+        walker_doll, walker_pose = _truth("walker", tmp / "walker")
+        values = walker_pose.values.copy()
+        for col in walker_pose.angle_columns()[1:]:
+            i = walker_pose.columns.index(col)
+            mean = values[:, i].mean()
+            values[:, i] = mean + 1.5 * (values[:, i] - mean)
+        _pair_still(
+            _video(tmp / "walker"),
+            walker_doll,
+            walker_pose.with_values(values),
+            walker_pose,
+            [],
+            tmp,
+            DOCS / "render-walker.png",
+            row=17,
+            box=(140, 80, 380, 470),
+            labels=("source", "angles x1.5"),
+        )
+
+
+def _truth(figure: str, out_dir: Path):
+    from nodes.synth import SynthParams, synthesize
+
+    _, _, truth = synthesize(SynthParams(figure=figure, frames=60), out_dir)
+    return truth.doll, truth.pose
+
+
+def _video(out_dir: Path):
+    from nodes.video import Video, probe
+
+    fps, w, h, n = probe(out_dir / "clip.mp4")
+    return Video(out_dir / "clip.mp4", fps, w, h, n)
+
+
+def _pair_still(video, doll, pose, source_pose, overlays, tmp, path, row, box, labels) -> None:
+    """Render ``pose`` and write source | rendered of one frame, cropped to box, at 2x."""
+    import cv2
+
+    from nodes.render import render_clip
+
+    render_clip(video, doll, pose, source_pose, tmp / "pair.mp4", overlays=overlays)
+    from nodes.video import Video, probe
+
+    fps, w, h, n = probe(tmp / "pair.mp4")
+    rendered = Video(tmp / "pair.mp4", fps, w, h, n).frame(row)
+    source = video.frame(row)
+    x0, y0, x1, y1 = box
+    gap = np.full((y1 - y0, 8, 3), 32, np.uint8)
+    still = np.hstack([source[y0:y1, x0:x1], gap, rendered[y0:y1, x0:x1]])
+    still = cv2.resize(still, None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
+    for text, x in ((f"{labels[0]}, frame {row}", 10), (labels[1], 2 * (x1 - x0 + 8) + 10)):
+        cv2.putText(
+            still, text, (x, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA
+        )
+    cv2.imwrite(str(path), still)
 
 
 if __name__ == "__main__":
