@@ -382,7 +382,7 @@ def first_frame_depth(
                     prior[(i, j) if sa > sb else (j, i)] = 1
             elif sa is not None or sb is not None:
                 k, other_k, s_k = (i, j, sa) if sa is not None else (j, i, sb)
-                if s_k > 1.5:
+                if s_k > 1.3:
                     prior[k, other_k] = 1
                 elif s_k < 0.8:
                     prior[other_k, k] = 1

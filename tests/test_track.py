@@ -173,18 +173,27 @@ def test_synth_depth_votes_match_truth(synth_tracks, figure):
     assert decided >= 1
 
 
-def test_first_frame_depth_cue(synth_tracks):
-    """The frame-0 outline-visibility cue alone gets the metronome's order right."""
-    tracks, truth = synth_tracks("metronome")
-    from nodes.synth import render_frames
+def test_first_frame_depth_cue():
+    """The frame-0 outline-visibility cue, alone, on the first frames of every figure and 2 seeds:
+    it decides most overlapping pairs and gets >= 90% of its decisions right (votes while tracking
+    correct the rest)."""
+    from nodes.synth import figure_truth, render_frames
 
-    params = SynthParams(figure="metronome", width=640, height=480, frames=1, noise_sigma=3.0)
-    frame = next(iter(render_frames(params, truth)))
-    polys = {n: p[0] for n, p in truth.world_polygons.items()}
-    prior = first_frame_depth(frame, polys, list(polys))
-    names = list(polys)
-    assert prior[names.index("beater"), names.index("base")] == 1
-    assert prior[names.index("base"), names.index("beater")] == 0
+    decided, right = 0, 0
+    for figure in ["metronome", "contraption", "lamp", "walker"]:
+        for seed in (0, 1):
+            params = SynthParams(figure=figure, frames=2, noise_sigma=3.0, seed=seed)
+            truth = figure_truth(params)
+            frame = next(iter(render_frames(params, truth)))
+            polys = {n: p[0] for n, p in truth.world_polygons.items()}
+            names = list(polys)
+            depth = {p.name: p.depth for p in truth.doll.parts}
+            prior = first_frame_depth(frame, polys, names)
+            for i, j in zip(*np.nonzero(prior), strict=True):
+                decided += 1
+                right += depth[names[i]] < depth[names[j]]
+    assert decided >= 16, decided
+    assert right >= 0.9 * decided, (right, decided)
 
 
 # --- drift over 600 frames ------------------------------------------------------------------------
