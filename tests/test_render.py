@@ -350,3 +350,32 @@ def test_moved_part_keeps_the_footages_light_with_live_texture(tmp_path):
     # resampling a rotated 6 px checker alone costs ~10 grey levels on these 21 points
     assert errors[True] < 14.0, errors
     assert errors[True] < 0.5 * errors[False], errors
+
+
+def test_a_pose_starting_later_in_the_clip_renders_those_frames(clip, tmp_path):
+    from nodes.kinematics import PoseTrajectory
+    from tests.render_clip import render_truth_frame
+
+    video, doll, pose, bg = clip
+    part = PoseTrajectory(pose.columns, pose.values[6:18], pose.fps, start_frame=6)
+    moved = moved_pose(part)
+    moved.start_frame = 6
+    out = tmp_path / "later.mp4"
+    stats = render_clip(video, doll, part, part, out)
+    assert stats["frames"] == 12
+    scores = [
+        psnr(a, b) for a, b in zip(video.frames(6, 18), open_video(out).frames(), strict=True)
+    ]
+    assert min(scores) >= 30.0
+    out2 = tmp_path / "later-moved.mp4"
+    render_clip(video, doll, moved, pose, out2)  # source pose covers the whole clip
+    first = open_video(out2).frame(0).astype(float)
+    arm = fill_polygons((video.height, video.width), [forward_kinematics(doll, moved)["arm"][0]])
+    core = ~(dilate(255 - arm, 2) > 0)
+    # output frame 0 is clip frame 6 with the arm where row 0 of the moved pose puts it
+    right = np.abs(first[core] - render_truth_frame(doll, moved, 0, bg)[core].astype(float))
+    wrong = np.abs(first[core] - render_truth_frame(doll, moved, 6, bg)[core].astype(float))
+    assert right.mean() < 20  # a resampled, chroma-subsampled checker
+    assert right.mean() < 0.6 * wrong.mean(), (right.mean(), wrong.mean())
+    with pytest.raises(NodeError, match="source_pose"):
+        render_clip(video, doll, pose, part, tmp_path / "bad.mp4")
