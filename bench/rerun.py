@@ -7,7 +7,7 @@ then again with `--set snap.emphasis=...`. The second run's report must show tra
 doll cached, and it should take well under half the full run. Prints both and writes
 bench/results/rerun.json.
 
-    .venv/bin/python bench/rerun.py [--frames 60] [--size 320 240] [--emphasis 2.5]
+    .venv/bin/python bench/rerun.py [--frames 90] [--size 640 480] [--emphasis 2.5]
 """
 
 from __future__ import annotations
@@ -71,8 +71,8 @@ def run(pipeline: Path, cache: Path, report: Path, extra: list[str]) -> tuple[di
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--size", type=int, nargs=2, default=[320, 240], metavar=("W", "H"))
+    ap.add_argument("--frames", type=int, default=90)
+    ap.add_argument("--size", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
     ap.add_argument("--emphasis", type=float, default=2.5)
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
