@@ -6,6 +6,9 @@ local origin is its joint with its parent (the root's: its first-frame area cent
 world pivot when it hangs from the world).
 
 Structure (docs/pivots.md):
+- unjoined parts (``unjoined: drop``): only the root's group of joined parts is kept (root auto:
+  the largest group), the rest are logged and listed in ``doll.meta["dropped_parts"]``; by default
+  a doll that the pivots do not join is an error;
 - tree: the maximum-score spanning tree (networkx) of the accepted part-part pivot edges; then a
   part whose joint is shared with its grandparent (both thighs on one hip) hangs from the
   grandparent;
@@ -21,6 +24,8 @@ Structure (docs/pivots.md):
 """
 
 from __future__ import annotations
+
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -45,6 +50,13 @@ class DollParams(BaseModel):
     root: str = Field(
         "auto",
         description="the root part's name, or auto: the part turning least in the world",
+        json_schema_extra={"unit": ""},
+    )
+    unjoined: Literal["error", "drop"] = Field(
+        "error",
+        description="parts the accepted pivots do not join to the root: error (the node fails "
+        "naming the separate groups) or drop (the doll is the root's group; the others are "
+        "logged with pivot.detect's reasons; root auto: the largest group)",
         json_schema_extra={"unit": ""},
     )
     shared_joint_px: float = Field(
@@ -116,6 +128,48 @@ def spanning_parents(names: list[str], edges: list[dict], root: str) -> dict[str
     for u, v in nx.bfs_edges(tree, root):
         parents[v] = u
     return parents
+
+
+def joined_groups(names: list[str], edges: list[dict]) -> list[set[str]]:
+    """Connected groups of parts under the accepted part-part edges, largest first."""
+    import networkx as nx
+
+    graph = nx.Graph()
+    graph.add_nodes_from(names)
+    graph.add_edges_from((e["a"], e["b"]) for e in edges if WORLD not in (e["a"], e["b"]))
+    return sorted(nx.connected_components(graph), key=lambda c: (-len(c), min(c)))
+
+
+def keep_joined(
+    tracks: PartTracks, accepted: list[dict], requested: str
+) -> tuple[PartTracks, list[dict], list[str]]:
+    """The tracks and edges of the root's group only (``requested``'s, or the largest group)."""
+    names = list(tracks.names)
+    groups = joined_groups(names, accepted)
+    keep = next((g for g in groups if requested in g), groups[0])
+    if len(keep) == len(names):
+        return tracks, accepted, []
+    idx = [i for i, n in enumerate(names) if n in keep]
+    kept = [names[i] for i in idx]
+
+    def sub(d: dict) -> dict:
+        return {n: d[n] for n in kept}
+
+    small = PartTracks(
+        names=kept,
+        reference=sub(tracks.reference),
+        transforms=sub(tracks.transforms),
+        inliers=sub(tracks.inliers),
+        confidence=sub(tracks.confidence),
+        lost=sub(tracks.lost),
+        occlusion=np.asarray(tracks.occlusion)[np.ix_(idx, idx)],
+        fps=tracks.fps,
+        size=tracks.size,
+        start_frame=tracks.start_frame,
+        meta=tracks.meta,
+    )
+    edges = [e for e in accepted if {e["a"], e["b"]} <= (keep | {WORLD})]
+    return small, edges, [n for n in names if n not in keep]
 
 
 def _joint(edge: dict, parent: str) -> np.ndarray:
@@ -206,6 +260,12 @@ def build_doll(
     if not names:
         raise NodeError("doll.build: the tracks hold no parts")
     accepted = [e for e in pivots.edges if e["accepted"]]
+    dropped: list[str] = []
+    if params.unjoined == "drop":
+        if params.root != "auto" and params.root not in names:
+            choose_root(tracks, accepted, params.root)  # raises, naming the parts
+        tracks, accepted, dropped = keep_joined(tracks, accepted, params.root)
+        names = list(tracks.names)
     root = choose_root(tracks, accepted, params.root)
     part_edges = {frozenset((e["a"], e["b"])): e for e in accepted if WORLD not in (e["a"], e["b"])}
     if len(names) > 1:
@@ -299,6 +359,7 @@ def build_doll(
         root_angle="arc" if from_arc else "tracked rotation",
         interpolated_frames=interpolated,
         start_frame=int(tracks.start_frame),
+        dropped_parts=dropped,
     )
     if from_arc:
         c_fk = fk[root].mean(axis=1)[valid[root]]
@@ -312,6 +373,7 @@ def build_doll(
         "depth": depth,
         "fk_residual_px": residual,
         "interpolated_frames": interpolated,
+        "dropped": dropped,
     }
     return doll, pose, report
 
@@ -343,6 +405,12 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGraph) -> dict:
     """Spanning tree of the best pivots, root, depth from occlusion, and p(t)."""
     doll, pose, report = build_doll(tracks, pivots, params)
+    for n in report["dropped"]:
+        why = [m for m in pivots.messages if repr(n) in m and "no pivot" in m]
+        ctx.log(
+            f"part {n!r}: dropped from the doll (unjoined: drop): no accepted pivot joins it to "
+            f"root {report['root']!r}" + (f"; {why[-1]}" if why else "")
+        )
     tree = ", ".join(f"{p.name}<-{p.parent}" for p in doll.parts[1:]) or "single part"
     hung = " (hung from the world)" if doll.hung_from_world() else ""
     ctx.log(f"root {report['root']!r}{hung}; {tree}")
