@@ -1,6 +1,7 @@
 # Motion caricature of walks with the feet held on the floor: the real mocap walk (Bandai Namco,
 # CC BY-NC 4.0, see ../../shared/data/mocap_bandai/SOURCE.txt) and the synthetic walker, each with
-# gait phases from gait.phases, cue.exaggerate (monty-python and subtle) and before/after plots.
+# gait phases from gait.phases, cue.exaggerate (monty-python and subtle) and before/after plots;
+# the synthetic walker is re-rendered walking the caricatured walk (out/walk-caricature/*.mp4).
 pipeline: walk-caricature
 nodes:
   mocap:        {type: pose.load, params: {path: ../../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh}}
@@ -27,7 +28,7 @@ nodes:
       columns: [thigh_L.theta, shin_L.theta, foot_L.theta]
       title: "mocap walk, cue.exaggerate preset subtle"
       path: ../out/cues/walk-mocap-subtle.png
-  walker:       {type: synth.figure, params: {figure: walker, frames: 120, width: 320, height: 240}}
+  walker:       {type: synth.figure, params: {figure: walker, frames: 120}}
   walker_phases: {type: gait.phases, inputs: {pose: walker.pose, doll: walker.doll}}
   walker_monty:
     type: cue.exaggerate
@@ -40,3 +41,10 @@ nodes:
       columns: [thigh_near.theta, shin_near.theta, foot_near.theta, thigh_far.theta, upper_arm.theta]
       title: "synthetic walker, cue.exaggerate preset monty-python"
       path: ../out/cues/walk-walker-monty-python.png
+  walker_render:
+    type: render.video
+    inputs: {video: walker.video, doll: walker.doll, pose: walker_monty, source_pose: walker.pose}
+    params:
+      path: ../out/walk-caricature/walker-monty-python.mp4
+      side_by_side: ../out/walk-caricature/walker-side-by-side.mp4
+      contact_sheet: ../out/walk-caricature/walker-contact.png
