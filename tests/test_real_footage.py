@@ -8,6 +8,7 @@ report in docs/snake.md, "Real footage").
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -159,3 +160,101 @@ def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:
     assert "no pivot claimed anywhere in the clip" in text
     for name in polygons:  # every part is named with the reason it has no pivot
         assert f"part {name!r}: no pivot" in text, text
+
+
+# --- walk_side_markers: knee and ankle pivots against the tape markers ----------------------------
+# dark jeans carry few corners (shin_near: 4 on frame 48), and the walker translates without
+# changing size: a low corner floor, rigid motions, laxer correlation (measured with the defaults:
+# knee within 12 px in 91% of frames, but the run is fragile; these: 94%)
+WALKER = dict(
+    min_corners=3,
+    corner_quality=0.001,
+    min_corner_strength=1e-4,
+    allow_scale=False,
+    track_correlation=0.3,
+    recover_correlation=0.5,
+)
+# HSV boxes (OpenCV: H 0..179) of the tape and the image rows it can occupy (the pink belt at
+# y ~210 has nearly the tape's hue: the rows keep it out)
+MARKERS = {
+    "yellow": ((22, 120, 80), (34, 255, 255), (230, 352)),
+    "pink": ((160, 70, 120), (171, 200, 255), (285, 352)),
+}
+
+
+def marker_centre(frame: np.ndarray, kind: str, min_area: int = 12) -> np.ndarray | None:
+    """Image position (px) of the largest blob of a tape colour, or None where it is not seen."""
+    import cv2
+
+    lo, hi, (r0, r1) = MARKERS[kind]
+    mask = cv2.inRange(cv2.cvtColor(frame, cv2.COLOR_BGR2HSV), np.array(lo), np.array(hi))
+    mask[:r0] = 0
+    mask[r1:] = 0
+    n, _, stats, centres = cv2.connectedComponentsWithStats(mask)
+    if n <= 1:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return centres[k] if stats[k, cv2.CC_STAT_AREA] >= min_area else None
+
+
+def doll_joint(doll, pose, a: str, b: str) -> np.ndarray:
+    """World position (T, 2) px of the joint between doll parts a and b (either is the child)."""
+    from nodes.kinematics import world_pivots
+
+    child = b if doll.part(b).parent == a else a
+    assert doll.part(child).parent in (a, b), f"{a} and {b} are not joined in the doll"
+    return world_pivots(doll, pose)[child]
+
+
+@functools.cache
+def recover_walk(shared_data: Path):
+    """The chain on walk_side_markers, frames 48-144 (the outlines' frame to the end), once."""
+    return recover(
+        shared_data, "walk_side_markers", "walk_side_markers/walk_side_markers.mp4", **WALKER
+    )
+
+
+def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
+    """Markers visible in frames 48-124; the doll is the near leg's group (see the next test)."""
+    from nodes.doll import DollParams, build_doll
+
+    video, _, tracks, graph = recover_walk(shared_data)
+    # the near leg's joints are found at all: the tape is on the near leg
+    for a, b in (("thigh_near", "shin_near"), ("shin_near", "foot_near")):
+        edge = next(e for e in graph.edges if {e["a"], e["b"]} == {a, b})
+        assert edge["accepted"], edge["why"]
+    doll, pose, report = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
+    knee = doll_joint(doll, pose, "thigh_near", "shin_near")
+    ankle = doll_joint(doll, pose, "shin_near", "foot_near")
+    seen = {"yellow": [], "pink": []}
+    for frame in video.frames():
+        for kind in seen:
+            c = marker_centre(frame, kind)
+            seen[kind].append(np.full(2, np.nan) if c is None else c)
+    for name, joint, kind in (("knee", knee, "yellow"), ("ankle", ankle, "pink")):
+        marker = np.asarray(seen[kind])
+        visible = np.isfinite(marker[:, 0])
+        assert visible.sum() >= 60, f"{kind} tape seen in only {visible.sum()} frames"
+        d = np.linalg.norm(joint[visible] - marker[visible], axis=1)
+        within = float((d <= 12).mean())
+        assert within >= 0.9, (
+            f"{name}: within 12 px of the {kind} tape in {100 * within:.0f}% of "
+            f"{visible.sum()} frames (median {np.median(d):.1f} px)"
+        )
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "measured: track.parts loses the torso in 72, thigh_near 64, thigh_far 81, shin_far 88 "
+        "and foot_far 47 of 97 frames (dark jeans, legs crossing; the torso is dropped once the "
+        "walker passes frame ~75), so the accepted pivots form three groups: the near leg "
+        "(kept), the far leg (thigh_far-shin_far-foot_far) and the torso alone (dropped)"
+    ),
+)
+def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
+    from nodes.doll import DollParams, build_doll
+
+    _, _, tracks, graph = recover_walk(shared_data)
+    _, _, report = build_doll(tracks, graph, DollParams(unjoined="drop"))
+    assert report["dropped"] == [], f"parts not joined into the doll: {report['dropped']}"
