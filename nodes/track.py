@@ -160,6 +160,14 @@ class TrackParams(BaseModel):
         description="fraction of the part's corners inside the frame and unoccluded; below: lost",
         json_schema_extra={"unit": "1"},
     )
+    min_spread: float = Field(
+        0.2,
+        ge=0.0,
+        le=1.0,
+        description="the inliers must spread (RMS about their centroid) over at least this "
+        "fraction of the part's RMS radius, or the rotation is too poorly pinned: lost",
+        json_schema_extra={"unit": "1"},
+    )
     same_part_iou: float = Field(
         0.85,
         ge=0.3,
@@ -441,6 +449,12 @@ class PartState:
     prev_points: np.ndarray | None = None  # the part's points found in the previous frame
     noise: float = 4.0  # typical |current - warped reference| over the part (grey levels)
     mask_cache: dict = field(default_factory=dict)
+
+    @property
+    def radius(self) -> float:
+        """RMS distance of the frame-0 polygon's vertices from its centroid (px)."""
+        return float(np.sqrt(np.mean(np.sum((self.polygon - self.centre) ** 2, 1))))
+
     events: list[str] = field(default_factory=list)
 
 
@@ -456,6 +470,7 @@ class Fit:
     visible: float = 0.0  # usable / reference points
     correlation: float = 0.0  # ZNCC of the warped reference with the pixels
     points: np.ndarray | None = None  # inlier matches' positions in this frame (image coords)
+    spread: float = 0.0  # RMS distance of the inliers (frame-0 positions) from their centroid (px)
 
 
 def harris_corners(
@@ -707,6 +722,8 @@ class Tracker:
         frac = fit.inliers / max(fit.used, 1)
         found = fit.inliers >= p.min_inliers and frac >= p.min_inlier_fraction
         found = found and fit.visible >= p.min_visible
+        # inliers bunched in a small patch pin the rotation poorly: the far end would swing
+        found = found and fit.spread >= p.min_spread * state.radius
         # the warped reference must look like the pixels (to within the part's usual error);
         # a part coming back must match clearly: no recovery onto a look-alike
         if strict:
@@ -760,9 +777,12 @@ class Tracker:
                 if suspicious:
                     candidates += [A_pred, state.A]
         if best is None or not best[1]:
-            hypothesis = self._depth_hypotheses(state, gray, nearer, placed, candidates[0])
-            if hypothesis is not None:
-                best = hypothesis
+            starts = candidates if state.lost else candidates[:1]
+            for A_start in starts[:3]:
+                hypothesis = self._depth_hypotheses(state, gray, nearer, placed, A_start)
+                if hypothesis is not None:
+                    best = hypothesis
+                    break
         if best is None:
             return False, Fit(state.A), 0.0
         _key, found, fit, conf = best
@@ -939,6 +959,7 @@ class Tracker:
             n_inl = int(inl.sum())
             resid = float(np.sqrt(np.mean(np.sum((apply(A, src[inl]) - dst[inl]) ** 2, 1))))
             tracked = dst[inl]
+            spread = float(np.sqrt(np.mean(np.sum((src[inl] - src[inl].mean(0)) ** 2, 1))))
         # photometric error of the final pose over the visible part (every second pixel)
         box = bbox(apply(A, state.polygon), 0, self.size)
         x0, y0, x1, y1 = box
@@ -947,6 +968,10 @@ class Tracker:
         warped, own, _ = self._warp_reference(A, box, ref_mask, box0)
         if nearer:
             own[raster(nearer, box) > 0] = 0
+        # away from the outline: its blurred ring mixes in what lies behind, which moves otherwise
+        inner = cv2.erode(own, np.ones((5, 5), np.uint8))
+        if np.count_nonzero(inner[::2, ::2]) > 8:
+            own = inner
         m = own[::2, ::2] > 0
         cur = gray[y0:y1:2, x0:x1:2]
         photo, zncc = 255.0, 0.0
@@ -959,47 +984,63 @@ class Tracker:
             a_ -= a_.mean()
             b_ -= b_.mean()
             zncc = float((a_ @ b_) / (np.sqrt((a_ @ a_) * (b_ @ b_)) + 1e-6))
-        return Fit(A, n_inl, n_used, resid, photo, visible, zncc, tracked)
+        return Fit(A, n_inl, n_used, resid, photo, visible, zncc, tracked, spread)
 
     def _search(self, state: PartState, gray: np.ndarray, A_pred: np.ndarray) -> list[np.ndarray]:
         """Re-detection of a lost part around its predicted position.
 
-        Its frame-0 appearance, at the predicted rotation, is matched (masked sum of squared
-        differences, on a reduced image) over a window that grows with the time it has been lost.
+        Its own frame-0 pixels, at the predicted rotation and +-12, +-24 degrees from it, are
+        matched (masked mean squared difference, on a reduced image) over a window that grows with
+        the time it has been lost. Returns the two best placements.
         """
         import cv2
 
-        poly = apply(A_pred, state.polygon)
-        lo = poly.min(0)
-        extent = np.ceil(poly.max(0) - lo).astype(int) + 1
-        tw, th = int(extent[0]), int(extent[1])
-        if tw < 8 or th < 8:
-            return []
+        ref_mask, box0, _pts = self._reference_mask(state)
         frames_lost = self.frame - state.lost_since + 1
         radius = self.params.margin + self.params.search_px_per_frame * frames_lost
-        x0, y0, x1, y1 = bbox(poly, radius, self.size)
-        if x1 - x0 <= tw or y1 - y0 <= th:
-            return []
-        scale = 1.0 if min(tw, th) < 24 else 0.5 if min(tw, th) < 48 else 0.25
-        A_t = A_pred.copy()
-        A_t[:, 2] -= lo
-        templ = cv2.warpAffine(self.ref_gray, A_t, (tw, th))
-        tmask = raster([poly - lo], (0, 0, tw, th))
-
-        def small(im: np.ndarray) -> np.ndarray:
-            if scale == 1.0:
-                return im
-            return cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-
-        st, sm, sg = small(templ), small(tmask), small(gray[y0:y1, x0:x1])
-        if st.shape[0] >= sg.shape[0] or st.shape[1] >= sg.shape[1] or min(st.shape) < 3:
-            return []
-        res = cv2.matchTemplate(sg, st, cv2.TM_SQDIFF, mask=sm)
-        _minv, _maxv, minloc, _maxloc = cv2.minMaxLoc(res)
-        shift = np.array(minloc, float) / scale + [x0, y0] - lo
-        found = A_pred.copy()
-        found[:, 2] += shift
-        return [found]
+        centre_now = apply(A_pred, state.centre)
+        scored = []
+        for degrees in (0.0, 12.0, -12.0, 24.0, -24.0):
+            theta = np.deg2rad(degrees)
+            c, sn = np.cos(theta), np.sin(theta)
+            turn = np.array([[c, -sn, 0.0], [sn, c, 0.0]])
+            turn[:, 2] = centre_now - turn[:, :2] @ centre_now
+            A = compose(turn, A_pred)
+            poly = apply(A, state.polygon)
+            lo = np.floor(poly.min(0))
+            tw, th = (np.ceil(poly.max(0) - lo).astype(int) + 1).tolist()
+            if tw < 8 or th < 8:
+                continue
+            x0, y0, x1, y1 = bbox(poly, radius, self.size)
+            if x1 - x0 <= tw or y1 - y0 <= th:
+                continue
+            scale = 1.0 if min(tw, th) < 24 else 0.5 if min(tw, th) < 48 else 0.25
+            A_t = A.copy()
+            A_t[:, 2] -= lo
+            templ = cv2.warpAffine(self.ref_gray, A_t, (tw, th))
+            A_m = A_t.copy()
+            A_m[:, 2] += A[:, :2] @ np.array(box0[:2], np.float64)
+            tmask = cv2.warpAffine(ref_mask, A_m, (tw, th), flags=cv2.INTER_NEAREST)
+            if scale != 1.0:
+                templ, tmask = (
+                    cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+                    for im in (templ, tmask)
+                )
+                area = cv2.resize(
+                    gray[y0:y1, x0:x1], None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA
+                )
+            else:
+                area = gray[y0:y1, x0:x1]
+            n_mask = np.count_nonzero(tmask)
+            if templ.shape[0] >= area.shape[0] or templ.shape[1] >= area.shape[1] or n_mask < 9:
+                continue
+            res = cv2.matchTemplate(area, templ, cv2.TM_SQDIFF, mask=tmask)
+            min_val, _maxv, min_loc, _maxloc = cv2.minMaxLoc(res)
+            found = A.copy()
+            found[:, 2] += np.array(min_loc, float) / scale + [x0, y0] - lo
+            scored.append((min_val / n_mask, found))
+        scored.sort(key=lambda item: item[0])
+        return [A for _score, A in scored[:2]]
 
     def _vote_depth(self, gray: np.ndarray, current: dict[str, np.ndarray]) -> None:
         """Where two found parts overlap, the one whose warped reference matches is in front.
