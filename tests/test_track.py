@@ -288,3 +288,34 @@ def test_node_wrapper_returns_part_tracks(tmp_path, ctx):
     with pytest.raises(NodeError, match="drawn on a 640x480 frame"):
         bad = Contours(contours.parts, 0, (640, 480))
         run_track_parts(ctx, TrackParams(), video=video, polygons=bad)
+
+
+# --- fed by snake.fit -----------------------------------------------------------------------------
+@pytest.mark.parametrize("figure", ["metronome", "lamp"])
+def test_tracking_from_snake_outlines(tmp_path, ctx, figure):
+    """The whole front end: rough outlines -> snake.fit -> track.parts. The snake's polygons have
+    their own vertices, so the tracked transforms are applied to the TRUE frame-0 polygons and
+    compared with the truth (same bounds)."""
+    from nodes.rigid import apply as apply_transform
+    from nodes.snake import SnakeParams, run_snake_fit
+
+    params = SynthParams(
+        figure=figure, width=640, height=480, frames=90, noise_sigma=3.0, compression="h264"
+    )
+    video, rough, truth = synthesize(params, tmp_path)
+    fitted = run_snake_fit(ctx, SnakeParams(), video=video, contours=rough)["polygons"]
+    tracks = track_parts(video.frames(), fitted.parts, TrackParams(), fps=video.fps)
+    for name in tracks.names:
+        tp = truth.world_polygons[name]
+        moved = np.stack([apply_transform(A, tp[0]) for A in tracks.transforms[name]])
+        verr = np.sqrt(np.mean(np.sum((moved - tp) ** 2, -1), -1))
+        ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
+        true = np.unwrap(
+            [
+                rotation_angle(fit_similarity(tp[0], tp[t], allow_scale=False))
+                for t in range(len(tp))
+            ]
+        )
+        assert not tracks.lost[name].any(), name
+        assert rms(np.rad2deg(ang - true)) <= 0.5, (figure, name)
+        assert rms(verr) <= 1.0, (figure, name, rms(verr))
