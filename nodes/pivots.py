@@ -228,7 +228,10 @@ def pivot_global(
     """First-frame points (f_a, f_b) minimising sum_t rho(|A_a(t) f_a - A_b(t) f_b|), Huber rho.
 
     f_a is the joint as part a carries it, f_b as part b does (equal for a perfect joint). Rank
-    deficient without relative rotation: the caller checks the rotation first.
+    deficient without relative rotation: the caller checks the rotation first. After the Huber
+    passes, frames whose separation exceeds max(3 x the median, 2 x huber_px) get no weight and the
+    fit is redone (twice): a mistracked frame (a foot flipped by 140 deg that the tracker did not
+    flag) has high leverage, and Huber weights alone do not remove it.
     """
     La, ta = A_a[valid, :, :2], A_a[valid, :, 2]
     Lb, tb = A_b[valid, :, :2], A_b[valid, :, 2]
@@ -237,10 +240,20 @@ def pivot_global(
     rhs = (tb - ta).reshape(2 * n)
     w = np.ones(n)
     sol = np.zeros(4)
-    for _ in range(iterations):
+
+    def solve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         sw = np.repeat(np.sqrt(w), 2)
         sol = np.linalg.lstsq(M * sw[:, None], rhs * sw, rcond=None)[0]
-        r = np.linalg.norm((M @ sol - rhs).reshape(n, 2), axis=1)
+        return sol, np.linalg.norm((M @ sol - rhs).reshape(n, 2), axis=1)
+
+    for _ in range(iterations):
+        sol, r = solve(w)
+        w = np.where(r <= huber_px, 1.0, huber_px / np.maximum(r, 1e-12))
+    for _ in range(2):
+        keep = r <= max(3 * float(np.median(r)), 2 * huber_px)
+        if keep.all() or keep.sum() < max(3, n // 2):
+            break
+        sol, r = solve(np.where(keep, w, 0.0))
         w = np.where(r <= huber_px, 1.0, huber_px / np.maximum(r, 1e-12))
     return sol[:2], sol[2:]
 

@@ -195,17 +195,7 @@ def test_doll_save_writes_exchange_json_in_first_frame_image_coordinates(
 E2E_FRAMES = {"metronome": 45, "pendulum": 45, "contraption": 45, "lamp": 45, "walker": 45}
 
 
-WALKER_TRACKING = pytest.mark.xfail(
-    strict=True,
-    reason="track.parts loses the far leg (thigh_far lost in 35 of 45 frames; shin_far tracked "
-    "~100 px "
-    "off without being flagged lost), so no doll can be joined; remove when the tracker holds it",
-)
-
-
-@pytest.mark.parametrize(
-    "figure", [f if f != "walker" else pytest.param(f, marks=WALKER_TRACKING) for f in FIGURES]
-)
+@pytest.mark.parametrize("figure", FIGURES)
 def test_end_to_end_on_rendered_clip(figure, tmp_path):
     from nodes.synth import SynthParams, synthesize
     from nodes.track import TrackParams, track_parts

@@ -41,6 +41,7 @@ def recover(
     path: str,
     frames: int | None = None,
     snake: SnakeParams | None = None,
+    pivots: dict | None = None,
     **track,
 ):
     """The chain from the outlines' frame (the contours JSON's "frame") for ``frames`` frames."""
@@ -55,7 +56,7 @@ def recover(
     contours.frame, contours.size = 0, video.size  # frame relative to the clip's range
     polygons = fit_contours(video.frame(0), contours, snake or SnakeParams())
     tracks = track_parts(video.frames(), polygons, TrackParams(**track), fps=video.fps)
-    return video, polygons, tracks, detect_pivots(tracks, PivotParams())
+    return video, polygons, tracks, detect_pivots(tracks, PivotParams(**(pivots or {})))
 
 
 def red_mask(frame: np.ndarray) -> np.ndarray:
@@ -103,10 +104,11 @@ PENDULUMS = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=(
-                "measured (frames 122-721): track.parts loses the spinning ball in 306 of 600 "
+                "measured (frames 122-721): track.parts loses the spinning ball in 269 of 600 "
                 "frames (its texture never matches frame 122 again; looser settings hold it but "
-                "drift: centroid-distance spread 180-226%); on the tracked frames the arc gives a "
-                "world pivot at (281, -130) px, radius 254 px, distance spread 2.6% (max-min)/mean"
+                "drift: centroid-distance spread 180-226%); on the 331 tracked frames the arc "
+                "gives a world pivot at (281, -133) px, radius 257 px, distance spread 2.5% "
+                "(max-min)/mean"
             ),
         ),
         id="globe",
@@ -174,6 +176,9 @@ WALKER = dict(
     track_correlation=0.3,
     recover_correlation=0.5,
 )
+# the snake wraps thigh and shin tightly, leaving the knee on their outlines: grow the polygons by
+# 12 px for the inside test (measured: with 6 px the knee lies inside both in 16% of frames)
+WALK_PIVOTS = dict(margin_px=12.0)
 # HSV boxes (OpenCV: H 0..179) of the tape and the image rows it can occupy (the pink belt at
 # y ~210 has nearly the tape's hue: the rows keep it out)
 MARKERS = {
@@ -210,7 +215,11 @@ def doll_joint(doll, pose, a: str, b: str) -> np.ndarray:
 def recover_walk(shared_data: Path):
     """The chain on walk_side_markers, frames 48-144 (the outlines' frame to the end), once."""
     return recover(
-        shared_data, "walk_side_markers", "walk_side_markers/walk_side_markers.mp4", **WALKER
+        shared_data,
+        "walk_side_markers",
+        "walk_side_markers/walk_side_markers.mp4",
+        pivots=WALK_PIVOTS,
+        **WALKER,
     )
 
 
@@ -246,10 +255,9 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured: track.parts loses the torso in 72, thigh_near 64, thigh_far 81, shin_far 88 "
-        "and foot_far 47 of 97 frames (dark jeans, legs crossing; the torso is dropped once the "
-        "walker passes frame ~75), so the accepted pivots form three groups: the near leg "
-        "(kept), the far leg (thigh_far-shin_far-foot_far) and the torso alone (dropped)"
+        "measured: track.parts loses the torso in 72, thigh_near 42, thigh_far 90, shin_far 85 "
+        "and foot_far 89 of 97 frames (dark jeans, the legs crossing): the far leg joins only "
+        "itself (thigh_far-shin_far-foot_far), so doll.build keeps torso + near leg and drops it"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
