@@ -448,6 +448,8 @@ class PartState:
     lost_since: int = -1
     prev_points: np.ndarray | None = None  # the part's points found in the previous frame
     noise: float = 4.0  # typical |current - warped reference| over the part (grey levels)
+    correlation: float | None = None  # typical ZNCC of the warped reference with the pixels
+    inlier_fraction: float = 1.0  # typical inliers / usable points
     mask_cache: dict = field(default_factory=dict)
 
     @property
@@ -733,6 +735,10 @@ class Tracker:
         else:
             found = found and fit.photometric <= p.max_photometric * state.noise + 4.0
             found = found and fit.correlation >= p.track_correlation
+            # a sudden fall from the part's usual fit quality: more likely a false match
+            if state.correlation is not None:
+                found = found and fit.correlation >= 0.6 * state.correlation
+                found = found and frac >= 0.4 * state.inlier_fraction
         conf = float(np.clip(frac * min(1.0, fit.visible / 0.5) * np.exp(-(fit.residual**2)), 0, 1))
         return found, conf, (found, fit.correlation if found else fit.inliers / 1e4)
 
@@ -788,6 +794,11 @@ class Tracker:
         _key, found, fit, conf = best
         if found:
             state.noise = 0.9 * state.noise + 0.1 * fit.photometric
+            frac = fit.inliers / max(fit.used, 1)
+            if state.correlation is None:
+                state.correlation, state.inlier_fraction = fit.correlation, frac
+            state.correlation = 0.9 * state.correlation + 0.1 * fit.correlation
+            state.inlier_fraction = 0.9 * state.inlier_fraction + 0.1 * frac
         return found, fit, conf
 
     def _depth_hypotheses(
