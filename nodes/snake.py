@@ -169,15 +169,39 @@ def inward_normals(points: np.ndarray, orientation: float | None = None) -> np.n
 class SnakeParams(BaseModel):
     """Parameters of snake.fit."""
 
-    method: Literal["snake", "grabcut"] = Field(
+    method: Literal["snake", "balloon", "grabcut"] = Field(
         "snake",
-        description="snake: balloon snake on edges; grabcut: colour-model graph cut",
+        description="snake: joint outline-offset snake over all parts (completes hidden "
+        "boundaries); balloon: balloon snake per part; grabcut: colour-model graph cut",
         json_schema_extra={"unit": ""},
+    )
+    loose_min: float = Field(
+        6.0,
+        ge=0.0,
+        le=100.0,
+        description="snake: the least distance of a rough outline outside its part",
+        json_schema_extra={"unit": "px"},
+    )
+    loose_max: float = Field(
+        15.0,
+        ge=0.5,
+        le=200.0,
+        description="snake: the largest distance of a rough outline outside its part",
+        json_schema_extra={"unit": "px"},
+    )
+    window: int = Field(
+        15,
+        ge=1,
+        le=200,
+        description="snake: half-width of the running median of the looseness along "
+        "the outline (outline points, 1 px apart)",
+        json_schema_extra={"unit": "px"},
     )
     colour: bool = Field(
         True,
-        description="snake: the balloon runs over colours seen along the "
-        "outline and stalls on the part's own (else on strong edges only)",
+        description="snake: a boundary is an edge into the part's own colours; balloon: the "
+        "balloon runs over colours seen along the outline and stalls on the part's own "
+        "(off: edges only)",
         json_schema_extra={"unit": ""},
     )
     alpha: float = Field(
@@ -205,7 +229,15 @@ class SnakeParams(BaseModel):
         1.5,
         ge=0.0,
         le=10.0,
-        description="Gaussian smoothing before the gradient",
+        description="balloon: Gaussian smoothing before the gradient",
+        json_schema_extra={"unit": "px"},
+    )
+    profile_sigma: float = Field(
+        1.0,
+        ge=0.0,
+        le=10.0,
+        description="snake: Gaussian smoothing before the gradient sampled along the "
+        "outline's normals (1.5: rich-texture thin parts lose 0.02-0.05 IoU)",
         json_schema_extra={"unit": "px"},
     )
     balloon: float = Field(
@@ -226,7 +258,8 @@ class SnakeParams(BaseModel):
         12.0,
         gt=0.0,
         le=255.0,
-        description="edge strength at which the balloon is halved (stalls on stronger edges)",
+        description="balloon: edge strength at which the balloon is halved (stalls on "
+        "stronger edges); snake: a third of it is the least edge of a boundary",
         json_schema_extra={"unit": "grey levels/px"},
     )
     iterations: int = Field(
@@ -251,10 +284,11 @@ class SnakeParams(BaseModel):
         json_schema_extra={"unit": "px"},
     )
     simplify: float = Field(
-        1.0,
+        0.0,
         ge=0.0,
         le=20.0,
-        description="approxPolyDP tolerance of the output",
+        description="approxPolyDP tolerance of the output (0 = off: the snake's points are "
+        "1 px apart; 0.3 px already costs thin parts 0.01 IoU)",
         json_schema_extra={"unit": "px"},
     )
     min_area_fraction: float = Field(
@@ -450,6 +484,11 @@ def fit_part(
     ``blocked`` (h, w) in [0, 1], full frame: where edges belong to other parts (1 = this part's).
     Returns the simplified polygon, or an empty (0, 2) array if nothing was found.
     """
+    if params.method == "snake":
+        polygons, seen = fit_outlines_jointly(image, {"part": outline}, params)
+        if seen["part"] < MIN_SEEN:
+            return np.zeros((0, 2))
+        return simplify(polygons["part"], params.simplify)
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(outline, 12 + 3 * params.sigma, (w, h))
     crop = image[y0:y1, x0:x1]
@@ -470,6 +509,246 @@ def fit_part(
     return simplify(polygon, params.simplify) + [x0, y0]
 
 
+# --- method "snake": the joint outline-offset snake -------------------------------------------
+# A rough outline runs 6-15 px outside its part, roughly parallel to its boundary, so the part's
+# boundary is the outline moved inwards along its normals by a looseness d(s) that varies slowly
+# along the outline. The snake is that offset curve: d is measured where the boundary is seen
+# (the first edge into the part's own colours along the inward normal) and smoothed robustly
+# (running median; points far from it dropped), and where a nearer part hides the boundary d is
+# interpolated along the outline from the visible stretches on both sides. Parts are fitted
+# together: which of two overlapping parts is nearer is decided from colour (the pixels the two
+# fits share look like the nearer part's own pixels).
+PROFILE_NEAR, PROFILE_FAR, PROFILE_STEP = 2.0, 20.0, 0.25  # px along the inward normal
+COLOUR_BINS = 8  # histogram bins per channel of the colour models
+ROBUST_TOLERANCE = 1.5  # px: a measured looseness this far from the running median is dropped
+OCCLUSION_REACH = 1.0  # px: a boundary found this close to a nearer part is that part's edge
+
+
+def smooth_normals(points: np.ndarray, orientation: float, half: int = 3) -> np.ndarray:
+    """Unit inward normals of a densely sampled closed curve, from chords over +-``half`` points."""
+    tangent = np.roll(points, -half, axis=0) - np.roll(points, half, axis=0)
+    tangent /= np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-9)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
+    return normal if orientation > 0 else -normal
+
+
+def _circular_window(values: np.ndarray, half: int) -> np.ndarray:
+    n = len(values)
+    return values[(np.arange(n)[:, None] + np.arange(-half, half + 1)[None]) % n]
+
+
+def circular_interp(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``values`` of a closed sequence with the invalid entries linearly interpolated (cyclic)."""
+    n = len(values)
+    if valid.all() or not valid.any():
+        return values.copy()
+    index = np.flatnonzero(valid)
+    xp = np.concatenate([index - n, index, index + n])
+    return np.interp(np.arange(n), xp, np.tile(values[valid], 3))
+
+
+def robust_looseness(d: np.ndarray, valid: np.ndarray, half: int, rounds: int = 1) -> np.ndarray:
+    """Smooth looseness (px) along a closed outline from measurements ``d`` where ``valid``.
+
+    Invalid points are interpolated; a running median (+-``half`` points) then a running mean
+    (+-half/2) smooth it; measured points farther than ROBUST_TOLERANCE from that are dropped and
+    the smoothing is redone (``rounds`` times).
+    """
+    ok = valid if valid.sum() >= 3 else np.ones_like(valid)
+
+    def smooth(mask: np.ndarray) -> np.ndarray:
+        median = np.median(_circular_window(circular_interp(d, mask), half), axis=1)
+        return _circular_window(median, max(1, half // 2)).mean(axis=1)
+
+    estimate = smooth(ok)
+    for _ in range(rounds):
+        keep = ok & (np.abs(d - estimate) <= ROBUST_TOLERANCE)
+        if keep.sum() < 3:
+            break
+        ok = keep
+        estimate = smooth(ok)
+    return estimate
+
+
+def profile_peaks(profile: np.ndarray, relative: float) -> np.ndarray:
+    """(N, K) bool: local maxima of each row at least ``relative`` x the row's maximum."""
+    top = profile.max(axis=1, keepdims=True)
+    peak = np.zeros_like(profile, bool)
+    inner = profile[:, 1:-1]
+    peak[:, 1:-1] = (
+        (inner >= profile[:, :-2]) & (inner > profile[:, 2:]) & (inner >= relative * top)
+    )
+    return peak
+
+
+def subpixel_offset(profile: np.ndarray, index: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Offsets (px) of the peaks ``index`` of each profile row, refined by a parabola."""
+    i = np.clip(index, 1, profile.shape[1] - 2)
+    rows = np.arange(len(profile))
+    a, b, c = profile[rows, i - 1], profile[rows, i], profile[rows, i + 1]
+    den = a - 2 * b + c
+    safe = np.where(np.abs(den) > 1e-9, den, 1.0)
+    shift = np.where(np.abs(den) > 1e-9, 0.5 * (a - c) / safe, 0.0)
+    step = offsets[1] - offsets[0]
+    return offsets[i] + np.clip(shift, -1.0, 1.0) * step
+
+
+def colour_index(image: np.ndarray, bins: int = COLOUR_BINS) -> np.ndarray:
+    """(h, w) int: index of each pixel's colour in a bins^3 histogram (BGR uint8 image)."""
+    q = (image.astype(np.int32) * bins) // 256
+    return (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
+
+
+def _histogram(index: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+    if mask.sum() == 0:
+        return None
+    h = np.bincount(index[mask], minlength=COLOUR_BINS**3).astype(np.float64)
+    return h / h.sum()
+
+
+def depth_order(
+    masks: dict[str, np.ndarray], index: np.ndarray, min_pixels: int = 60
+) -> dict[tuple[str, str], bool | None]:
+    """(p, q) -> True when part p is in front of q (None: no overlap to judge), from colour.
+
+    Where the masks of p and q overlap (pixels of few other masks), the image shows the nearer
+    part: the overlap's colour histogram is compared (Bhattacharyya) with each part's own pixels
+    (inside no other mask, else outside the other one). A part whose own pixels are too few is
+    judged alone: in front when the overlap looks like the other part with coefficient < 0.5.
+    """
+    import cv2
+
+    names = list(masks)
+    count = sum(m.astype(np.uint8) for m in masks.values())
+    kernel = np.ones((3, 3), np.uint8)
+
+    def eroded(mask: np.ndarray) -> np.ndarray:
+        return cv2.erode(mask.astype(np.uint8), kernel) > 0
+
+    front: dict[tuple[str, str], bool | None] = {}
+    for i, p in enumerate(names):
+        for q in names[i + 1 :]:
+            overlap = np.zeros_like(count, bool)
+            for layers in (2, 3, len(names)):
+                overlap = eroded(masks[p] & masks[q] & (count <= layers))
+                if overlap.sum() >= 20:
+                    break
+            if overlap.sum() < 20:
+                front[p, q] = front[q, p] = None
+                continue
+            scores = []
+            for a, b in ((p, q), (q, p)):
+                own = eroded(masks[a] & (count == 1))
+                if own.sum() < min_pixels:
+                    own = eroded(masks[a] & ~masks[b])
+                h_own, h_overlap = _histogram(index, own), _histogram(index, overlap)
+                ok = own.sum() >= min_pixels and h_own is not None
+                scores.append(float(np.sqrt(h_own * h_overlap).sum()) if ok else None)
+            sp, sq = scores
+            if sp is None and sq is None:
+                front[p, q] = front[q, p] = None
+                continue
+            p_front = sq < 0.5 if sp is None else (sp >= 0.5 if sq is None else sp >= sq)
+            front[p, q], front[q, p] = p_front, not p_front
+    return front
+
+
+class _Outline:
+    """One part's outline, its normals, edge profiles and measured looseness (working state)."""
+
+    def __init__(self, outline: np.ndarray, edges: np.ndarray, index: np.ndarray, lo: float):
+        self.points = resample_closed(outline, 1.0)
+        self.normals = smooth_normals(self.points, np.sign(polygon_area(self.points)))
+        self.offsets = np.arange(PROFILE_NEAR, PROFILE_FAR + PROFILE_STEP / 2, PROFILE_STEP)
+        samples = self.points[:, None, :] + self.offsets[None, :, None] * self.normals[:, None, :]
+        flat = samples.reshape(-1, 2)
+        self.profile = bilinear(edges, flat).reshape(len(self.points), len(self.offsets))
+        h, w = edges.shape
+        col = np.clip(np.round(flat[:, 0]).astype(int), 0, w - 1)
+        row = np.clip(np.round(flat[:, 1]).astype(int), 0, h - 1)
+        self.colours = index[row, col].reshape(self.profile.shape)
+        peaks = profile_peaks(self.profile, 0.5)
+        first = np.where(peaks.any(axis=1), peaks.argmax(axis=1), self.profile.argmax(axis=1))
+        self.d = subpixel_offset(self.profile, first, self.offsets)
+        self.strength = self.profile[np.arange(len(first)), first]
+        self.valid = np.ones(len(self.points), bool)
+        self.estimate = self.d.copy()
+
+    def polygon(self, params: SnakeParams) -> np.ndarray:
+        inrange = (self.d >= params.loose_min) & (self.d <= params.loose_max)
+        self.estimate = robust_looseness(self.d, self.valid & inrange, params.window)
+        return self.points + self.estimate[:, None] * self.normals
+
+    def remeasure_by_colour(self, likeness: np.ndarray) -> None:
+        """The first edge (>= 0.3 x the profile's peak) with this part's colours inside
+        (likeness >= 0.5 over 2 px) and others outside; points with none keep their value."""
+        k = int(round(2.0 / PROFILE_STEP))
+        inside = np.stack([np.roll(likeness, -j, axis=1) for j in range(2, k + 1)]).mean(0)
+        outside = np.stack([np.roll(likeness, j, axis=1) for j in range(2, k + 1)]).mean(0)
+        peaks = profile_peaks(self.profile, 0.3) & (inside >= 0.5) & (outside < 0.5)
+        peaks[:, : k + 1] = False
+        peaks[:, -k - 1 :] = False
+        found = peaks.any(axis=1)
+        d = subpixel_offset(self.profile, peaks.argmax(axis=1), self.offsets)
+        self.d = np.where(found, d, self.d)
+
+
+def fit_outlines_jointly(
+    image: np.ndarray, outlines: dict[str, np.ndarray], params: SnakeParams, passes: int = 3
+) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+    """Method "snake": every part's polygon (image coords) from all the outlines together.
+
+    Pass 1 measures each outline's looseness from the first strong edge along its inward normals.
+    Then, ``passes`` times: rasterise the current polygons, decide the depth order of overlapping
+    pairs (``depth_order``), re-measure (first two passes, ``colour`` on) on the first edge into
+    the part's own colours (histogram of the pixels only it covers against what lies around its
+    outline), and drop the points whose boundary lies on (within OCCLUSION_REACH of) a nearer
+    part: those stretches are hidden and interpolated. Returns the polygons and, per part, the
+    fraction of outline points whose boundary edge was seen (strength >= edge_threshold / 3).
+    """
+    import cv2
+
+    h, w = image.shape[:2]
+    edges = edge_map(image, params.profile_sigma)
+    index = colour_index(cv2.GaussianBlur(image, (0, 0), 1.0))
+    state = {n: _Outline(o, edges, index, params.loose_min) for n, o in outlines.items()}
+    seen = {n: float(np.mean(s.strength >= params.edge_threshold / 3)) for n, s in state.items()}
+    polygons = {n: s.polygon(params) for n, s in state.items()}
+    if len(state) == 1 and not params.colour:
+        return polygons, seen
+    grow = np.ones((3, 3), np.uint8)
+    for k in range(passes):
+        masks = {n: rasterise(p, (w, h)) for n, p in polygons.items()}
+        front = depth_order(masks, index)
+        count = sum(m.astype(np.uint8) for m in masks.values())
+        if params.colour and k < 2:
+            for n, s in state.items():
+                own = cv2.erode(
+                    (masks[n] & (count == 1)).astype(np.uint8), np.ones((5, 5), np.uint8)
+                )
+                drawn = rasterise(outlines[n], (w, h)).astype(np.uint8)
+                around = cv2.dilate(drawn, np.ones((9, 9), np.uint8))
+                rest = (around > 0) & ~(cv2.dilate(masks[n].astype(np.uint8), grow) > 0)
+                h_own = np.bincount(index[own > 0], minlength=COLOUR_BINS**3) + 0.5
+                h_rest = np.bincount(index[rest], minlength=COLOUR_BINS**3) + 0.5
+                h_own, h_rest = h_own / h_own.sum(), h_rest / h_rest.sum()
+                s.remeasure_by_colour((h_own / (h_own + h_rest))[s.colours])
+        distance = {
+            n: cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3)
+            for n, m in masks.items()
+        }
+        for n, s in state.items():
+            foot = s.points + s.d[:, None] * s.normals
+            col = np.clip(np.round(foot[:, 0]).astype(int), 0, w - 1)
+            row = np.clip(np.round(foot[:, 1]).astype(int), 0, h - 1)
+            s.valid = np.ones(len(s.points), bool)
+            for other in state:
+                if other != n and front.get((other, n)):
+                    s.valid &= distance[other][row, col] > OCCLUSION_REACH
+        polygons = {n: s.polygon(params) for n, s in state.items()}
+    return polygons, seen
+
+
 def fit_contours(
     image: np.ndarray, contours: Contours, params: SnakeParams
 ) -> dict[str, np.ndarray]:
@@ -483,6 +762,8 @@ def fit_contours(
     """
     import cv2
 
+    if params.method == "snake":
+        return _fit_jointly_checked(image, contours, params)
     h, w = image.shape[:2]
     first = {}
     for name, outline in contours.parts.items():
@@ -512,6 +793,30 @@ def fit_contours(
                 np.where(grown, 0.0, 1.0).astype(np.float32),
             )
     return fitted
+
+
+MIN_SEEN = 0.2  # method snake: a part whose outline sees its boundary on fewer points has none
+
+
+def _fit_jointly_checked(
+    image: np.ndarray, contours: Contours, params: SnakeParams
+) -> dict[str, np.ndarray]:
+    polygons, seen = fit_outlines_jointly(image, dict(contours.parts), params)
+    out = {}
+    for name, polygon in polygons.items():
+        outline_area = abs(polygon_area(contours.parts[name]))
+        polygon = simplify(polygon, params.simplify)
+        area = abs(polygon_area(polygon))
+        if seen[name] < MIN_SEEN or area < params.min_area_fraction * outline_area:
+            raise NodeError(
+                f"part {name!r}, frame {contours.frame}: the snake fit collapsed: a boundary edge "
+                f"(>= {params.edge_threshold / 3:.1f} grey levels/px) is seen from "
+                f"{100 * seen[name]:.0f}% of the outline (needs {100 * MIN_SEEN:.0f}%), fit "
+                f"{area:.0f} px^2 of the outline's {outline_area:.0f} px^2: no part boundary "
+                "(edges or texture) inside the outline; draw it around the part, or check the frame"
+            )
+        out[name] = polygon
+    return out
 
 
 def _checked_fit(

@@ -60,7 +60,7 @@ def textured_scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     return np.clip(img, 0, 255).astype(np.uint8), hexagon
 
 
-@pytest.mark.parametrize("method", ["snake", "grabcut"])
+@pytest.mark.parametrize("method", ["snake", "balloon", "grabcut"])
 @pytest.mark.parametrize("offset", [6.0, 10.0, 14.0])
 def test_drawn_textured_polygon(method: str, offset: float) -> None:
     image, hexagon = textured_scene()
@@ -101,19 +101,6 @@ def test_remove_loops_cuts_a_fold() -> None:
 # --- synth.figure: the issue's bound, 640x480, noise sigma 3, h264 -----------------------------
 synth = pytest.importorskip("nodes.synth")
 
-# measured IoU below the bound: (figure, texture) -> reason (kept honest; see docs/snake.md)
-BELOW_BOUND: dict[tuple[str, str], str] = {
-    ("metronome", "rich"): "measured beater 0.873 (thin rod; synth renders parts ~0.7 px fat)",
-    ("metronome", "flat"): "measured beater 0.888 (thin rod; synth renders parts ~0.7 px fat)",
-    ("contraption", "rich"): "measured flap 0.388 (mostly hidden behind the body), arm1 0.864",
-    ("contraption", "flat"): "measured flap 0.518 (mostly hidden behind the body), arm1 0.872",
-    ("lamp", "rich"): "measured link2 0.761 (behind link1 and the shade), base 0.843",
-    ("lamp", "flat"): "measured link2 0.773 (behind link1 and the shade)",
-    ("walker", "rich"): "measured thigh_far 0.682 (behind the torso and near leg), forearm 0.745",
-    ("walker", "flat"): "measured thigh_far 0.682 (behind the torso and near leg), foot_far 0.810",
-}
-
-
 def synth_case(figure: str, texture: str, tmp_path: Path):
     frames = 30 if figure == "stairs" else 1
     params = synth.SynthParams(
@@ -123,11 +110,11 @@ def synth_case(figure: str, texture: str, tmp_path: Path):
     return video, contours, truth
 
 
-@pytest.mark.parametrize("texture", ["rich", "flat"])
+@pytest.mark.parametrize("texture", ["rich", "sparse", "flat"])
 @pytest.mark.parametrize("figure", ["metronome", "pendulum", "contraption", "lamp", "walker"])
 def test_synth_figure_iou(figure: str, texture: str, tmp_path: Path, ctx) -> None:
-    if (figure, texture) in BELOW_BOUND:
-        pytest.xfail(BELOW_BOUND[(figure, texture)])
+    """Every part, hidden boundary included, IoU >= 0.90 (measured worst: 0.902, walker/rich
+    forearm; docs/snake.md has the table)."""
     video, contours, truth = synth_case(figure, texture, tmp_path)
     polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
     ious = {
