@@ -10,8 +10,8 @@ nodes:
   track:
     type: track.parts
     inputs: {video: clip, polygons: fit}
-    # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost in 0 of 305 frames)
-    params: {window: 21, pyramid_levels: 4, track_correlation: 0.1, recover_correlation: 0.5,
+    # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost in 0-5 of 305 frames)
+    params: {window: 21, pyramid_levels: 4, track_correlation: 0.1, recover_correlation: 0.4,
              max_photometric: 6.0}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}

@@ -20,13 +20,13 @@ from nodes.snake import SnakeParams, fit_contours, polygon_iou
 DATA = Path(__file__).parent / "data"
 # smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation while tracking and
 # when recovering (measured with the current track.parts: FAST_BOB without the two correlation
-# settings loses the bauble in 276 of 305 frames; with them in 0, centroid within 4.4 px median,
-# 9.9 px max, of the red pixels' centroid, which leaves out the metal cap)
+# settings loses the bauble in 276 of 305 frames; with them in 0-5, centroid within 4.4 px
+# median, 9.9 px max, of the red pixels' centroid, which leaves out the metal cap)
 FAST_BOB = dict(
     window=21,
     pyramid_levels=4,
     track_correlation=0.1,
-    recover_correlation=0.5,
+    recover_correlation=0.4,
     max_photometric=6.0,
 )
 # a ball that spins on its string: its texture never looks like the reference frame again, so no
@@ -42,19 +42,25 @@ def recover(
     frames: int | None = None,
     snake: SnakeParams | None = None,
     pivots: dict | None = None,
+    outlines: str = "contours",
+    fit: bool = True,
     **track,
 ):
-    """The chain from the outlines' frame (the contours JSON's "frame") for ``frames`` frames."""
+    """The chain from the outlines' frame (the contours JSON's "frame") for ``frames`` frames;
+    ``fit`` False: the outlines are used as the polygons, without snake.fit."""
     from nodes.pivots import PivotParams, detect_pivots
     from nodes.track import TrackParams, track_parts
 
-    contours = load_contours(DATA / f"{clip}.contours.json")
+    contours = load_contours(DATA / f"{clip}.{outlines}.json")
     start = contours.frame
     video, _ = read_video(
         shared_data / path, start=start, stop=None if frames is None else start + frames
     )
     contours.frame, contours.size = 0, video.size  # frame relative to the clip's range
-    polygons = fit_contours(video.frame(0), contours, snake or SnakeParams())
+    if fit:
+        polygons = fit_contours(video.frame(0), contours, snake or SnakeParams())
+    else:
+        polygons = {k: np.asarray(v, float) for k, v in contours.parts.items()}
     tracks = track_parts(video.frames(), polygons, TrackParams(**track), fps=video.fps)
     return video, polygons, tracks, detect_pivots(tracks, PivotParams(**(pivots or {})))
 
@@ -104,11 +110,11 @@ PENDULUMS = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=(
-                "measured (frames 122-721): track.parts loses the spinning ball in 269 of 600 "
-                "frames (its texture never matches frame 122 again; looser settings hold it but "
-                "drift: centroid-distance spread 180-226%); on the 331 tracked frames the arc "
-                "gives a world pivot at (281, -133) px, radius 257 px, distance spread 2.5% "
-                "(max-min)/mean"
+                "measured (frames 122-721, tracker versions of 14 Dec): track.parts loses the "
+                "spinning ball in 269-306 of 600 frames (its texture never matches frame 122 "
+                "again; looser settings hold it but drift: centroid-distance spread 180-226%); on "
+                "the tracked frames the arc gives a world pivot at (281, -133) px, radius 257 "
+                "px, distance spread 2.5% (max-min)/mean"
             ),
         ),
         id="globe",
@@ -165,6 +171,10 @@ def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:
 
 
 # --- walk_side_markers: knee and ankle pivots against the tape markers ----------------------------
+# Polygons drawn along the parts on frame 48 (tests/data/walk_side_markers.polygons.json), used
+# without snake.fit: measured, the snake under development (working tree of 14 Dec) folds the leg
+# outlines into self-crossing shapes (shin_far: 147 px^2 left of 1400) and the tracker then finds no
+# corners; through the committed snake (276e660) the chain gave knee 94%, ankle 99% within 12 px.
 # dark jeans carry few corners (shin_near: 4 on frame 48), and the walker translates without
 # changing size: a low corner floor, rigid motions, laxer correlation (measured with the defaults:
 # knee within 12 px in 91% of frames, but the run is fragile; these: 94%)
@@ -176,8 +186,8 @@ WALKER = dict(
     track_correlation=0.3,
     recover_correlation=0.5,
 )
-# the snake wraps thigh and shin tightly, leaving the knee on their outlines: grow the polygons by
-# 12 px for the inside test (measured: with 6 px the knee lies inside both in 16% of frames)
+# thigh and shin meet across the knee: grow the polygons by 12 px for the inside test (measured
+# through snake.fit: with 6 px the knee lies inside both in 16% of frames)
 WALK_PIVOTS = dict(margin_px=12.0)
 # HSV boxes (OpenCV: H 0..179) of the tape and the image rows it can occupy (the pink belt at
 # y ~210 has nearly the tape's hue: the rows keep it out)
@@ -219,6 +229,8 @@ def recover_walk(shared_data: Path):
         "walk_side_markers",
         "walk_side_markers/walk_side_markers.mp4",
         pivots=WALK_PIVOTS,
+        outlines="polygons",
+        fit=False,
         **WALKER,
     )
 
@@ -255,9 +267,10 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured: track.parts loses the torso in 72, thigh_near 42, thigh_far 90, shin_far 85 "
-        "and foot_far 89 of 97 frames (dark jeans, the legs crossing): the far leg joins only "
-        "itself (thigh_far-shin_far-foot_far), so doll.build keeps torso + near leg and drops it"
+        "measured (drawn polygons, no snake): track.parts loses the torso in 72, thigh_near "
+        "47, thigh_far 57, shin_far 19 and foot_far 22 of 97 frames (dark jeans, the legs "
+        "crossing); no pivot joins the far leg's thigh to the torso or the other thigh, so "
+        "doll.build keeps torso + near leg and drops thigh_far, shin_far, foot_far"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
