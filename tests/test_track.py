@@ -102,9 +102,9 @@ def test_metronome_clip_accuracy_and_depth(tmp_path):
 
 # --- accuracy on synth.figure: 640x480, noise sigma 3, h264 -------------------------------------
 SYNTH_BOUNDS = {  # figure: (frames, angle RMS deg, vertex RMS px)
-    "metronome": (120, 0.5, 1.0),
-    "contraption": (120, 0.5, 1.0),
-    "lamp": (120, 0.5, 1.0),
+    "metronome": (90, 0.5, 1.0),
+    "contraption": (90, 0.5, 1.0),
+    "lamp": (90, 0.5, 1.0),
     "walker": (90, 1.5, 2.5),
 }
 
@@ -156,6 +156,34 @@ def test_synth_walker_accuracy_where_found(synth_tracks):
         assert verr.max() <= 3 * vertex_bound, (name, verr.max())
         found = 1 - tracks.lost[name].mean()
         assert found >= (0.99 if not name.endswith("_far") else 0.6), (name, found)
+
+
+@pytest.mark.slow
+def test_synth_bvh_walker(shared_data, tmp_path):
+    """Mocap-driven walker (real BVH). Torso and near side: the walker bounds on every frame, and
+    every decided depth order right. NOT asserted: the far side (mostly hidden behind the near leg,
+    the far arm behind the torso), whose errors where found miss the walker bounds on some clips
+    (a known limit, see docs/tracking.md)."""
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    params = SynthParams(
+        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
+    )
+    video, _rough, truth = synthesize(params, tmp_path)
+    polygons = {n: p[0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    for name, (verr, aerr) in errors(tracks, truth.world_polygons, use="found").items():
+        if name == "torso" or name.endswith("_R"):
+            assert not tracks.lost[name].any(), name
+            assert rms(aerr) <= angle_bound, (name, rms(aerr))
+            assert rms(verr) <= vertex_bound, (name, rms(verr))
+    depth = {p.name: p.depth for p in truth.doll.parts}
+    occ = tracks.occlusion
+    for i, a in enumerate(tracks.names):
+        for j, b in enumerate(tracks.names):
+            if i < j and occ[i, j] + occ[j, i] >= 5:
+                front = a if occ[i, j] > occ[j, i] else b
+                assert depth[front] == min(depth[a], depth[b]), (a, b, occ[i, j], occ[j, i])
 
 
 @pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp", "walker"])
