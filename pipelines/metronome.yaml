@@ -1,21 +1,26 @@
 # A real pendulum as a metronome: the red bauble of ../../shared/data/pendulum_bauble (see its
-# SOURCE.txt; local testing only) -> outline -> snake.fit -> track.parts -> pivot.detect (world pivot
+# SOURCE.txt; local testing only) -> drawn polygon -> track.parts -> pivot.detect (world pivot
 # from the arc of the bob's centroid, ~1400 px above the frame) -> doll.build (hung from the world,
 # angle from the arc) -> cue.anticipation (windup) -> render.video. Output under ../out/metronome/.
 pipeline: metronome
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/pendulum_bauble/pendulum_bauble.mp4}}
-  outline:  {type: contours.load, params: {path: ../tests/data/pendulum_bauble.contours.json}}
-  fit:      {type: snake.fit, inputs: {video: clip, contours: outline}}
+  # the bauble and its cap drawn on frame 0, used as the polygon: snake.fit under development leaves
+  # the cap (the only texture besides the highlight) out (docs/pivots.md); to use it instead, add
+  #   fit: {type: snake.fit, inputs: {video: clip, contours: outline}}  with pendulum_bauble.contours.json
+  outline:  {type: contours.load, params: {path: ../tests/data/pendulum_bauble.polygons.json}}
   track:
     type: track.parts
-    inputs: {video: clip, polygons: fit}
+    inputs: {video: clip, polygons: outline}
     # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost in 0-5 of 305 frames)
     params: {window: 21, pyramid_levels: 4, track_correlation: 0.1, recover_correlation: 0.4,
              max_photometric: 6.0}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}
-  windup:   {type: cue.anticipation, preset: windup, inputs: {pose: doll.pose}}
+  # the bauble swings slowly (|theta''| peaks near 1.2 rad/s^2 at the turning points; the default
+  # threshold, 10, suits the synthetic metronome): windows where it exceeds 0.5 (every turning point of the damped swing)
+  windup:   {type: cue.anticipation, preset: windup, inputs: {pose: doll.pose},
+             params: {accel_threshold: 0.5}}
   plot:     {type: plot.pose, inputs: {pose: doll.pose, after: windup.pose, events: windup.events},
              params: {columns: [bob.theta], title: "pendulum_bauble, cue.anticipation preset windup",
                       path: ../out/metronome/anticipation.png}}

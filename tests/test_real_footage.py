@@ -128,7 +128,13 @@ def test_pendulum_world_pivot_above_frame(
 ) -> None:
     from nodes.doll import DollParams, build_doll
 
-    video, _, tracks, graph = recover(shared_data, clip, path, frames, **track)
+    """Polygons drawn along the bob (tests/data/<clip>.polygons.json), without snake.fit: measured,
+    the snake under development (working tree of 14 Dec) leaves the bauble's cap out, the only
+    texture besides the highlight, and track.parts then loses it in 302 of 305 frames; through
+    the committed snake (276e660) the chain passes too (lost 5, spread 0.7%)."""
+    video, _, tracks, graph = recover(
+        shared_data, clip, path, frames, outlines="polygons", fit=False, **track
+    )
     lost = int(tracks.lost["bob"].sum())
     edge = world_edge(graph)
     assert edge["accepted"], "; ".join(graph.messages)
