@@ -82,12 +82,17 @@ class PartTracks:
 
 @dataclass
 class PivotGraph:
-    """Candidate joints between parts (and the pseudo-part ``world``).
+    """Candidate joints between parts (and the pseudo-part ``world``), one edge per pair.
 
-    edges: list of dicts {"parent", "child", "pivot" [x, y] image coordinates on the first frame,
-    "pivot_parent_local"/"pivot_child_local" (first-frame coordinates relative to each part's
-    reference centroid, or absolute for world), "residual_px", "agreement_px", "inside_fraction",
-    "score", "accepted": bool, "why": str}. messages: human-readable notes (e.g. why no pivot).
+    edges: list of dicts {"a", "b" (part names; a may be "world"; no direction until doll.build
+    picks the root), "pivot" [x, y] (first-frame image px, mean of the two estimates), "pivot_in":
+    {a: [x, y], b: [x, y]} (the joint as each part carries it, first-frame image px: the estimate
+    with that part held still), "method", "frames_used", "frames_total", "rotation_range_deg",
+    "residual_px", "agreement_px", "spread_px" (svd), "inside_fraction" (part pairs), "radius_px",
+    "radius_spread", "outside_frame", "source" ("rotation" | "arc"), "arc" (circle fit to the
+    centroid path: centre, radius, swept_deg, rotation_vs_arc_deg ...), "rotation_pivot" (arc
+    only) (world edges), "score", "accepted": bool, "why": str, "barely_rotate": bool}.
+    messages: human-readable notes (e.g. why no pivot).
     """
 
     names: list[str]
