@@ -206,3 +206,36 @@ def test_end_to_end_on_rendered_clip(figure, tmp_path):
     tracks = track_parts(video.frames(), start, TrackParams(), fps=video.fps)
     out = check_recovery(truth, tracks)
     assert out["fk"]["rms"] < 2.5
+
+
+def test_unjoined_drop_keeps_the_root_group_and_names_the_rest(ctx):
+    """The lamp's truth tracks plus a far-away spinning part no pivot joins: drop keeps the lamp."""
+    truth, tracks = truth_and_tracks("lamp", frames=60, noise_px=0.5, seed=5)
+    T = len(tracks)
+    th = 0.5 * np.sin(np.arange(T) / 6)
+    A = np.zeros((T, 2, 3))
+    A[:, 0, 0], A[:, 0, 1], A[:, 1, 0], A[:, 1, 1] = np.cos(th), -np.sin(th), np.sin(th), np.cos(th)
+    stray = np.array([[600, 20], [630, 20], [630, 90], [600, 90]], float)
+    A[:, :, 2] = stray[0] - np.einsum("tij,j->ti", A[:, :, :2], stray[0])
+    n = len(tracks.names)
+    occ = np.zeros((n + 1, n + 1))
+    occ[:n, :n] = tracks.occlusion
+    more = PartTracks(
+        names=[*tracks.names, "stray"],
+        reference={**tracks.reference, "stray": stray},
+        transforms={**tracks.transforms, "stray": A},
+        inliers={**tracks.inliers, "stray": np.full(T, 30)},
+        confidence={**tracks.confidence, "stray": np.ones(T)},
+        lost={**tracks.lost, "stray": np.zeros(T, bool)},
+        occlusion=occ,
+        fps=tracks.fps,
+        size=tracks.size,
+    )
+    graph = detect_pivots(more, PivotParams(world=False))
+    with pytest.raises(NodeError, match="separate groups"):
+        build_doll(more, graph, DollParams())
+    out = run_doll_build(ctx, DollParams(unjoined="drop"), tracks=more, pivots=graph)
+    doll = out["doll"]
+    assert sorted(doll.names) == sorted(truth.doll.names)
+    assert doll.meta["dropped_parts"] == ["stray"]
+    assert any("part 'stray': dropped from the doll" in line for line in ctx.logs)

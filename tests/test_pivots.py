@@ -238,3 +238,83 @@ def test_module_does_not_load_heavy_libraries():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# --- world pivots from the arc of the centroid --------------------------------------------------
+def test_fit_circle_on_a_short_noisy_arc():
+    """A 20 deg arc of a 1500 px circle (the real bauble's geometry), 1 px noise."""
+    from nodes.pivots import fit_circle
+
+    rng = np.random.default_rng(7)
+    centre, radius = np.array([330.0, -1300.0]), 1500.0
+    a = np.radians(90 + 10 * np.sin(np.linspace(0, 12, 300)))
+    pts = centre + radius * np.c_[np.cos(a), np.sin(a)] + rng.normal(0, 1.0, (300, 2))
+    fit = fit_circle(pts)
+    assert fit["ok"]
+    err = np.linalg.norm(fit["centre"] - centre)
+    assert err <= 0.03 * radius, f"centre off by {err:.0f} px"
+    assert abs(fit["radius"] - radius) <= 3 * fit["radius_se"] + 1
+    assert 0.8 <= fit["rms_px"] <= 1.2 * np.sqrt(2)
+
+
+def spinning_bob(T: int = 240, spin: float = 4.0) -> tuple[PartTracks, np.ndarray, float]:
+    """A bob on a 900 px string from a pivot above the frame, swinging +-12 deg, that also turns
+    about its own centre by ``spin`` x the swing (so its own rotation is not the swing)."""
+    pivot, length = np.array([320.0, -600.0]), 900.0
+    t = np.arange(T)
+    swing = np.radians(12) * np.sin(2 * np.pi * t / 60)
+    c0 = pivot + length * np.array([0.0, 1.0])
+    path = pivot + length * np.c_[-np.sin(swing), np.cos(swing)]
+    own = swing * spin
+    R = rotation(own)
+    A = np.zeros((T, 2, 3))
+    A[:, :, :2] = R
+    A[:, :, 2] = path - np.einsum("tij,j->ti", R, c0)
+    A = _jitter(A, 11, angle_sd=0.001, shift_sd=0.3)
+    k = np.radians(np.arange(0, 360, 30))
+    bob = c0 + 30 * np.c_[np.cos(k), np.sin(k)]
+    return _tracks(["bob"], {"bob": A}, {"bob": bob}), pivot, length
+
+
+def test_world_pivot_from_the_arc_when_the_bob_spins(ctx):
+    from nodes.doll import DollParams, run_doll_build
+
+    tracks, pivot, length = spinning_bob()
+    graph = detect_pivots(tracks, PivotParams())
+    edge = edge_between(graph, WORLD, "bob")
+    assert edge["accepted"], edge["why"]
+    assert edge["source"] == "arc" and "from the arc of its centroid" in edge["why"]
+    assert edge["outside_frame"]
+    err = np.linalg.norm(np.array(edge["pivot"]) - pivot)
+    assert err <= 0.03 * length, f"arc pivot {err:.1f} px from the truth"
+    out = run_doll_build(ctx, DollParams(), tracks=tracks, pivots=graph)
+    doll, pose = out["doll"], out["pose"]
+    assert doll.hung_from_world() and doll.meta["root_angle"] == "arc"
+    # theta is the swing (the arc's angle), not the bob's spin
+    from nodes.kinematics import forward_kinematics
+
+    c_fk = forward_kinematics(doll, pose)["bob"].mean(1)
+    c_tr = tracks.polygons("bob").mean(1)
+    assert np.sqrt(np.mean(np.sum((c_fk - c_tr) ** 2, 1))) <= 2.0
+    assert any("angle from the arc" in line for line in ctx.logs)
+
+
+def test_rigid_pendulum_keeps_the_rotation_based_pivot():
+    tracks, pivot, length = spinning_bob(spin=1.0)  # turns with the swing: a rigid pendulum
+    edge = edge_between(detect_pivots(tracks, PivotParams()), WORLD, "bob")
+    assert edge["accepted"] and edge["source"] == "rotation", edge["why"]
+    assert edge["arc"]["rotation_agrees"]
+
+
+def test_a_straight_path_gives_no_arc_pivot():
+    T = 120
+    A = _jitter(rotation_about(np.zeros(2), 0.3 * np.sin(np.arange(T) / 8)), 3)
+    A[:, :, 2] += np.c_[np.arange(T) * 3.0, np.zeros(T)]  # walks right while it rocks
+    box = np.array([[100, 100], [140, 100], [140, 180], [100, 180]], float)
+    edge = edge_between(
+        detect_pivots(_tracks(["torso"], {"torso": A}, {"torso": box}), PivotParams()),
+        WORLD,
+        "torso",
+    )
+    assert not edge["accepted"], edge["why"]
+    assert "circle fit to its centroid" in edge["why"]
