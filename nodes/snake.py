@@ -106,7 +106,7 @@ def simplify(polygon: np.ndarray, tolerance: float) -> np.ndarray:
     """Douglas-Peucker (cv2.approxPolyDP) of a closed polygon, px tolerance."""
     import cv2
 
-    if tolerance <= 0:
+    if tolerance is None or tolerance <= 0:
         return polygon
     out = cv2.approxPolyDP(polygon.astype(np.float32).reshape(-1, 1, 2), tolerance, True)
     out = out.reshape(-1, 2).astype(np.float64)
@@ -283,12 +283,12 @@ class SnakeParams(BaseModel):
         "this distance along the normal (0 = off)",
         json_schema_extra={"unit": "px"},
     )
-    simplify: float = Field(
-        0.0,
+    simplify: float | None = Field(
+        None,
         ge=0.0,
         le=20.0,
-        description="approxPolyDP tolerance of the output (0 = off: the snake's points are "
-        "1 px apart; 0.3 px already costs thin parts 0.01 IoU)",
+        description="approxPolyDP tolerance of the output; None: 0.1 for the snake (its points "
+        "are 1 px apart; 0.3 px already costs thin parts 0.01 IoU), 1.0 for balloon and grabcut",
         json_schema_extra={"unit": "px"},
     )
     min_area_fraction: float = Field(
@@ -488,7 +488,7 @@ def fit_part(
         polygons, seen = fit_outlines_jointly(image, {"part": outline}, params)
         if seen["part"] < MIN_SEEN:
             return np.zeros((0, 2))
-        return simplify(polygons["part"], params.simplify)
+        return simplify(polygons["part"], _tolerance(params))
     h, w = image.shape[:2]
     x0, y0, x1, y1 = crop_box(outline, 12 + 3 * params.sigma, (w, h))
     crop = image[y0:y1, x0:x1]
@@ -506,7 +506,7 @@ def fit_part(
         )
     if len(polygon) < 3:
         return np.zeros((0, 2))
-    return simplify(polygon, params.simplify) + [x0, y0]
+    return simplify(polygon, _tolerance(params)) + [x0, y0]
 
 
 # --- method "snake": the joint outline-offset snake -------------------------------------------
@@ -795,6 +795,13 @@ def fit_contours(
     return fitted
 
 
+def _tolerance(params: SnakeParams) -> float:
+    """The output's approxPolyDP tolerance (px): params.simplify, or the method's default."""
+    if params.simplify is not None:
+        return params.simplify
+    return 0.1 if params.method == "snake" else 1.0
+
+
 MIN_SEEN = 0.2  # method snake: a part whose outline sees its boundary on fewer points has none
 
 
@@ -805,7 +812,7 @@ def _fit_jointly_checked(
     out = {}
     for name, polygon in polygons.items():
         outline_area = abs(polygon_area(contours.parts[name]))
-        polygon = simplify(polygon, params.simplify)
+        polygon = simplify(polygon, _tolerance(params))
         area = abs(polygon_area(polygon))
         if seen[name] < MIN_SEEN or area < params.min_area_fraction * outline_area:
             raise NodeError(
