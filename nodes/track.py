@@ -89,7 +89,8 @@ class TrackParams(BaseModel):
         5,
         ge=3,
         le=500,
-        description="a part needs this many corners on frame 0 (else: no texture to track)",
+        description="a part needs this many corners or textured points on its first frame "
+        "(else: no texture to track)",
         json_schema_extra={"unit": "1"},
     )
     window: int = Field(
@@ -147,7 +148,7 @@ class TrackParams(BaseModel):
         json_schema_extra={"unit": "1"},
     )
     min_inlier_fraction: float = Field(
-        0.25,
+        0.15,
         ge=0.0,
         le=1.0,
         description="inliers / usable corners below this: the part is lost",
@@ -204,6 +205,14 @@ class TrackParams(BaseModel):
         description="a lost part is found again only where its warped reference correlates "
         "this well "
         "(zero-mean normalised cross-correlation) with the pixels",
+        json_schema_extra={"unit": "1"},
+    )
+    refresh_below: float = Field(
+        0.45,
+        ge=0.0,
+        le=1.0,
+        description="re-anchor a part's reference appearance when its inlier fraction falls below "
+        "this x its first-frames value while it still clearly matches (0: never)",
         json_schema_extra={"unit": "1"},
     )
     jump_px: float = Field(
@@ -450,6 +459,10 @@ class PartState:
     noise: float = 4.0  # typical |current - warped reference| over the part (grey levels)
     correlation: float | None = None  # typical ZNCC of the warped reference with the pixels
     inlier_fraction: float = 1.0  # typical inliers / usable points
+    first_fraction: float | None = None  # inlier fraction of the first frames (frame-0 reference)
+    key_image: np.ndarray | None = None  # refreshed reference appearance (grey frame), if any
+    key_A: np.ndarray | None = None  # that frame's transform (frame 0 -> key frame)
+    key_frame: int = 0
     mask_cache: dict = field(default_factory=dict)
 
     @property
@@ -570,7 +583,11 @@ class Tracker:
     """Tracks every part frame by frame. Feed frames in order with :meth:`step`."""
 
     def __init__(
-        self, polygons: dict[str, np.ndarray], first: np.ndarray, params: TrackParams
+        self,
+        polygons: dict[str, np.ndarray],
+        first: np.ndarray,
+        params: TrackParams,
+        start_frame: int = 0,
     ) -> None:
         import cv2
 
@@ -581,7 +598,8 @@ class Tracker:
         self.prev_gray = self.ref_gray
         n = len(self.names)
         self.votes = np.zeros((n, n), np.int64)
-        self.frame = 0
+        self.frame = 0  # index in the clip from start_frame
+        self.start = int(start_frame)  # clip frame of index 0, for messages
         self._check_outlines(polygons)
         self.prior = first_frame_depth(
             first, {k: np.asarray(v, float).reshape(-1, 2) for k, v in polygons.items()}, self.names
@@ -592,12 +610,13 @@ class Tracker:
             box = bbox(poly, 0, self.size)
             mask = raster([poly], box)
             pts = harris_corners(self.ref_gray, mask, box, params)
-            if len(pts) < params.min_corners:
+            ref_points = reference_points(self.ref_gray, mask, box, params, pts)
+            if len(ref_points) < params.min_corners:
                 raise NodeError(
-                    f"part {name!r}, frame 0: only {len(pts)} corners inside the outline (need at "
-                    f"least {params.min_corners}); the outline covers no texture to track "
-                    "(a flat or blank region?)"
-                    " - check the outline, or lower min_corners / corner_quality"
+                    f"part {name!r}, frame {self.start}: only {len(ref_points)} corners or "
+                    f"textured points inside the outline (need at least {params.min_corners}); "
+                    "the outline covers no texture to track (a flat or blank region?) - check the "
+                    "outline, or lower min_corners / min_corner_strength"
                 )
             centre = poly.mean(0)
             diag = float(np.hypot(*(poly.max(0) - poly.min(0)))) / 2 or 1.0
@@ -608,7 +627,6 @@ class Tracker:
             kalman = PoseKalman(jerk, meas)
             kalman.reset(np.array([centre[0], centre[1], 0.0, 0.0]))
             A0 = np.array([[1.0, 0, 0], [0, 1.0, 0]])
-            ref_points = reference_points(self.ref_gray, mask, box, params, pts)
             self.parts[name] = PartState(name, poly, centre, ref_points, kalman, A0, A0.copy())
             self.parts[name].prev_points = pts
         self.transforms = {k: [np.array([[1.0, 0, 0], [0, 1.0, 0]])] for k in self.names}
@@ -623,13 +641,14 @@ class Tracker:
             poly = np.asarray(poly, float).reshape(-1, 2)
             if len(poly) < 3 or polygon_area(poly) < 16:
                 raise NodeError(
-                    f"part {name!r}, frame 0: the outline has no area ({len(poly)} points)"
+                    f"part {name!r}, frame {self.start}: the outline has no area "
+                    f"({len(poly)} points)"
                 )
             inside_frame = (poly[:, 0] >= -0.5) & (poly[:, 0] <= w - 0.5) & (poly[:, 1] >= -0.5)
             inside_frame &= poly[:, 1] <= h - 0.5
             if not inside_frame.any():
                 raise NodeError(
-                    f"part {name!r}, frame 0: the outline lies outside the {w}x{h} frame"
+                    f"part {name!r}, frame {self.start}: the outline lies outside the {w}x{h} frame"
                 )
         for i, a in enumerate(self.names):
             for b in self.names[i + 1 :]:
@@ -638,9 +657,9 @@ class Tracker:
                 )
                 if iou > self.params.same_part_iou:
                     raise NodeError(
-                        f"parts {a!r} and {b!r}, frame 0: the two outlines are the same part "
-                        f"(overlap IoU {iou:.2f} > same_part_iou {self.params.same_part_iou}); "
-                        "remove one of them"
+                        f"parts {a!r} and {b!r}, frame {self.start}: the two outlines are the "
+                        f"same part (overlap IoU {iou:.2f} > same_part_iou "
+                        f"{self.params.same_part_iou}); remove one of them"
                     )
 
     # --- depth belief -----------------------------------------------------------------------------
@@ -672,8 +691,8 @@ class Tracker:
             if found:
                 if state.lost:
                     state.events.append(
-                        f"part {name!r}: lost at frame {state.lost_since}, "
-                        f"recovered at frame {self.frame}"
+                        f"part {name!r}: lost at frame {self.start + state.lost_since}, "
+                        f"recovered at frame {self.start + self.frame}"
                     )
                     state.kalman.reset(similarity_params(A, state.centre))
                     state.lost = False
@@ -684,6 +703,7 @@ class Tracker:
                     state.kalman.update(z)
                 state.A = A
                 state.last_good = A
+                self._maybe_refresh(state, gray, fit)
             else:
                 if not state.lost:
                     state.lost = True
@@ -705,6 +725,32 @@ class Tracker:
                     state.prev_points = self._corners_now(gray, current[name], nearer)
         self._vote_depth(gray, current)
         self.prev_gray = gray
+
+    def _maybe_refresh(self, state: PartState, gray: np.ndarray, fit: Fit) -> None:
+        """Re-anchor the part's reference appearance on this frame when it still clearly matches
+        (correlation >= 0.75) but ever fewer points fit the rigid model: real parts change their
+        look (3-D turns, cloth, light). Never triggered on rigid footage, so no drift there; each
+        refresh can carry this frame's alignment error (a few tenths of a px) forward."""
+        frac = fit.inliers / max(fit.used, 1)
+        if state.first_fraction is None:
+            state.first_fraction = frac
+            return
+        p = self.params
+        if (
+            p.refresh_below > 0
+            and frac < p.refresh_below * state.first_fraction
+            and fit.correlation >= 0.75
+            and fit.visible >= 0.9
+            and self.frame - state.key_frame >= 10
+        ):
+            state.key_image = gray.copy()
+            state.key_A = fit.A.copy()
+            state.key_frame = self.frame
+            state.inlier_fraction = state.first_fraction
+            state.events.append(
+                f"part {state.name!r}: reference appearance refreshed at frame "
+                f"{self.start + self.frame} (inliers {frac:.0%} of its points)"
+            )
 
     def _corners_now(
         self, gray: np.ndarray, poly: np.ndarray, nearer: list[np.ndarray]
@@ -900,15 +946,25 @@ class Tracker:
         return mask, box0, points
 
     def _warp_reference(
-        self, A: np.ndarray, box: tuple, ref_mask: np.ndarray, box0: tuple
+        self,
+        A: np.ndarray,
+        box: tuple,
+        ref_mask: np.ndarray,
+        box0: tuple,
+        state: PartState | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Frame-0 grey and own-mask warped by A into ``box`` of this frame; and A in box coords."""
+        """The part's reference grey (frame 0, or its refreshed key frame) and its frame-0 own-mask
+        warped by A into ``box`` of this frame; and A in box coords."""
         import cv2
 
         x0, y0, x1, y1 = box
         A_box = A.copy()
         A_box[:, 2] -= [x0, y0]
-        warped = cv2.warpAffine(self.ref_gray, A_box, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR)
+        image, A_img = self.ref_gray, A_box
+        if state is not None and state.key_image is not None:
+            # key frame k: its pixels sit at A_k(x0); warp them by A_t A_k^-1
+            image, A_img = state.key_image, compose(A_box, invert(state.key_A))
+        warped = cv2.warpAffine(image, A_img, (x1 - x0, y1 - y0), flags=cv2.INTER_LINEAR)
         A_mask = A_box.copy()
         A_mask[:, 2] += A[:, :2] @ np.array(box0[:2], np.float64)
         own = cv2.warpAffine(ref_mask, A_mask, (x1 - x0, y1 - y0), flags=cv2.INTER_NEAREST)
@@ -941,7 +997,7 @@ class Tracker:
             if bw < p.window or bh < p.window:
                 return None
             cur = gray[y0:y1, x0:x1]
-            warped, own, A_box = self._warp_reference(A, box, ref_mask, box0)
+            warped, own, A_box = self._warp_reference(A, box, ref_mask, box0, state)
             occl = raster(nearer, box) if nearer else None
             if occl is not None:
                 own[occl > 0] = 0
@@ -976,7 +1032,7 @@ class Tracker:
         x0, y0, x1, y1 = box
         if x1 - x0 < 2 or y1 - y0 < 2:
             return Fit(A, n_inl, n_used, resid, visible=visible)
-        warped, own, _ = self._warp_reference(A, box, ref_mask, box0)
+        warped, own, _ = self._warp_reference(A, box, ref_mask, box0, state)
         if nearer:
             own[raster(nearer, box) > 0] = 0
         # away from the outline: its blurred ring mixes in what lies behind, which moves otherwise
@@ -1109,8 +1165,8 @@ class Tracker:
         for s in self.parts.values():
             if s.lost:
                 events.append(
-                    f"part {s.name!r}: lost at frame {s.lost_since} and not found again by the "
-                    "clip's end"
+                    f"part {s.name!r}: lost at frame {self.start + s.lost_since} and not found "
+                    "again by the clip's end"
                 )
         return PartTracks(
             names=list(self.names),
@@ -1187,7 +1243,7 @@ def track_parts(
         raise NodeError("video: the clip has no frames to track")
     if not polygons:
         raise NodeError("polygons: no part outlines given")
-    tracker = Tracker(polygons, first, params)
+    tracker = Tracker(polygons, first, params, start_frame)
     count = 1
     for frame in it:
         tracker.step(frame)
