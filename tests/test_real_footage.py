@@ -116,11 +116,11 @@ PENDULUMS = [
         marks=pytest.mark.xfail(
             strict=True,
             reason=(
-                "measured (frames 122-721, tracker versions of 14 Dec): track.parts loses the "
-                "spinning ball in 269-306 of 600 frames (its texture never matches frame 122 "
-                "again; looser settings hold it but drift: centroid-distance spread 180-226%); on "
-                "the tracked frames the arc gives a world pivot at (281, -133) px, radius 257 "
-                "px, distance spread 2.5% (max-min)/mean"
+                "measured (frames 122-721, drawn polygon, tracker versions of 14 Dec): "
+                "track.parts loses the spinning ball in 269-411 of 600 frames (its texture never "
+                "matches frame 122 again; looser settings hold it but drift: centroid-distance "
+                "spread 180-226%); on the tracked frames the arc gives a world pivot near "
+                "(278-281, -125..-134) px, radius 249-258 px, distance spread 2.3-3.5%"
             ),
         ),
         id="globe",
@@ -279,10 +279,10 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured (drawn polygons, no snake): track.parts loses the torso in 72, thigh_near "
-        "47, thigh_far 57, shin_far 19 and foot_far 22 of 97 frames (dark jeans, the legs "
-        "crossing); no pivot joins the far leg's thigh to the torso or the other thigh, so "
-        "doll.build keeps torso + near leg and drops thigh_far, shin_far, foot_far"
+        "measured (drawn polygons, tracker versions of 14 Dec): track.parts loses thigh_far in "
+        "57-82, shin_far 19-48, foot_far 22-23 of 97 frames (dark jeans behind the near leg), "
+        "and no pivot joins thigh_far to the torso or the other thigh, so doll.build keeps "
+        "torso + near leg and drops thigh_far, shin_far, foot_far"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
