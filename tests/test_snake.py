@@ -11,10 +11,14 @@ import pytest
 from engine.registry import NodeError
 from nodes.snake import (
     SnakeParams,
+    circular_interp,
+    colour_index,
+    depth_order,
     fit_contours,
     fit_part,
     internal_row,
     polygon_iou,
+    rasterise,
     remove_loops,
     resample_closed,
     run_snake_fit,
@@ -101,6 +105,7 @@ def test_remove_loops_cuts_a_fold() -> None:
 # --- synth.figure: the issue's bound, 640x480, noise sigma 3, h264 -----------------------------
 synth = pytest.importorskip("nodes.synth")
 
+
 def synth_case(figure: str, texture: str, tmp_path: Path):
     frames = 30 if figure == "stairs" else 1
     params = synth.SynthParams(
@@ -123,3 +128,26 @@ def test_synth_figure_iou(figure: str, texture: str, tmp_path: Path, ctx) -> Non
     assert set(ious) == set(contours.parts)
     worst = min(ious, key=ious.get)
     assert ious[worst] >= IOU_BOUND, f"{figure}/{texture}: IoU {ious}"
+
+
+def test_circular_interp_fills_gaps_across_the_seam() -> None:
+    values = np.arange(10, dtype=float)
+    valid = np.ones(10, bool)
+    valid[[0, 1, 9]] = False  # a gap across the seam, between 8 (index 8) and 2 (index 2)
+    filled = circular_interp(values, valid)
+    np.testing.assert_allclose(filled[[9, 0, 1]], [6.5, 5.0, 3.5])
+    np.testing.assert_allclose(filled[2:9], values[2:9])
+
+
+@pytest.mark.parametrize("figure", ["contraption", "walker"])
+def test_depth_order_from_colour_matches_truth(figure: str) -> None:
+    """Every overlapping pair of truth polygons on a rendered frame: the nearer part is found."""
+    params = synth.SynthParams(figure=figure, frames=1, noise_sigma=3.0, texture="rich")
+    truth = synth.figure_truth(params)
+    image = next(synth.render_frames(params, truth))
+    masks = {n: rasterise(p[0], (640, 480)) for n, p in truth.world_polygons.items()}
+    depth = {p.name: p.depth for p in truth.doll.parts}
+    front = depth_order(masks, colour_index(cv2.GaussianBlur(image, (0, 0), 1.0)))
+    judged = {(p, q): f for (p, q), f in front.items() if f is not None}
+    wrong = [(p, q) for (p, q), f in judged.items() if f != (depth[p] < depth[q])]
+    assert len(judged) >= 6 and not wrong, f"{figure}: {len(judged)} judged, wrong {wrong}"
