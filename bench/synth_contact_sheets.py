@@ -1,4 +1,4 @@
-"""Contact sheets of every synth.figure (docs/figures-<name>.png) and render speed (bench/results/synth.json).
+"""Contact sheets of every synth.figure (docs/figures-<name>.png), speed (bench/results/synth.json).
 
 Run: .venv/bin/python bench/synth_contact_sheets.py [figure ...]. The 'bvh' figure needs
 ../shared/data/mocap_bandai. Frame 0 shows the rough outlines (red); white dots are the true pivots.
