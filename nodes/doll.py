@@ -397,7 +397,7 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 # --- node wrappers -------------------------------------------------------------------------------
 @node(
     "doll.build",
-    version=1,
+    version=2,
     params=DollParams,
     inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"doll": "Doll", "pose": "PoseTrajectory"},

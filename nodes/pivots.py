@@ -20,6 +20,11 @@ A candidate is accepted when the roles agree within ``tolerance_px``, the joint 
 together (median separation |A_a(t) j - A_b(t) j| within ``tolerance_px``), and j lies inside both
 parts' polygons grown by ``margin_px`` in nearly all frames. For world edges the inside test is
 replaced by a circle test: the part's centroid keeps a constant distance to the pivot.
+
+World pivots from the arc (``arc``): a circle fitted to the part's centroid path (Kasa, then
+Gauss-Newton) gives a second world pivot; it is used (edge ``source: "arc"``) when it is well
+conditioned and the rotation-based estimate failed or the part's own rotation disagrees with the
+arc's angle (a bob that spins on its string, or is too smooth to show its rotation).
 """
 
 from __future__ import annotations
@@ -781,7 +786,7 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "pivot.detect",
-    version=1,
+    version=2,
     params=PivotParams,
     inputs={"tracks": "PartTracks"},
     outputs={"pivots": "PivotGraph"},
