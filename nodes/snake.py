@@ -848,7 +848,7 @@ def _checked_fit(
 
 @node(
     "snake.fit",
-    version=1,
+    version=2,
     params=SnakeParams,
     inputs={"video": "Video", "contours": "Contours"},
     outputs={"polygons": "Contours"},

@@ -1133,7 +1133,7 @@ def synthesize(
 
 @node(
     "synth.figure",
-    version=1,
+    version=2,
     params=SynthParams,
     inputs={},
     outputs={
