@@ -462,7 +462,7 @@ class PartState:
     first_fraction: float | None = None  # inlier fraction of the first frames (frame-0 reference)
     key_image: np.ndarray | None = None  # refreshed reference appearance (grey frame), if any
     key_A: np.ndarray | None = None  # that frame's transform (frame 0 -> key frame)
-    key_frame: int = 0
+    key_frame: int = -1000  # frame index of the last refresh
     mask_cache: dict = field(default_factory=dict)
 
     @property
