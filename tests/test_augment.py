@@ -184,9 +184,12 @@ def test_overlay_and_deformation_survive_the_cache_codec(tmp_path):
     assert np.array_equal(dback.parts["rod"]["affine"], d.parts["rod"]["affine"])
 
 
-def streak_hops(doll, pose, ov) -> tuple[int, int]:
-    """Frames where a part's streaks start from other outline points than on the frame before
-    (measured in the part's own frame, where the same anchor stays within 2 x gap), and all."""
+def streak_hops(doll, pose, ov, jump_px: float = 9.0) -> tuple[int, int]:
+    """Frames where a part's streaks jump to other outline points than on the frame before, and all.
+
+    Measured in the part's own frame, where the same anchor stays put. A jump is a head moving more
+    than ``jump_px`` (1.5 x the anchor spacing of the test): sliding to the neighbouring anchor
+    sample (one spacing) reads as a small slide, a jump further as a visible hop."""
     from nodes.kinematics import world_transforms
 
     hops = total = 0
@@ -201,7 +204,7 @@ def streak_hops(doll, pose, ov) -> tuple[int, int]:
             R, t = world_transforms(doll, pose.values[[r - 1, r]], pose.columns)[part.name]
             a = (np.array(heads[r - 1]) - t[0]) @ R[0]
             b = (np.array(heads[r]) - t[1]) @ R[1]
-            hops += np.linalg.norm(a[:, None] - b[None], axis=2).min(axis=1).max() > 6
+            hops += np.linalg.norm(a[:, None] - b[None], axis=2).min(axis=1).max() > jump_px
     return int(hops), total
 
 
@@ -213,4 +216,5 @@ def test_streaks_keep_their_anchors_from_frame_to_frame():
     ov = streak_overlay(truth.doll, truth.pose, params)
     hops, total = streak_hops(truth.doll, truth.pose, ov)
     assert total > 100
-    assert hops <= 0.09 * total, f"{hops} of {total} frames hop"  # 12% without hysteresis
+    # measured: 7 of 199 (3.5%); without the seed hysteresis 14 of 200 (7%)
+    assert hops <= 0.06 * total, f"{hops} of {total} frames hop"
