@@ -1,7 +1,14 @@
 """snake.fit: shrink-wrap rough user outlines onto part boundaries on the first frame (paper §2).
 
-``method: snake`` (ALGORITHMS.md "snake.fit"): the rough outline (lying outside the part) is
-resampled densely and relaxed as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
+``method: snake`` (default; ``fit_outlines_jointly``): the joint outline-offset snake. The part's
+boundary is its rough outline moved in along the outline's normals by a looseness d(s) (6-15 px,
+``loose_min``/``loose_max``) that varies slowly along the outline. d is measured on the first edge
+(colour gradient) along each normal, then on the first edge into the part's own colours, smoothed
+robustly; where a nearer part hides the boundary (depth order of overlapping parts from colour,
+``depth_order``) d is interpolated from the visible stretches, so the polygon is the whole part.
+
+``method: balloon`` (ALGORITHMS.md "snake.fit"): the rough outline is resampled densely and relaxed
+as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
 ``(A + gamma I) x' = gamma x + F_edge(x) + balloon * g(x) * n_in(x)`` (A circulant: solved by FFT),
 where A holds the elasticity (alpha) and rigidity (beta), F_edge pulls points up the gradient of the
 normalised edge map (colour gradient of the Gaussian-smoothed frame), and the inward balloon is
@@ -14,8 +21,9 @@ snapped to the edge ridge within ``snap`` px along the normal, and the polygon i
 ``method: grabcut``: cv2.grabCut seeded by the outline (outside = background, the outline's inner
 band = probable background, its core = probable foreground); the largest component's contour.
 
-Overlapping parts: see ``fit_contours`` for how the other outlines are used. docs/snake.md has the
-measurements. Coordinates: image pixels, x right, y down, on the outlines' frame of the clip.
+Overlapping parts (balloon, grabcut): see ``fit_contours``. docs/snake.md has the measurements.
+Coordinates: image pixels, x right, y down, pixel (i, j) centred on (x, y) = (j, i), on the
+outlines' frame of the clip.
 """
 
 from __future__ import annotations
@@ -656,7 +664,7 @@ def depth_order(
 class _Outline:
     """One part's outline, its normals, edge profiles and measured looseness (working state)."""
 
-    def __init__(self, outline: np.ndarray, edges: np.ndarray, index: np.ndarray, lo: float):
+    def __init__(self, outline: np.ndarray, edges: np.ndarray, index: np.ndarray):
         self.points = resample_closed(outline, 1.0)
         self.normals = smooth_normals(self.points, np.sign(polygon_area(self.points)))
         self.offsets = np.arange(PROFILE_NEAR, PROFILE_FAR + PROFILE_STEP / 2, PROFILE_STEP)
@@ -711,7 +719,7 @@ def fit_outlines_jointly(
     h, w = image.shape[:2]
     edges = edge_map(image, params.profile_sigma)
     index = colour_index(cv2.GaussianBlur(image, (0, 0), 1.0))
-    state = {n: _Outline(o, edges, index, params.loose_min) for n, o in outlines.items()}
+    state = {n: _Outline(o, edges, index) for n, o in outlines.items()}
     seen = {n: float(np.mean(s.strength >= params.edge_threshold / 3)) for n, s in state.items()}
     polygons = {n: s.polygon(params) for n, s in state.items()}
     if len(state) == 1 and not params.colour:
