@@ -19,7 +19,7 @@ import numpy as np
 
 from engine.types import register_type
 from nodes.kinematics import Doll, PoseTrajectory, load_doll, load_pose, save_doll, save_pose
-from nodes.video import Video, load_video, save_video
+from nodes.video import load_video, save_video
 
 
 @dataclass
@@ -249,7 +249,18 @@ def load_image(directory: Path) -> Image:
 def register_types() -> None:
     register_type("Video", save_video, load_video, "a clip: frames streamed from a file")
     register_type("Doll", save_doll, load_doll, "parts, parents, local polygons, pivots, depth")
-    register_type("PoseTrajectory", save_pose, load_pose, "p(t): root position and angles per frame")
+    register_type(
+        "PoseTrajectory", save_pose, load_pose, "p(t): root position and angles per frame"
+    )
     register_type("Image", save_image, load_image, "a still, PNG")
-    for cls in (Contours, GroundTruth, PartTracks, PivotGraph, Events, Sprites, Overlay, Deformation):
+    for cls in (
+        Contours,
+        GroundTruth,
+        PartTracks,
+        PivotGraph,
+        Events,
+        Sprites,
+        Overlay,
+        Deformation,
+    ):
         register_type(cls.__name__, save_dataclass, dataclass_loader(cls), (cls.__doc__ or "")[:80])

@@ -40,7 +40,9 @@ class Video:
     def size(self) -> tuple[int, int]:
         return (self.width, self.height)
 
-    def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[np.ndarray]:
+    def frames(
+        self, start: int = 0, stop: int | None = None, step: int = 1
+    ) -> Iterator[np.ndarray]:
         """Yield frames start, start+step, ... < stop (indices relative to this clip's range)."""
         stop = self.frame_count if stop is None else min(stop, self.frame_count)
         if start >= stop:
@@ -123,8 +125,10 @@ class VideoWriter:
         import av
 
         if frame.shape[:2] != (self.height, self.width):
-            raise ValueError(f"frame of size {frame.shape[1]}x{frame.shape[0]} in a "
-                             f"{self.width}x{self.height} video")
+            raise ValueError(
+                f"frame of size {frame.shape[1]}x{frame.shape[0]} in a "
+                f"{self.width}x{self.height} video"
+            )
         if self.width % 2 or self.height % 2:
             frame = np.pad(frame, ((0, self.height % 2), (0, self.width % 2), (0, 0)), mode="edge")
         vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")

@@ -320,7 +320,9 @@ def test_broken_plugin_is_a_warning_and_a_note(cli_main, capsys, tmp_path, monke
     (tmp_path / "p.yaml").write_text(GOOD)
     assert cli_main("plan", "p.yaml") == 0
     err = capsys.readouterr().err
-    assert "warning: plugin no_such_plugin_module:register failed to load: ModuleNotFoundError" in err
+    assert (
+        "warning: plugin no_such_plugin_module:register failed to load: ModuleNotFoundError" in err
+    )
     (tmp_path / "p.yaml").write_text(GOOD.replace("toy.scale", "other.scale"))
     assert cli_main("plan", "p.yaml") == 2
     assert "note: a plugin failed to load" in capsys.readouterr().err
