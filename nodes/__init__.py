@@ -37,9 +37,5 @@ def register_all() -> None:
 
     register_types()
     for name in NODE_MODULES:
-        try:
-            importlib.import_module(name)
-        except ModuleNotFoundError as exc:  # TODO(lead): remove once every module has landed
-            if exc.name != name:
-                raise
+        importlib.import_module(name)
     _registered = True
