@@ -107,7 +107,10 @@ class Events:
     Conventions: windows {"kind": "window", "column", "start", "end", "tau", "case", "landmarks":
     [[frame, value] x5]}; turning points {"kind": "turning_points", "column", "tau0", "maxima": [...],
     "minima": [...]}; phases {"kind": "phase", "foot", "state": "on"|"off", "start", "end"}
-    (end exclusive; frames are trajectory rows).
+    (end exclusive; frames are trajectory rows); gait.phases also gives the quadrature estimate alone
+    ({"kind": "quadrature_phase", ...} as "phase") and {"kind": "disagreement", "foot", "boundary",
+    "fk", "quadrature", "frames"} where it and the FK contact disagree. Records may carry more keys
+    (see docs/cues.md).
     """
 
     items: list[dict]
