@@ -775,7 +775,9 @@ class Tracker:
         # the warped reference must look like the pixels (to within the part's usual error);
         # a part coming back must match clearly: no recovery onto a look-alike
         if strict:
-            found = found and frac >= 0.4 and fit.inliers >= p.min_inliers + 3
+            # a small or mostly hidden part has few usable points: then nearly all must agree
+            few = fit.inliers >= p.min_inliers + 2 and frac >= 0.85
+            found = found and frac >= 0.4 and (fit.inliers >= p.min_inliers + 3 or few)
             found = found and fit.photometric <= 0.5 * p.max_photometric * state.noise + 2.0
             found = found and fit.correlation >= p.recover_correlation
         else:
@@ -828,8 +830,16 @@ class Tracker:
                     suspicious = jump > p.jump_px or fit.photometric > 1.5 * state.noise + 2.0
                 if suspicious:
                     candidates += [A_pred, state.A]
-        if best is None or not best[1]:
-            starts = candidates if state.lost else candidates[:1]
+        # not found, or found only by a fit that jumped from the prediction or matches poorly
+        # (a nearer part whose depth is not believed yet spoils the true pose, a look-alike wins):
+        # try the depth hypotheses; their fits are judged strictly, so a clean one is preferred
+        poor = best is None or not best[1]
+        if not poor and not state.lost:
+            fit = best[2]
+            jump = np.abs(apply(fit.A, state.polygon) - apply(A_pred, state.polygon)).max()
+            poor = jump > p.jump_px and fit.photometric > 1.5 * state.noise + 2.0
+        if poor:
+            starts = candidates if state.lost else [candidates[0], A_pred]
             for A_start in starts[:3]:
                 hypothesis = self._depth_hypotheses(state, gray, nearer, placed, A_start)
                 if hypothesis is not None:
@@ -1259,7 +1269,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=1,
+    version=2,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

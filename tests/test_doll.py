@@ -195,18 +195,7 @@ def test_doll_save_writes_exchange_json_in_first_frame_image_coordinates(
 E2E_FRAMES = {"metronome": 45, "pendulum": 45, "contraption": 45, "lamp": 45, "walker": 45}
 
 
-WALKER_TRACKING = pytest.mark.xfail(
-    strict=True,
-    reason="measured (track.parts 116b942 + working tree, 14 Dec): foot_far lost in 36 of 45 "
-    "frames, so its ankle is fitted on 9 frames: 9.4 px from the truth (bound 2 px); hierarchy "
-    "and depth right. It passed with the tracker of an hour earlier: remove when the tracker "
-    "holds the far foot",
-)
-
-
-@pytest.mark.parametrize(
-    "figure", [f if f != "walker" else pytest.param(f, marks=WALKER_TRACKING) for f in FIGURES]
-)
+@pytest.mark.parametrize("figure", FIGURES)
 def test_end_to_end_on_rendered_clip(figure, tmp_path):
     from nodes.synth import SynthParams, synthesize
     from nodes.track import TrackParams, track_parts
