@@ -840,11 +840,19 @@ class Tracker:
             poor = jump > p.jump_px and fit.photometric > 1.5 * state.noise + 2.0
         if poor:
             starts = candidates if state.lost else [candidates[0], A_pred]
+            options = 0
             for A_start in starts[:3]:
-                hypothesis = self._depth_hypotheses(state, gray, nearer, placed, A_start)
+                hypothesis, n_options = self._depth_hypotheses(state, gray, nearer, placed, A_start)
+                options += n_options
                 if hypothesis is not None:
                     best = hypothesis
                     break
+            else:
+                if best is not None and best[1] and options:
+                    # a jump onto a poor match beside a part of undecided depth, and no clean fit
+                    # under any depth hypothesis: more likely that part's pixels pulled the fit onto
+                    # a look-alike; flag it lost rather than jump silently
+                    best = (best[0], False, best[2], best[3])
         if best is None:
             return False, Fit(state.A), 0.0
         _key, found, fit, conf = best
@@ -864,10 +872,12 @@ class Tracker:
         nearer: list[np.ndarray],
         placed: dict[str, np.ndarray],
         A_start: np.ndarray,
-    ) -> tuple | None:
+    ) -> tuple[tuple | None, int]:
         """The part cannot be found as things are masked: try each overlapping part whose depth
         order with it is undecided as the nearer one. A clean fit under that hypothesis is found,
-        and counts as seeing that part in front (MIN_VOTE_MARGIN votes, so the belief follows)."""
+        and counts as seeing that part in front (MIN_VOTE_MARGIN votes, so the belief follows).
+
+        Returns (the best clean fit's (key, found, fit, confidence) or None, hypotheses tried)."""
         me = self.names.index(state.name)
         poly_now = apply(A_start, state.polygon)
         lo, hi = poly_now.min(0), poly_now.max(0)
@@ -892,9 +902,9 @@ class Tracker:
             if found and (best is None or key > best[0][0]):
                 best = ((key, found, fit, conf), o)
         if best is None:
-            return None
+            return None, len(options[:4])
         self.votes[self.names.index(best[1]), me] += MIN_VOTE_MARGIN
-        return best[0]
+        return best[0], len(options[:4])
 
     def _interframe(
         self, state: PartState, gray: np.ndarray, A_pred: np.ndarray
@@ -1269,7 +1279,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=2,
+    version=3,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

@@ -160,10 +160,10 @@ def test_synth_walker_accuracy_where_found(synth_tracks):
 
 @pytest.mark.slow
 def test_synth_bvh_walker(shared_data, tmp_path):
-    """Mocap-driven walker (real BVH). Torso and near side: the walker bounds on every frame, and
-    every decided depth order right. NOT asserted: the far side (mostly hidden behind the near leg,
-    the far arm behind the torso), whose errors where found miss the walker bounds on some clips
-    (a known limit, see docs/tracking.md)."""
+    """Mocap-driven walker (real BVH). Torso and near side: found on every frame, within the walker
+    bounds; the far side (mostly hidden behind the near leg, the far arm behind the torso) may be
+    flagged lost, but wherever it is reported found the same bounds hold; every decided depth order
+    right. How often the far side is found is not asserted (see docs/tracking.md)."""
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
     params = SynthParams(
         figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
@@ -175,8 +175,8 @@ def test_synth_bvh_walker(shared_data, tmp_path):
     for name, (verr, aerr) in errors(tracks, truth.world_polygons, use="found").items():
         if name == "torso" or name.endswith("_R"):
             assert not tracks.lost[name].any(), name
-            assert rms(aerr) <= angle_bound, (name, rms(aerr))
-            assert rms(verr) <= vertex_bound, (name, rms(verr))
+        assert rms(aerr) <= angle_bound, (name, rms(aerr))
+        assert rms(verr) <= vertex_bound, (name, rms(verr))
     depth = {p.name: p.depth for p in truth.doll.parts}
     occ = tracks.occlusion
     for i, a in enumerate(tracks.names):
