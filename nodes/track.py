@@ -22,6 +22,7 @@ kept, as grey images.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -243,6 +244,29 @@ class TrackParams(BaseModel):
         description="overlap between two parts needed before their depth order is voted on",
         json_schema_extra={"unit": "px^2"},
     )
+    silhouette: Literal["off", "fallback", "prefer"] = Field(
+        "off",
+        description="follow a part by its colour silhouette (its frame-0 hue-saturation "
+        "back-projection, against the scene's colours, template-matched near the prediction: a "
+        "translation, rotation and scale carried; lost when that fails too): 'fallback' where its "
+        "appearance does not match, 'prefer' wherever the silhouette matches (a part whose "
+        "texture is unreliable, such as a ball spinning on its string)",
+    )
+    silhouette_score: float = Field(
+        0.5,
+        ge=0.0,
+        le=1.0,
+        description="a silhouette match needs this fraction of the part's frame-0 back-projection "
+        "score inside its outline",
+        json_schema_extra={"unit": "1"},
+    )
+    silhouette_jump_px: float = Field(
+        10.0,
+        gt=0,
+        le=500,
+        description="a silhouette match this far from the Kalman prediction is not taken: lost",
+        json_schema_extra={"unit": "px"},
+    )
     threads: int = Field(
         2,
         ge=0,
@@ -299,6 +323,13 @@ def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int])
     return out
 
 
+# silhouette tracking (TrackParams.silhouette): a silhouette fit's centroid is noisier than an
+# appearance fit's; its Kalman update uses this x the measurement noise (measured on
+# pendulum_globe: 5 and 10 give the same track; 1 lost the ball at its turning points with an
+# earlier mean-shift variant)
+SILHOUETTE_NOISE = 5.0
+SILHOUETTE_RATIO = 0.5  # colour bins less than this part-vs-scene ratio score 0
+SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projection before template matching
 PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
 MIN_VOTE_MARGIN = 2  # a depth order is believed once it leads by this many votes
 
@@ -464,6 +495,11 @@ class PartState:
     key_A: np.ndarray | None = None  # that frame's transform (frame 0 -> key frame)
     key_frame: int = -1000  # frame index of the last refresh
     mask_cache: dict = field(default_factory=dict)
+    colour_hist: np.ndarray | None = None  # silhouette: part / surroundings H-S ratio histogram
+    colour_score: float = 0.0  # its mean back-projection inside the frame-0 outline
+    colour_template: np.ndarray | None = None  # its frame-0 back-projection inside the outline
+    colour_offset: np.ndarray | None = None  # frame-0 centroid - the template's corner (px)
+    silhouette_frames: int = 0  # frames followed by the silhouette
 
     @property
     def radius(self) -> float:
@@ -633,6 +669,9 @@ class Tracker:
         self.inliers = {k: [len(self.parts[k].ref_points)] for k in self.names}
         self.confidence = {k: [1.0] for k in self.names}
         self.lost = {k: [False] for k in self.names}
+        if params.silhouette != "off":
+            for state in self.parts.values():
+                self._colour_model(state, first)
 
     # --- frame 0 checks and masks ----------------------------------------------------------------
     def _check_outlines(self, polygons: dict[str, np.ndarray]) -> None:
@@ -687,6 +726,14 @@ class Tracker:
                 current[o] for o in current if self.in_front(o, name) and not self.parts[o].lost
             ]
             found, fit, conf = self._track_part(state, gray, nearer, current)
+            by_silhouette = False
+            mode = self.params.silhouette
+            if state.colour_hist is not None and (not found or mode == "prefer"):
+                A_pred = similarity_from_params(state.kalman.x[:, 0], state.centre)
+                A_sil, conf_sil = self._silhouette(state, frame, A_pred, nearer)
+                if A_sil is not None:
+                    found, fit, conf, by_silhouette = True, Fit(A_sil), conf_sil, True
+                    state.silhouette_frames += 1
             A, n_inl = fit.A, fit.inliers
             if found:
                 if state.lost:
@@ -700,10 +747,15 @@ class Tracker:
                     z = similarity_params(A, state.centre)
                     pred = state.kalman.x[:, 0]
                     z[2] = pred[2] + (z[2] - pred[2] + np.pi) % (2 * np.pi) - np.pi
+                    measurement = state.kalman.measurement
+                    if by_silhouette:  # a coarser measurement: the filter leans on its model
+                        state.kalman.measurement = measurement * SILHOUETTE_NOISE
                     state.kalman.update(z)
+                    state.kalman.measurement = measurement
                 state.A = A
                 state.last_good = A
-                self._maybe_refresh(state, gray, fit)
+                if not by_silhouette:
+                    self._maybe_refresh(state, gray, fit)
             else:
                 if not state.lost:
                     state.lost = True
@@ -725,6 +777,116 @@ class Tracker:
                     state.prev_points = self._corners_now(gray, current[name], nearer)
         self._vote_depth(gray, current)
         self.prev_gray = gray
+
+    # --- silhouette: where the appearance does not match (docs/tracking.md "Real footage") ------
+    def _colour_crop(
+        self, state: PartState, frame: np.ndarray, box: tuple[int, int, int, int]
+    ) -> np.ndarray:
+        """Back-projection (0..255, float32) of the part's colour model over a crop of a BGR
+        frame."""
+        import cv2
+
+        x0, y0, x1, y1 = box
+        hsv = cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        bp = cv2.calcBackProject([hsv], [0, 1], state.colour_hist, [0, 180, 0, 256], 1)
+        return bp.astype(np.float32)
+
+    def _colour_model(self, state: PartState, first: np.ndarray) -> None:
+        """The part's hue-saturation histogram against the rest of the frame's (a ring of two
+        radii around the outline and the whole frame outside it): ratio part / (part + rest), bins
+        below SILHOUETTE_RATIO zeroed, so the scene's colours score 0. Its back-projection inside
+        the outline on frame 0 is the silhouette template (and its mean the reference score)."""
+        import cv2
+
+        r = max(state.radius, 8.0)
+        box = bbox(state.polygon, 2 * r, self.size)
+        x0, y0, x1, y1 = box
+        hsv = cv2.cvtColor(first[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        mask = raster([state.polygon], box)
+        ring = (cv2.dilate(mask, np.ones((5, 5), np.uint8), iterations=2) == 0).astype(np.uint8)
+        rest = np.ones(first.shape[:2], np.uint8)
+        rest[y0:y1, x0:x1] = ring
+        bins, ranges = [30, 32], [0, 180, 0, 256]
+        part = cv2.calcHist([hsv], [0, 1], mask, bins, ranges)
+        around = cv2.calcHist([hsv], [0, 1], ring, bins, ranges)
+        scene = cv2.calcHist([cv2.cvtColor(first, cv2.COLOR_BGR2HSV)], [0, 1], rest, bins, ranges)
+        part /= max(part.sum(), 1.0)
+        around = around / max(around.sum(), 1.0) + scene / max(scene.sum(), 1.0)
+        ratio = part / (part + around + 1e-3 / part.size)
+        ratio[ratio < SILHOUETTE_RATIO] = 0
+        state.colour_hist = (255 * ratio / max(ratio.max(), 1e-9)).astype(np.float32)
+        bp = self._colour_crop(state, first, box)
+        inside = mask > 0
+        state.colour_score = float(bp[inside].mean()) / 255 if inside.any() else 0.0
+        lo = np.floor(state.polygon.min(0)).astype(int)
+        hi = np.ceil(state.polygon.max(0)).astype(int) + 1
+        tx0, ty0 = np.maximum(lo - [x0, y0], 0)
+        tx1, ty1 = hi - [x0, y0]
+        state.colour_template = (bp * inside)[ty0:ty1, tx0:tx1].copy()
+        # frame-0 centroid relative to the template's top-left corner
+        state.colour_offset = state.centre - np.array([tx0 + x0, ty0 + y0], float)
+
+    def _silhouette(
+        self, state: PartState, frame: np.ndarray, A_pred: np.ndarray, nearer: list[np.ndarray]
+    ) -> tuple[np.ndarray | None, float]:
+        """Find the part by its colour silhouette near the prediction: the frame-0 back-projection
+        template matched (normalised cross-correlation, sub-pixel peak) against this frame's
+        back-projection, lightly blurred. Gives a translation; rotation and scale are carried from
+        the last good pose. (None, 0) when the part's colours score below ``silhouette_score`` x
+        frame 0's inside the matched outline, or the match lies farther from the prediction than
+        ``silhouette_jump_px`` (while lost: plus ``search_px_per_frame`` per frame lost, at most 3
+        radii): no silent jump. Else (transform, confidence <= 0.45: below the depth votes' 0.5;
+        a silhouette fit is coarser than an appearance fit)."""
+        import cv2
+
+        p = self.params
+        T = state.colour_template
+        if state.colour_score <= 0.05 or T is None or T.max() <= 0:
+            return None, 0.0
+        L = state.last_good[:, :2]
+        r = max(state.radius, 8.0)
+        th, tw = T.shape
+        c_pred = apply(A_pred, state.centre[None])[0]
+        corner = c_pred - state.colour_offset
+        reach = p.silhouette_jump_px
+        if state.lost:
+            # a window growing while lost, at most 3 radii: a look-alike elsewhere is no recovery
+            reach += min(p.search_px_per_frame * (self.frame - state.lost_since + 1), 3 * r)
+        box = bbox(np.vstack([corner, corner + [tw, th]]), reach + 2, self.size)
+        x0, y0, x1, y1 = box
+        if x1 - x0 <= tw + 2 or y1 - y0 <= th + 2:
+            return None, 0.0  # (mostly) out of the frame
+        bp = self._colour_crop(state, frame, box)
+        if nearer:
+            bp[raster(nearer, box) > 0] = 0
+        bp = cv2.GaussianBlur(bp, (0, 0), SILHOUETTE_BLUR)
+        res = cv2.matchTemplate(bp, T, cv2.TM_CCORR_NORMED)
+        _, _, _, (mx, my) = cv2.minMaxLoc(res)
+        sub = []
+        for i, (a, b, c) in enumerate(
+            (
+                (res[my, max(mx - 1, 0)], res[my, mx], res[my, min(mx + 1, res.shape[1] - 1)]),
+                (res[max(my - 1, 0), mx], res[my, mx], res[min(my + 1, res.shape[0] - 1), mx]),
+            )
+        ):
+            edge = (mx, my)[i] in (0, res.shape[1 - i] - 1)
+            curve = a - 2 * b + c
+            sub.append(0.0 if edge or curve >= 0 else float(np.clip(0.5 * (a - c) / curve, -1, 1)))
+        centre = np.array([x0 + mx + sub[0], y0 + my + sub[1]]) + state.colour_offset
+        if np.hypot(*(centre - c_pred)) > reach:
+            return None, 0.0
+        A = np.hstack([L, (centre - L @ state.centre)[:, None]])
+        poly_now = apply(A, state.polygon)
+        mask = raster([poly_now], box)
+        if nearer:
+            mask[raster(nearer, box) > 0] = 0
+        if (mask > 0).sum() < 0.25 * max(polygon_area(state.polygon), 1.0):
+            return None, 0.0
+        raw = self._colour_crop(state, frame, box)
+        score = float(raw[mask > 0].mean()) / 255 / state.colour_score
+        if score < p.silhouette_score:
+            return None, 0.0
+        return A, float(0.45 * min(score, 1.0))
 
     def _maybe_refresh(self, state: PartState, gray: np.ndarray, fit: Fit) -> None:
         """Re-anchor the part's reference appearance on this frame when it still clearly matches
@@ -1182,6 +1344,13 @@ class Tracker:
 
     def result(self, fps: float, start_frame: int) -> PartTracks:
         events = [e for s in self.parts.values() for e in s.events]
+        for s in self.parts.values():
+            if s.silhouette_frames:
+                events.append(
+                    f"part {s.name!r}: followed by its colour silhouette (translation only; "
+                    f"silhouette {self.params.silhouette!r}) in {s.silhouette_frames} of "
+                    f"{self.frame + 1} frames"
+                )
         for s in self.parts.values():
             if s.lost:
                 events.append(

@@ -31,8 +31,19 @@ FAST_BOB = dict(
 )
 # a ball that spins on its string: its texture never looks like the reference frame again, so no
 # correlation floor while tracking, and rigid motions (similarities shrink the polygon to a point:
-# measured scale 0.11 by frame 300)
-SPINNING_BOB = dict(FAST_BOB, track_correlation=-1.0, recover_correlation=0.2, allow_scale=False)
+# measured scale 0.11 by frame 300). Its position comes from its colour silhouette wherever that
+# matches (track.parts silhouette "prefer"): measured, frames 122-721, lost 0 of 600, world pivot
+# (283, -117) px from the arc, radius 242 px, distance spread 2.6%; the centroid lies within 2.4 /
+# 0.8 px (median; 95th percentile 5.9 / 2.3 px) in x / y of the blue lower half's (moved by its
+# frame-0 offset). With "fallback" (silhouette only where the appearance fails) the drifting
+# appearance fits win: lost 41, no arc accepted. Without it: lost 269-411 of 600.
+SPINNING_BOB = dict(
+    FAST_BOB,
+    track_correlation=-1.0,
+    recover_correlation=0.2,
+    allow_scale=False,
+    silhouette="prefer",
+)
 
 
 def recover(
@@ -112,16 +123,6 @@ PENDULUMS = [
         "pendulum_globe/film1_vga.mp4",
         600,
         SPINNING_BOB,
-        marks=pytest.mark.xfail(
-            strict=True,
-            reason=(
-                "measured (frames 122-721, drawn polygon, tracker versions of 14 Dec): "
-                "track.parts loses the spinning ball in 269-411 of 600 frames (its texture never "
-                "matches frame 122 again; looser settings hold it but drift: centroid-distance "
-                "spread 180-226%); on the tracked frames the arc gives a world pivot near "
-                "(278-281, -125..-134) px, radius 249-258 px, distance spread 2.3-3.5%"
-            ),
-        ),
         id="globe",
     ),
 ]
