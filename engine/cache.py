@@ -293,6 +293,17 @@ class Cache:
                 found.extend(p for p in sub.iterdir() if p.name.startswith(TMP_PREFIX))
         return found
 
+    def remove_leftovers(self) -> int:
+        """Delete the temp files/folders of interrupted writes; how many there were."""
+        found = self.leftovers()
+        for leftover in found:
+            if leftover.is_dir():
+                shutil.rmtree(leftover, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    leftover.unlink()
+        return len(found)
+
     # -- last-run components, for plan reasons ----------------------------------------------
     def _pipeline_file(self, pipeline: Path) -> Path:
         import hashlib
@@ -536,13 +547,7 @@ def verify(cache: Cache, log: Callable[[str], None] = print) -> dict[str, int]:
     if not cache.root.is_dir():
         return result
     with cache.session(exclusive=True):
-        for leftover in cache.leftovers():
-            result["leftovers"] += 1
-            if leftover.is_dir():
-                shutil.rmtree(leftover, ignore_errors=True)
-            else:
-                with contextlib.suppress(FileNotFoundError):
-                    leftover.unlink()
+        result["leftovers"] = cache.remove_leftovers()
         for digest in list(cache.iter_objects()):
             result["objects"] += 1
             try:
@@ -583,13 +588,7 @@ def gc(
     if not cache.root.is_dir():
         return result
     with cache.session(exclusive=True):
-        for leftover in cache.leftovers():
-            result["leftovers"] += 1
-            if leftover.is_dir():
-                shutil.rmtree(leftover, ignore_errors=True)
-            else:
-                with contextlib.suppress(FileNotFoundError):
-                    leftover.unlink()
+        result["leftovers"] = cache.remove_leftovers()
         entries: list[tuple[float, str, Path, list[str]]] = []
         for key, file in cache.iter_records():
             record = cache.get_record(key)
