@@ -113,24 +113,10 @@ class Graph:
         return list(self.nodes)
 
     def ancestors(self, node_id: str) -> set[str]:
-        seen: set[str] = set()
-        stack = list(self.preds[node_id])
-        while stack:
-            item = stack.pop()
-            if item not in seen:
-                seen.add(item)
-                stack.extend(self.preds[item])
-        return seen
+        return _reachable(self.preds, node_id)
 
     def descendants(self, node_id: str) -> set[str]:
-        seen: set[str] = set()
-        stack = list(self.succs[node_id])
-        while stack:
-            item = stack.pop()
-            if item not in seen:
-                seen.add(item)
-                stack.extend(self.succs[item])
-        return seen
+        return _reachable(self.succs, node_id)
 
     def to_networkx(self):
         import networkx as nx
@@ -607,3 +593,15 @@ def dot(graph: Graph) -> str:
 
 def _safe(node_id: str) -> str:
     return "n_" + node_id.replace("-", "_")
+
+
+def _reachable(edges: dict[str, list[str]], start: str) -> set[str]:
+    """Every node reachable from ``start`` along ``edges`` (not ``start`` itself, unless in a cycle)."""
+    seen: set[str] = set()
+    stack = list(edges[start])
+    while stack:
+        item = stack.pop()
+        if item not in seen:
+            seen.add(item)
+            stack.extend(edges[item])
+    return seen
