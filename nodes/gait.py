@@ -7,8 +7,10 @@ Two independent estimates per foot, compared:
   a foot maximum) to the next turning point of another kind (say a shin minimum). Which kinds open
   and close it depends on the walking direction and the doll's angle conventions, so it is chosen
   as the pair of kinds nearest (median frames) to the FK lift-offs and touch-downs.
-- FK contact: the foot's lowest polygon vertex is within ``height_tolerance`` legs of the floor
-  line (image y, down) and that vertex moves slower than ``speed_tolerance`` legs per second.
+- FK contact: the foot is planted where its lowest polygon vertex stays slower than
+  ``speed_tolerance`` legs per second (relative to the ground) for ``rest_frames`` frames or more,
+  within ``height_tolerance`` legs of a support level: the heights at which the feet rest, grouped
+  (one floor; one level per tread on a staircase), or the one floor line ``floor_y`` (image y, down).
 The turning points sit a steady few frames from the contact changes (toe-off and heel-strike are
 not exactly the angle extremes), so each kind is shifted by its median lag to the FK changes.
 The phase records come from ``source``: ``combined`` (default) takes the quadrature's boundaries and
@@ -41,14 +43,15 @@ class GaitParams(BaseModel):
         None,
         ge=-1e6,
         le=1e6,
-        description="image y of the floor line; empty = 95th percentile of the feet's lowest y",
+        description="image y of the one floor line; empty = support levels found where the feet "
+        "rest (a floor, or each tread of a staircase)",
         json_schema_extra={"unit": "px"},
     )
     height_tolerance: float = Field(
         0.03,
         ge=0.0,
         le=1.0,
-        description="on the floor when the foot's lowest point is this close to the floor line",
+        description="on the floor when the foot's lowest point is this close to a support level",
         json_schema_extra={"unit": "leg lengths"},
     )
     speed_tolerance: float = Field(
@@ -57,6 +60,13 @@ class GaitParams(BaseModel):
         le=100.0,
         description="... and that point moves slower than this",
         json_schema_extra={"unit": "leg lengths/s"},
+    )
+    rest_frames: int = Field(
+        3,
+        ge=1,
+        le=1000,
+        description="a foot rests where its lowest point stays still this many frames or more",
+        json_schema_extra={"unit": "frames"},
     )
     agree_frames: int = Field(
         2,
@@ -106,29 +116,73 @@ def lowest_points(doll: Doll, pose: PoseTrajectory, foot: str) -> tuple[np.ndarr
     return poly[rows, low_index, 1], velocity[rows, low_index]
 
 
+def support_levels(heights: np.ndarray, tolerance: float) -> np.ndarray:
+    """Heights (px) at which feet rest: the sorted rest heights split wherever consecutive ones
+    differ by more than ``tolerance`` px; the median of each group (a floor, a tread)."""
+    h = np.sort(np.asarray(heights, float))
+    if len(h) == 0:
+        return h
+    groups = np.split(h, np.flatnonzero(np.diff(h) > tolerance) + 1)
+    return np.array([float(np.median(g)) for g in groups])
+
+
+def long_runs(state: np.ndarray, min_frames: int) -> np.ndarray:
+    """``state`` (T,) bool with the True runs shorter than ``min_frames`` cleared, except at the
+    clip's ends (a run cut off by the clip may be longer)."""
+    out = np.zeros(len(state), bool)
+    for on, a, b in runs(state):
+        if on and (b - a >= min_frames or a == 0 or b == len(state)):
+            out[a:b] = True
+    return out
+
+
 def fk_contact(
     doll: Doll, pose: PoseTrajectory, feet: list[str], p: GaitParams
-) -> tuple[dict[str, np.ndarray], float]:
-    """FK contact per foot (T,) bool, and the floor line used (image y, px).
+) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+    """FK contact per foot (T,) bool, the support levels (image y, px) and diagnostics.
 
-    The floor may slide in the image (a panning camera): its velocity is taken as the median
-    velocity of the feet's lowest points over the frames where they touch the floor line (planted
-    feet are most of those), and foot speeds are measured relative to it.
+    A foot is planted where its lowest point is still (slower than ``speed_tolerance`` legs/s
+    relative to the ground, for ``rest_frames`` frames or more) and within ``height_tolerance``
+    legs of a support level. The levels are the heights at which the feet rest (the still frames'
+    heights, grouped: one floor, or one per tread of a staircase), or ``floor_y`` alone.
+    The ground may slide in the image (a panning camera): its velocity is the median velocity of
+    the feet's lowest points over the frames where they touch the lowest floor (the 95th percentile
+    of the lowest points, or ``floor_y``; planted feet are most of those); speeds are measured
+    relative to it. The levels stay put in the image (a level camera, or a horizontal pan).
     """
     lows = {f: lowest_points(doll, pose, f) for f in feet}
-    floor_y = p.floor_y
-    if floor_y is None:
-        floor_y = float(np.percentile(np.concatenate([v[0] for v in lows.values()]), 95))
-    low_enough = {
-        f: low > floor_y - p.height_tolerance * leg_length(doll, f) for f, (low, _) in lows.items()
-    }
-    touching = np.concatenate([lows[f][1][low_enough[f]] for f in feet])
+    legs = {f: leg_length(doll, f) for f in feet}
+    floor = p.floor_y
+    if floor is None:
+        floor = float(np.percentile(np.concatenate([v[0] for v in lows.values()]), 95))
+    touching = np.concatenate(
+        [v[low > floor - p.height_tolerance * legs[f]] for f, (low, v) in lows.items()]
+    )
     ground = np.median(touching, axis=0) if len(touching) else np.zeros(2)
+    still = {
+        f: long_runs(
+            np.linalg.norm(v - ground, axis=1) < p.speed_tolerance * legs[f], p.rest_frames
+        )
+        for f, (_, v) in lows.items()
+    }
+    if p.floor_y is None:
+        rest = np.concatenate([lows[f][0][still[f]] for f in feet])
+        levels = support_levels(rest, p.height_tolerance * min(legs.values()))
+    else:
+        levels = np.array([float(p.floor_y)])
     contact = {}
-    for f, (_, velocity) in lows.items():
-        speed = np.linalg.norm(velocity - ground, axis=1)
-        contact[f] = low_enough[f] & (speed < p.speed_tolerance * leg_length(doll, f))
-    return contact, floor_y
+    for f, (low, _) in lows.items():
+        if len(levels) == 0:  # no foot ever rests
+            contact[f] = np.zeros(len(pose), bool)
+            continue
+        near = (
+            np.min(np.abs(low[:, None] - levels[None, :]), axis=1) <= p.height_tolerance * legs[f]
+        )
+        if p.floor_y is not None:  # one floor line: anything below it touches it
+            near |= low > levels[0]
+        contact[f] = still[f] & near
+    info = {"ground_velocity": [float(v) for v in ground], "floor_y": floor}
+    return contact, levels, info
 
 
 def runs(state: np.ndarray) -> list[tuple[bool, int, int]]:
@@ -210,11 +264,16 @@ def combined_contact(quad: np.ndarray, fk: np.ndarray, margin: int) -> np.ndarra
 
 
 def median_lag(frames: np.ndarray, targets: np.ndarray) -> int:
-    """Median signed frames from each target's nearest event to the target (0 if none)."""
+    """Median signed frames from event to target over the mutually nearest (event, target) pairs
+    (0 if none). Mutual pairs only: the sieve misses turning points near the clip's ends and may
+    report extra ones on short clips, and either would pair with a boundary a cycle away."""
     if len(frames) == 0 or len(targets) == 0:
         return 0
-    nearest = frames[np.argmin(np.abs(frames[None, :] - targets[:, None]), axis=1)]
-    return int(np.round(np.median(targets - nearest)))
+    d = np.abs(frames[:, None] - targets[None, :])
+    to_target, to_frame = np.argmin(d, axis=1), np.argmin(d, axis=0)
+    mutual = [i for i, j in enumerate(to_target) if to_frame[j] == i]
+    lags = [targets[to_target[i]] - frames[i] for i in mutual]
+    return int(np.round(np.median(lags))) if lags else 0
 
 
 def contact_from_boundaries(n: int, liftoffs: np.ndarray, touchdowns: np.ndarray) -> np.ndarray:
@@ -302,8 +361,9 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
         if doll.part(f).parent is None:
             raise NodeError(f"gait.phases: foot {f!r} is the root; it needs a shin above it")
     n = len(pose)
-    fk, floor_y = fk_contact(doll, pose, feet, p)
-    states, records, info = {}, [], {"floor_y": floor_y, "kinds": {}}
+    fk, levels, fk_info = fk_contact(doll, pose, feet, p)
+    states, records = {}, []
+    info = {**fk_info, "levels": [float(v) for v in levels], "kinds": {}}
     for foot in feet:
         lift_fk, down_fk = transitions(fk[foot])
         events = quadrature_events(doll, pose, foot)
@@ -357,7 +417,7 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
 
 @node(
     "gait.phases",
-    version=1,
+    version=2,
     params=GaitParams,
     inputs={"pose": "PoseTrajectory", "doll": "Doll"},
     outputs={"events": "Events"},

@@ -1,4 +1,5 @@
-"""gait.phases: on/off-floor intervals per foot on the synthetic walker and the real mocap walk."""
+"""gait.phases: on/off-floor intervals per foot on the synthetic walker, the synthetic staircase
+descent and the real mocap walk."""
 
 from __future__ import annotations
 
@@ -103,6 +104,66 @@ def test_quadrature_alone_on_the_mocap_walk() -> None:
     quad, _, info = gait_phases(doll, pose, GaitParams(source="quadrature"))
     assert max(interior_errors(meta["contact"], quad, len(pose))) <= 2
     assert all(abs(lag) <= 5 for lags in info["lags"].values() for lag in lags)
+
+
+def tread_contact(truth, tolerance: float = 1.0) -> dict[str, np.ndarray]:
+    """True contact on the staircase from the true foot polygons: the sole's lowest point within
+    ``tolerance`` px of the tread under it (tread j spans x0 + j d .. x0 + (j + 1) d at
+    y = top_y + j rise, synth meta["stairs"]); the tread is the one under the sole's middle."""
+    g = truth.meta["stairs"]
+    contact = {}
+    for foot in truth.contact:
+        poly = truth.world_polygons[foot]
+        low = poly[:, :, 1].max(axis=1)
+        sole = poly[:, :, 1] >= low[:, None] - 0.5
+        x = (poly[:, :, 0] * sole).sum(axis=1) / sole.sum(axis=1)
+        j = np.clip(np.floor((x - g["x0"]) / g["tread_depth"]), 0, g["count"] - 1)
+        contact[foot] = np.abs(low - (g["top_y"] + j * g["rise"])) <= tolerance
+    return contact
+
+
+def interval_errors(true: list, found: list) -> list[int]:
+    """Frames between the ends of paired off-floor intervals (same count, in order)."""
+    assert len(true) == len(found), (true, found)
+    return [abs(e - f) for t, u in zip(true, found, strict=True) for e, f in zip(t, u, strict=True)]
+
+
+@pytest.mark.parametrize("frames", [70, 80, 120])
+def test_stairs_off_floor_intervals_match_the_treads(frames: int) -> None:
+    """synth.figure 'stairs' (the duchamp pipeline's figure): no single floor line, a tread per
+    step. Each foot's off-floor intervals are within 2 frames of the true ones (measured: 1), and
+    none covers the clip (the old floor-line contact reported one off interval over the clip)."""
+    from nodes.futurist import runs_of
+    from nodes.synth import SynthParams, figure_truth
+
+    truth = figure_truth(SynthParams(figure="stairs", frames=frames, width=320, height=240))
+    true = tread_contact(truth)
+    for foot, on in true.items():  # the polygons agree with the synth's stance flag (1 frame)
+        assert np.sum(on != truth.contact[foot]) <= frames // 30 + 1
+    _, records, info = gait_phases(truth.doll, truth.pose, GaitParams())
+    errors = []
+    for foot, on in true.items():
+        found = off_intervals(records, foot)
+        errors += interval_errors(runs_of(~on), found)
+        assert all(b - a < frames // 4 for a, b in found), found
+    assert len(errors) >= 8 and max(errors) <= 2, errors
+    # one support level per tread the feet rest on, at the tread's height (px)
+    g = truth.meta["stairs"]
+    treads = g["top_y"] + g["rise"] * np.arange(g["count"])
+    levels = np.array(info["levels"])
+    assert len(levels) >= 4
+    assert np.min(np.abs(levels[:, None] - treads[None, :]), axis=1).max() < 0.5
+    # the quadrature gives the boundaries more than 20 frames from the clip's ends (nearer, the
+    # sieve sees no turning point), and FK contact confirms every one of them
+    edge = 20
+    inner = [
+        (r[key], r[f"confirmed_{key}"])
+        for r in records
+        if r["kind"] == "phase" and r["state"] == "off"
+        for key in ("start", "end")
+        if edge < r[key] < frames - edge
+    ]
+    assert len(inner) >= 3 and all(ok for _, ok in inner), inner
 
 
 def test_node_events_and_errors() -> None:
