@@ -107,13 +107,18 @@ def world_angle(doll: Doll, pose: PoseTrajectory, part: str) -> np.ndarray:
 
 
 def lowest_points(doll: Doll, pose: PoseTrajectory, foot: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame: image y of the foot's lowest vertex (px) and its velocity (T, 2) px/s."""
+    """Per frame: image y of the foot's lowest vertex (px), and that vertex's velocities from the
+    previous frame and to the next one (T, 2, 2) px/s (the clip's end frames repeat their one)."""
     R, t = world_transforms(doll, pose.values, pose.columns)[foot]
     poly = np.einsum("tij,kj->tki", R, doll.part(foot).polygon) + t[:, None]
     low_index = np.argmax(poly[:, :, 1], axis=1)
     rows = np.arange(len(poly))
-    velocity = np.gradient(poly, axis=0) * pose.fps if len(poly) > 1 else np.zeros_like(poly)
-    return poly[rows, low_index, 1], velocity[rows, low_index]
+    if len(poly) < 2:
+        return poly[rows, low_index, 1], np.zeros((len(poly), 2, 2))
+    step = np.diff(poly, axis=0) * pose.fps
+    back = np.concatenate([step[:1], step])[rows, low_index]
+    forward = np.concatenate([step, step[-1:]])[rows, low_index]
+    return poly[rows, low_index, 1], np.stack([back, forward], axis=1)
 
 
 def support_levels(heights: np.ndarray, tolerance: float) -> np.ndarray:
@@ -142,7 +147,8 @@ def fk_contact(
     """FK contact per foot (T,) bool, the support levels (image y, px) and diagnostics.
 
     A foot is planted where its lowest point is still (slower than ``speed_tolerance`` legs/s
-    relative to the ground, for ``rest_frames`` frames or more) and within ``height_tolerance``
+    relative to the ground coming from the previous frame or going to the next, for
+    ``rest_frames`` frames or more) and within ``height_tolerance``
     legs of a support level. The levels are the heights at which the feet rest (the still frames'
     heights, grouped: one floor, or one per tread of a staircase), or ``floor_y`` alone.
     The ground may slide in the image (a panning camera): its velocity is the median velocity of
@@ -156,15 +162,14 @@ def fk_contact(
     if floor is None:
         floor = float(np.percentile(np.concatenate([v[0] for v in lows.values()]), 95))
     touching = np.concatenate(
-        [v[low > floor - p.height_tolerance * legs[f]] for f, (low, v) in lows.items()]
+        [v.mean(axis=1)[low > floor - p.height_tolerance * legs[f]] for f, (low, v) in lows.items()]
     )
     ground = np.median(touching, axis=0) if len(touching) else np.zeros(2)
-    still = {
-        f: long_runs(
-            np.linalg.norm(v - ground, axis=1) < p.speed_tolerance * legs[f], p.rest_frames
-        )
-        for f, (_, v) in lows.items()
-    }
+    still = {}
+    for f, (_, v) in lows.items():
+        # still on either side: the frame a foot lands on and the last one before it lifts
+        speed = np.linalg.norm(v - ground, axis=2).min(axis=1)
+        still[f] = long_runs(speed < p.speed_tolerance * legs[f], p.rest_frames)
     if p.floor_y is None:
         rest = np.concatenate([lows[f][0][still[f]] for f in feet])
         levels = support_levels(rest, p.height_tolerance * min(legs.values()))

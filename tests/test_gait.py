@@ -131,10 +131,12 @@ def interval_errors(true: list, found: list) -> list[int]:
 @pytest.mark.parametrize("frames", [70, 80, 120])
 def test_stairs_off_floor_intervals_match_the_treads(frames: int) -> None:
     """synth.figure 'stairs' (the duchamp pipeline's figure): no single floor line, a tread per
-    step. Each foot's off-floor intervals are within 2 frames of the true ones (measured: 1), and
+    step. Each foot's off-floor intervals are within 2 frames of the true ones (measured: 0), and
     none covers the clip (the old floor-line contact reported one off interval over the clip)."""
-    from nodes.futurist import runs_of
+    from nodes.futurist import quarter_cycles, runs_of
+    from nodes.kinematics import forward_kinematics
     from nodes.synth import SynthParams, figure_truth
+    from nodes.types import Events
 
     truth = figure_truth(SynthParams(figure="stairs", frames=frames, width=320, height=240))
     true = tread_contact(truth)
@@ -164,6 +166,10 @@ def test_stairs_off_floor_intervals_match_the_treads(frames: int) -> None:
         if edge < r[key] < frames - edge
     ]
     assert len(inner) >= 3 and all(ok for _, ok in inner), inner
+    # futurist.still now takes these phases as quarter cycles (it fell back to the feet's motion)
+    polygons = forward_kinematics(truth.doll, truth.pose)
+    cycles = quarter_cycles(truth.doll, truth.pose, polygons, Events(records))
+    assert cycles.source == "events: gait phases"
 
 
 def test_node_events_and_errors() -> None:
