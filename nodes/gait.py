@@ -422,7 +422,7 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
 
 @node(
     "gait.phases",
-    version=2,
+    version=3,
     params=GaitParams,
     inputs={"pose": "PoseTrajectory", "doll": "Doll"},
     outputs={"events": "Events"},
