@@ -299,6 +299,14 @@ class SnakeParams(BaseModel):
         "are 1 px apart; 0.3 px already costs thin parts 0.01 IoU), 1.0 for balloon and grabcut",
         json_schema_extra={"unit": "px"},
     )
+    hidden_length: float | None = Field(
+        20.0,
+        gt=0.0,
+        le=1000.0,
+        description="snake: a hidden stretch's looseness is bridged from its ends, relaxing over "
+        "this length towards the median looseness seen on all outlines (None: linear)",
+        json_schema_extra={"unit": "px"},
+    )
     min_area_fraction: float = Field(
         0.04,
         ge=0.0,
@@ -555,18 +563,59 @@ def circular_interp(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.interp(np.arange(n), xp, np.tile(values[valid], 3))
 
 
-def robust_looseness(d: np.ndarray, valid: np.ndarray, half: int, rounds: int = 1) -> np.ndarray:
+def bridge_fill(
+    values: np.ndarray, valid: np.ndarray, prior: float, length: float | None
+) -> np.ndarray:
+    """``values`` of a closed sequence (1 px apart) with the invalid runs filled (cyclic).
+
+    A gap is filled with the conditional mean of an Ornstein-Uhlenbeck process of mean ``prior``
+    and correlation length ``length`` (px) pinned to the values at both ends: linear
+    interpolation across a short gap, relaxing towards ``prior`` in the middle of a long one
+    (None: plain linear interpolation).
+    """
+    n = len(values)
+    if valid.all() or not valid.any():
+        return values.copy()
+    index = np.flatnonzero(valid)
+    known = np.concatenate([index - n, index, index + n])
+    tiled = np.tile(values[valid], 3) - prior
+    pos = np.arange(n)
+    right = np.searchsorted(known, pos)
+    a = (pos - known[right - 1]).astype(float)  # px to the previous valid point
+    b = (known[right] - pos).astype(float)  # px to the next one
+    if length is None:
+        filled = (tiled[right - 1] * b + tiled[right] * a) / (a + b)
+    else:
+        # sinh ratios, written with exponentials that cannot overflow on long gaps
+        g = (a + b) / length
+        wl = np.exp(-a / length) * (1 - np.exp(-2 * b / length)) / (1 - np.exp(-2 * g))
+        wr = np.exp(-b / length) * (1 - np.exp(-2 * a / length)) / (1 - np.exp(-2 * g))
+        filled = tiled[right - 1] * wl + tiled[right] * wr
+    return np.where(b == 0, tiled[right], filled) + prior
+
+
+def robust_looseness(
+    d: np.ndarray,
+    valid: np.ndarray,
+    half: int,
+    prior: float,
+    length: float | None,
+    rounds: int = 1,
+) -> np.ndarray:
     """Smooth looseness (px) along a closed outline from measurements ``d`` where ``valid``.
 
-    Invalid points are interpolated; a running median (+-``half`` points) then a running mean
-    (+-half/2) smooth it; measured points farther than ROBUST_TOLERANCE from that are dropped and
-    the smoothing is redone (``rounds`` times).
+    A running median (+-``half`` points) of the valid measurements (gaps linearly bridged) gives
+    the looseness where the boundary is seen; invalid runs are filled from it by ``bridge_fill``
+    (towards ``prior`` over gaps much longer than ``length``), and a running mean (+-half/2)
+    smooths the result. Measured points farther than ROBUST_TOLERANCE from it are dropped and the
+    smoothing is redone (``rounds`` times).
     """
     ok = valid if valid.sum() >= 3 else np.ones_like(valid)
 
     def smooth(mask: np.ndarray) -> np.ndarray:
         median = np.median(_circular_window(circular_interp(d, mask), half), axis=1)
-        return _circular_window(median, max(1, half // 2)).mean(axis=1)
+        filled = bridge_fill(median, mask, prior, length)
+        return _circular_window(filled, max(1, half // 2)).mean(axis=1)
 
     estimate = smooth(ok)
     for _ in range(rounds):
@@ -682,9 +731,13 @@ class _Outline:
         self.valid = np.ones(len(self.points), bool)
         self.estimate = self.d.copy()
 
-    def polygon(self, params: SnakeParams) -> np.ndarray:
-        inrange = (self.d >= params.loose_min) & (self.d <= params.loose_max)
-        self.estimate = robust_looseness(self.d, self.valid & inrange, params.window)
+    def inrange(self, params: SnakeParams) -> np.ndarray:
+        return (self.d >= params.loose_min) & (self.d <= params.loose_max)
+
+    def polygon(self, params: SnakeParams, prior: float) -> np.ndarray:
+        self.estimate = robust_looseness(
+            self.d, self.valid & self.inrange(params), params.window, prior, params.hidden_length
+        )
         return self.points + self.estimate[:, None] * self.normals
 
     def remeasure_by_colour(self, likeness: np.ndarray) -> None:
@@ -699,6 +752,19 @@ class _Outline:
         found = peaks.any(axis=1)
         d = subpixel_offset(self.profile, peaks.argmax(axis=1), self.offsets)
         self.d = np.where(found, d, self.d)
+
+
+PRIOR_MODE = "outlines"
+
+
+def looseness_prior(state: dict[str, _Outline], params: SnakeParams) -> float:
+    """The looseness (px) a long hidden stretch relaxes to: the median looseness measured where
+    the boundaries are seen, over every outline (how loosely this user draws)."""
+    if PRIOR_MODE == "contract":
+        return 0.5 * (params.loose_min + params.loose_max)
+    seen = [s.d[s.valid & s.inrange(params)] for s in state.values()]
+    seen = np.concatenate(seen) if seen else np.zeros(0)
+    return float(np.median(seen)) if len(seen) else 0.5 * (params.loose_min + params.loose_max)
 
 
 def fit_outlines_jointly(
@@ -721,7 +787,8 @@ def fit_outlines_jointly(
     index = colour_index(cv2.GaussianBlur(image, (0, 0), 1.0))
     state = {n: _Outline(o, edges, index) for n, o in outlines.items()}
     seen = {n: float(np.mean(s.strength >= params.edge_threshold / 3)) for n, s in state.items()}
-    polygons = {n: s.polygon(params) for n, s in state.items()}
+    prior = looseness_prior(state, params)
+    polygons = {n: s.polygon(params, prior) for n, s in state.items()}
     if len(state) == 1 and not params.colour:
         return polygons, seen
     grow = np.ones((3, 3), np.uint8)
@@ -753,7 +820,8 @@ def fit_outlines_jointly(
             for other in state:
                 if other != n and front.get((other, n)):
                     s.valid &= distance[other][row, col] > OCCLUSION_REACH
-        polygons = {n: s.polygon(params) for n, s in state.items()}
+        prior = looseness_prior(state, params)
+        polygons = {n: s.polygon(params, prior) for n, s in state.items()}
     return polygons, seen
 
 
@@ -856,7 +924,7 @@ def _checked_fit(
 
 @node(
     "snake.fit",
-    version=2,
+    version=3,
     params=SnakeParams,
     inputs={"video": "Video", "contours": "Contours"},
     outputs={"polygons": "Contours"},
