@@ -132,12 +132,32 @@ def support_levels(heights: np.ndarray, tolerance: float) -> np.ndarray:
 
 
 def long_runs(state: np.ndarray, min_frames: int) -> np.ndarray:
-    """``state`` (T,) bool with the True runs shorter than ``min_frames`` cleared, except at the
-    clip's ends (a run cut off by the clip may be longer)."""
-    out = np.zeros(len(state), bool)
-    for on, a, b in runs(state):
-        if on and (b - a >= min_frames or a == 0 or b == len(state)):
+    """``state`` (T,) bool with gaps shorter than ``min_frames`` between True runs filled, then
+    True runs shorter than ``min_frames`` cleared, except at the clip's ends (a run cut off by the
+    clip may be longer)."""
+    out = np.asarray(state, bool).copy()
+    n = len(out)
+    for on, a, b in runs(out):
+        if not on and 0 < a and b < n and b - a < min_frames:
             out[a:b] = True
+    for on, a, b in runs(out):
+        if on and b - a < min_frames and 0 < a and b < n:
+            out[a:b] = False
+    return out
+
+
+def widen_runs(
+    state: np.ndarray, slow_to_next: np.ndarray, slow_from_prev: np.ndarray
+) -> np.ndarray:
+    """``state`` (T,) bool with each True run grown by one frame on a side where that frame's step
+    into the run is slow (the frame a foot lands on, and the last one before it lifts, move on one
+    side only: the central difference calls them moving)."""
+    out = np.asarray(state, bool).copy()
+    for on, a, b in runs(state):
+        if on and a > 0 and slow_to_next[a - 1]:
+            out[a - 1] = True
+        if on and b < len(out) and slow_from_prev[b]:
+            out[b] = True
     return out
 
 
@@ -147,8 +167,8 @@ def fk_contact(
     """FK contact per foot (T,) bool, the support levels (image y, px) and diagnostics.
 
     A foot is planted where its lowest point is still (slower than ``speed_tolerance`` legs/s
-    relative to the ground coming from the previous frame or going to the next, for
-    ``rest_frames`` frames or more) and within ``height_tolerance``
+    relative to the ground, central difference; gaps and runs shorter than ``rest_frames`` frames
+    removed; each run grown by a frame where the step into it is slow) and within ``height_tolerance``
     legs of a support level. The levels are the heights at which the feet rest (the still frames'
     heights, grouped: one floor, or one per tread of a staircase), or ``floor_y`` alone.
     The ground may slide in the image (a panning camera): its velocity is the median velocity of
@@ -167,9 +187,10 @@ def fk_contact(
     ground = np.median(touching, axis=0) if len(touching) else np.zeros(2)
     still = {}
     for f, (_, v) in lows.items():
-        # still on either side: the frame a foot lands on and the last one before it lifts
-        speed = np.linalg.norm(v - ground, axis=2).min(axis=1)
-        still[f] = long_runs(speed < p.speed_tolerance * legs[f], p.rest_frames)
+        limit = p.speed_tolerance * legs[f]
+        central = np.linalg.norm(v.mean(axis=1) - ground, axis=1) < limit
+        slow = np.linalg.norm(v - ground, axis=2) < limit  # (T, 2): from the previous, to the next
+        still[f] = widen_runs(long_runs(central, p.rest_frames), slow[:, 1], slow[:, 0])
     if p.floor_y is None:
         rest = np.concatenate([lows[f][0][still[f]] for f in feet])
         levels = support_levels(rest, p.height_tolerance * min(legs.values()))
@@ -422,7 +443,7 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
 
 @node(
     "gait.phases",
-    version=3,
+    version=4,
     params=GaitParams,
     inputs={"pose": "PoseTrajectory", "doll": "Doll"},
     outputs={"events": "Events"},
