@@ -5,7 +5,9 @@ boundary is its rough outline moved in along the outline's normals by a loosenes
 ``loose_min``/``loose_max``) that varies slowly along the outline. d is measured on the first edge
 (colour gradient) along each normal, then on the first edge into the part's own colours, smoothed
 robustly; where a nearer part hides the boundary (depth order of overlapping parts from colour,
-``depth_order``) d is interpolated from the visible stretches, so the polygon is the whole part.
+``depth_order``) d is bridged from the visible stretches on both sides, relaxing towards the
+median looseness seen on all outlines over long gaps (``hidden_length``), so the polygon is the
+whole part.
 
 ``method: balloon`` (ALGORITHMS.md "snake.fit"): the rough outline is resampled densely and relaxed
 as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
@@ -538,6 +540,8 @@ PROFILE_NEAR, PROFILE_FAR, PROFILE_STEP = 2.0, 20.0, 0.25  # px along the inward
 COLOUR_BINS = 8  # histogram bins per channel of the colour models
 ROBUST_TOLERANCE = 1.5  # px: a measured looseness this far from the running median is dropped
 OCCLUSION_REACH = 1.0  # px: a boundary found this close to a nearer part is that part's edge
+COLOUR_RELATIVE = 0.2  # colour re-measure: least edge, x the profile's maximum
+RARE_LEVEL = 0.5  # a colour below this x the uniform density around the outline is not background
 
 
 def smooth_normals(points: np.ndarray, orientation: float, half: int = 3) -> np.ndarray:
@@ -740,13 +744,17 @@ class _Outline:
         )
         return self.points + self.estimate[:, None] * self.normals
 
-    def remeasure_by_colour(self, likeness: np.ndarray) -> None:
-        """The first edge (>= 0.3 x the profile's peak) with this part's colours inside
-        (likeness >= 0.5 over 2 px) and others outside; points with none keep their value."""
+    def remeasure_by_colour(self, likeness: np.ndarray, rare: np.ndarray) -> None:
+        """The first edge (>= COLOUR_RELATIVE x the profile's peak) with others' colours outside
+        (likeness < 0.5 over 2 px) and inside this part's colours (likeness >= 0.5) or colours
+        rare around the outline (``rare`` >= 0.5: a blotch of the part's texture lying on its
+        boundary is not background); points with none keep their value."""
         k = int(round(2.0 / PROFILE_STEP))
         inside = np.stack([np.roll(likeness, -j, axis=1) for j in range(2, k + 1)]).mean(0)
         outside = np.stack([np.roll(likeness, j, axis=1) for j in range(2, k + 1)]).mean(0)
-        peaks = profile_peaks(self.profile, 0.3) & (inside >= 0.5) & (outside < 0.5)
+        rare_in = np.stack([np.roll(rare, -j, axis=1) for j in range(2, k + 1)]).mean(0)
+        inner = (inside >= 0.5) | (rare_in >= 0.5)
+        peaks = profile_peaks(self.profile, COLOUR_RELATIVE) & inner & (outside < 0.5)
         peaks[:, : k + 1] = False
         peaks[:, -k - 1 :] = False
         found = peaks.any(axis=1)
@@ -754,14 +762,9 @@ class _Outline:
         self.d = np.where(found, d, self.d)
 
 
-PRIOR_MODE = "outlines"
-
-
 def looseness_prior(state: dict[str, _Outline], params: SnakeParams) -> float:
     """The looseness (px) a long hidden stretch relaxes to: the median looseness measured where
     the boundaries are seen, over every outline (how loosely this user draws)."""
-    if PRIOR_MODE == "contract":
-        return 0.5 * (params.loose_min + params.loose_max)
     seen = [s.d[s.valid & s.inrange(params)] for s in state.values()]
     seen = np.concatenate(seen) if seen else np.zeros(0)
     return float(np.median(seen)) if len(seen) else 0.5 * (params.loose_min + params.loose_max)
@@ -807,7 +810,8 @@ def fit_outlines_jointly(
                 h_own = np.bincount(index[own > 0], minlength=COLOUR_BINS**3) + 0.5
                 h_rest = np.bincount(index[rest], minlength=COLOUR_BINS**3) + 0.5
                 h_own, h_rest = h_own / h_own.sum(), h_rest / h_rest.sum()
-                s.remeasure_by_colour((h_own / (h_own + h_rest))[s.colours])
+                rare = (h_rest < RARE_LEVEL / COLOUR_BINS**3).astype(float)
+                s.remeasure_by_colour((h_own / (h_own + h_rest))[s.colours], rare[s.colours])
         distance = {
             n: cv2.distanceTransform((~m).astype(np.uint8), cv2.DIST_L2, 3)
             for n, m in masks.items()
