@@ -106,28 +106,54 @@ def test_remove_loops_cuts_a_fold() -> None:
 synth = pytest.importorskip("nodes.synth")
 
 
-def synth_case(figure: str, texture: str, tmp_path: Path):
+def synth_case(figure: str, texture: str, tmp_path: Path, seed: int = 0):
     frames = 30 if figure == "stairs" else 1
     params = synth.SynthParams(
-        figure=figure, frames=frames, noise_sigma=3.0, texture=texture, compression="h264"
+        figure=figure,
+        frames=frames,
+        noise_sigma=3.0,
+        texture=texture,
+        compression="h264",
+        seed=seed,
     )
     video, contours, truth = synth.synthesize(params, tmp_path)
     return video, contours, truth
 
 
-@pytest.mark.parametrize("texture", ["rich", "sparse", "flat"])
-@pytest.mark.parametrize("figure", ["metronome", "pendulum", "contraption", "lamp", "walker"])
-def test_synth_figure_iou(figure: str, texture: str, tmp_path: Path, ctx) -> None:
-    """Every part, hidden boundary included, IoU >= 0.90 (measured worst: 0.902, walker/rich
-    forearm; docs/snake.md has the table)."""
-    video, contours, truth = synth_case(figure, texture, tmp_path)
+def assert_synth_iou(figure: str, texture: str, seed: int, tmp_path: Path, ctx) -> None:
+    video, contours, truth = synth_case(figure, texture, tmp_path, seed)
     polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
     ious = {
         n: polygon_iou(p, truth.world_polygons[n][0], video.size) for n, p in polygons.parts.items()
     }
     assert set(ious) == set(contours.parts)
     worst = min(ious, key=ious.get)
-    assert ious[worst] >= IOU_BOUND, f"{figure}/{texture}: IoU {ious}"
+    assert ious[worst] >= IOU_BOUND, f"{figure}/{texture}/seed {seed}: IoU {ious}"
+
+
+@pytest.mark.parametrize("texture", ["rich", "sparse", "flat"])
+@pytest.mark.parametrize("figure", ["metronome", "pendulum", "contraption", "lamp", "walker"])
+def test_synth_figure_iou(figure: str, texture: str, tmp_path: Path, ctx) -> None:
+    """Every part, hidden boundary included, IoU >= 0.90 on seed 0 (measured worst: 0.911,
+    walker/rich forearm; docs/snake.md has the table)."""
+    assert_synth_iou(figure, texture, 0, tmp_path, ctx)
+
+
+@pytest.mark.parametrize(
+    "figure,texture,seed",
+    [
+        ("contraption", "rich", 1),  # flap, 46% hidden: 0.888 before v3, now 0.905
+        ("contraption", "rich", 2),  # flap: 0.893 before v3, now 0.930
+        ("walker", "rich", 1),  # shin_near / thigh_near: 0.895 before v3, now 0.906
+        ("walker", "rich", 2),  # foot_near: 0.898 before v3, now 0.910
+        ("walker", "flat", 1),  # shin_far: 0.910, now 0.911
+    ],
+)
+def test_synth_figure_iou_other_seeds(
+    figure: str, texture: str, seed: int, tmp_path: Path, ctx
+) -> None:
+    """The cases that were worst on seeds 1 and 2 (bench/snake_seeds.py measures seeds 0-4)."""
+    assert_synth_iou(figure, texture, seed, tmp_path, ctx)
 
 
 def test_circular_interp_fills_gaps_across_the_seam() -> None:
