@@ -12,7 +12,7 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("CUEGRAPH_SHARED_DATA", REPO.parent / "shared" / "data"))
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def shared_data() -> Path:
     """../shared/data beside the repo (CI and developers have it; a user's fresh clone may not)."""
     if not SHARED_DATA.is_dir():

@@ -1,0 +1,678 @@
+"""track.hinged: re-fit weakly tracked parts as a rotation about a joint with a tracked neighbour.
+
+A part mostly hidden behind nearer ones (a far thigh behind the near leg, a far arm behind the
+torso) shows too few points for a 4-DOF similarity per frame, so ``track.parts`` flags it lost.
+Hinged on a neighbour whose pose is known, the same part has one unknown per frame: its angle. For
+every frame the part's visible frame-0 pixels are compared with the frame at a full circle of
+angles (truncated absolute grey difference; pixels that nearer parts cover count a neutral cost),
+and a dynamic programme over the clip picks the smooth angle path of least total cost.
+
+Joint candidates for a part P and a neighbour N whose pose is known: the accepted pivot between
+them; the least-squares joint over frames where both are known; and N's accepted pivots with other
+parts that lie inside P (two thighs on one hip). Each is scored by the fit and the best kept.
+
+Coordinates: image px of the tracks' first frame (x right, y down); angles in radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from engine.registry import NodeError, node
+from nodes.pivots import (
+    WORLD,
+    _adjacent,
+    apply_transforms,
+    pivot_global,
+    signed_distance,
+    tracked_frames,
+    transform_angles,
+)
+from nodes.types import PartTracks, PivotGraph
+
+
+class HingeParams(BaseModel):
+    """Parameters of track.hinged."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    margin_px: float = Field(
+        12.0, ge=0, description="neighbours: frame-0 polygons within this distance (px)"
+    )
+    angle_step_deg: float = Field(1.0, gt=0, le=5, description="angle grid step (deg)")
+    max_step_deg: float = Field(
+        15.0, gt=0, le=90, description="largest change of a part's angle between frames (deg)"
+    )
+    smoothness: float = Field(
+        0.05, ge=0, description="path cost per degree of change between frames (grey levels)"
+    )
+    truncate: float = Field(
+        40.0, gt=0, description="grey differences above this count as this much (grey levels)"
+    )
+    hidden_cost: float = Field(
+        20.0, ge=0, description="cost of a point that a nearer part covers (grey levels)"
+    )
+    max_points: int = Field(400, ge=20, description="reference points per part, at most")
+    min_visible: float = Field(
+        0.15, gt=0, le=1, description="a frame is measured when this fraction of points shows"
+    )
+    min_points: int = Field(20, ge=3, description="... and at least this many points show")
+    part_cost: float = Field(
+        0.5,
+        gt=0,
+        le=1,
+        description="a hinge is taken when its median cost over measured frames is at most this "
+        "fraction of hidden_cost",
+    )
+    contrast: float = Field(
+        2.0,
+        ge=0,
+        description="a hinged frame is found when turning the part by contrast_deg or more "
+        "costs at least this many grey levels more",
+    )
+    contrast_deg: float = Field(8.0, gt=0, description="see contrast (deg)")
+    min_frames: int = Field(
+        8, ge=3, description="least-squares joint candidates need this many frames of both"
+    )
+    min_rotation_deg: float = Field(
+        10.0, ge=0, description="... and this range of relative rotation (deg)"
+    )
+    joint_tolerance_px: float = Field(
+        4.0, gt=0, description="... and a median separation within this (px)"
+    )
+    blur_sigma: float = Field(1.0, ge=0, description="Gaussian blur of the grey frames (px)")
+    refine_joint_px: float = Field(
+        1.5,
+        ge=0,
+        description="after choosing a joint, fit the images with it moved on a 3x3 grid of this "
+        "step (px) and move it to the quadratic's minimum (0 = off)",
+    )
+
+
+@dataclass
+class Candidate:
+    """A hinge of ``part`` on ``parent`` at ``joint`` (first-frame image px)."""
+
+    part: str
+    parent: str
+    joint: np.ndarray
+    source: str
+    cost: np.ndarray | None = None  # (T, A) mean cost per frame and angle, NaN where unmeasured
+    visible: np.ndarray | None = None  # (T, A) fraction of points visible
+    angles: np.ndarray | None = None  # (T,) chosen world angle since frame 0 (rad)
+    path_cost: np.ndarray | None = None  # (T,) cost at the chosen angle
+    score: float = np.inf
+    extra: dict = field(default_factory=dict)
+
+
+# --- pure functions ------------------------------------------------------------------------------
+def reference_samples(
+    grey0: np.ndarray, polygon: np.ndarray, hidden0: np.ndarray, max_points: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points (K, 2) on a grid inside ``polygon`` (eroded 1 px) where no nearer part covers it on
+    frame 0 (``hidden0`` bool image), and their grey values (K,)."""
+    import cv2
+
+    h, w = grey0.shape
+    mask = np.zeros((h, w), np.uint8)
+    cv2.fillPoly(mask, [np.round(polygon).astype(np.int32)], 1)
+    mask = cv2.erode(mask, np.ones((3, 3), np.uint8)) & ~hidden0.astype(np.uint8) & 1
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return np.zeros((0, 2)), np.zeros(0)
+    step = max(1, int(np.ceil(np.sqrt(len(xs) / max_points))))
+    keep = (xs % step == 0) & (ys % step == 0)
+    pts = np.stack([xs[keep], ys[keep]], 1).astype(np.float64)
+    return pts, grey0[ys[keep], xs[keep]].astype(np.float64)
+
+
+def hinge_transforms(
+    joint: np.ndarray, A_parent: np.ndarray, angles: np.ndarray, scale: np.ndarray
+) -> np.ndarray:
+    """(T, 2, 3) similarities: rotate by angles[t] (and scale) about ``joint``, carried to where
+    the parent holds the joint at t."""
+    c = apply_transforms(A_parent, joint)[:, 0]
+    ca, sa = np.cos(angles) * scale, np.sin(angles) * scale
+    L = np.stack([np.stack([ca, -sa], -1), np.stack([sa, ca], -1)], 1)
+    t = c - np.einsum("tij,j->ti", L, joint)
+    return np.concatenate([L, t[:, :, None]], 2)
+
+
+def transform_scales(A: np.ndarray) -> np.ndarray:
+    """(T,) uniform scale of (T, 2, 3) similarities."""
+    return np.sqrt(np.abs(np.linalg.det(A[:, :, :2])))
+
+
+def angle_costs(
+    grey: np.ndarray,
+    hidden: np.ndarray,
+    points: np.ndarray,
+    values: np.ndarray,
+    joint_t: np.ndarray,
+    scale: float,
+    grid: np.ndarray,
+    truncate: float,
+    hidden_cost: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean cost (A,) and visible fraction (A,) of the reference points rotated by each grid angle
+    about the joint (frame-0 px ``joint``... carried to ``joint_t`` at this frame).
+
+    ``points`` are relative to the frame-0 joint. A point is hidden where ``hidden`` (bool image)
+    is set, or off the frame.
+    """
+    import cv2
+
+    h, w = grey.shape
+    ca, sa = np.cos(grid) * scale, np.sin(grid) * scale
+    x = joint_t[0] + ca[:, None] * points[None, :, 0] - sa[:, None] * points[None, :, 1]
+    y = joint_t[1] + sa[:, None] * points[None, :, 0] + ca[:, None] * points[None, :, 1]
+    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    xi = np.clip(np.round(x).astype(np.int32), 0, w - 1)
+    yi = np.clip(np.round(y).astype(np.int32), 0, h - 1)
+    shown = inside & ~hidden[yi, xi]
+    sampled = cv2.remap(
+        grey,
+        x.astype(np.float32),
+        y.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    diff = np.minimum(np.abs(sampled - values[None, :].astype(np.float32)), truncate)
+    n = points.shape[0]
+    total = np.where(shown, diff, hidden_cost).sum(1)
+    return total / n, shown.mean(1)
+
+
+def smooth_path(
+    cost: np.ndarray, max_step: int, penalty: float, anchor: np.ndarray | None = None
+) -> np.ndarray:
+    """Indices (T,) into the circular angle grid minimising sum_t cost[t, a_t] + penalty |a_t -
+    a_{t-1}| with |a_t - a_{t-1}| <= max_step (Viterbi). NaN cost rows carry no information."""
+    T, A = cost.shape
+    c = np.where(np.isfinite(cost), cost, 0.0)
+    if anchor is not None:
+        c = c + anchor
+    steps = np.arange(-max_step, max_step + 1)
+    source = (np.arange(A)[None, :] - steps[:, None]) % A  # options[k, a] come from a - steps[k]
+    cost_of_step = penalty * np.abs(steps)[:, None]
+    columns = np.arange(A)
+    D = c[0].copy()
+    back = np.zeros((T, A), np.int32)
+    for t in range(1, T):
+        options = D[source] + cost_of_step
+        best = np.argmin(options, 0)
+        back[t] = source[best, columns]
+        D = options[best, columns] + c[t]
+    path = np.zeros(T, np.int64)
+    path[-1] = int(np.argmin(D))
+    for t in range(T - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
+
+
+def refine_on_grid(cost: np.ndarray, path: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Sub-step angle (T,) at each path index by a parabola through the neighbouring costs."""
+    T, A = cost.shape
+    step = grid[1] - grid[0]
+    out = grid[path].astype(np.float64)
+    for t in range(T):
+        i = path[t]
+        c0, c1, c2 = cost[t, (i - 1) % A], cost[t, i], cost[t, (i + 1) % A]
+        den = c0 - 2 * c1 + c2
+        if np.isfinite(den) and den > 1e-9:
+            out[t] += step * float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
+    return out
+
+
+def distinct_minimum(
+    cost: np.ndarray, angles: np.ndarray, grid: np.ndarray, params: HingeParams
+) -> np.ndarray:
+    """(T,) bool: the cost at the chosen angle is at least ``contrast`` below the least cost at
+    angles ``contrast_deg`` to 3 x ``contrast_deg`` away (a measured, not a flat, minimum)."""
+    T, A = cost.shape
+    step = grid[1] - grid[0]
+    i = np.round((angles - grid[0]) / step).astype(int) % A
+    near = int(round(np.radians(params.contrast_deg) / step))
+    offsets = np.concatenate([np.arange(near, 3 * near + 1), -np.arange(near, 3 * near + 1)])
+    around = cost[np.arange(T)[:, None], (i[:, None] + offsets[None, :]) % A]
+    here = cost[np.arange(T), i]
+    around = np.where(np.isfinite(around), around, np.inf).min(1)
+    with np.errstate(invalid="ignore"):
+        return np.nan_to_num(around - here, nan=-1.0, posinf=-1.0) >= params.contrast
+
+
+def joint_candidates(
+    part: str,
+    parent: str,
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    edges: list[dict],
+    params: HingeParams,
+) -> list[Candidate]:
+    """Joints (first-frame px) at which ``part`` may hang from ``parent``."""
+    out: list[Candidate] = []
+    ref = np.asarray(tracks.reference[part], float)
+    for e in edges:
+        if e["accepted"] and {e["a"], e["b"]} == {part, parent}:
+            out.append(Candidate(part, parent, np.asarray(e["pivot_in"][parent], float), "pivot"))
+    both = known[part] & known[parent]
+    if both.sum() >= params.min_frames:
+        rel = transform_angles(transforms[part][both]) - transform_angles(transforms[parent][both])
+        rel = np.unwrap(rel)
+        if np.degrees(rel.max() - rel.min()) >= params.min_rotation_deg:
+            f_parent, f_part = pivot_global(transforms[parent], transforms[part], both)
+            sep = np.linalg.norm(
+                apply_transforms(transforms[parent][both], f_parent)
+                - apply_transforms(transforms[part][both], f_part),
+                axis=-1,
+            )
+            if float(np.median(sep)) <= params.joint_tolerance_px:
+                out.append(Candidate(part, parent, f_parent, "least squares"))
+    for e in edges:
+        if not e["accepted"] or parent not in (e["a"], e["b"]) or part in (e["a"], e["b"]):
+            continue
+        other = e["b"] if e["a"] == parent else e["a"]
+        if other == WORLD:
+            continue
+        j = np.asarray(e["pivot_in"][parent], float)
+        if signed_distance(ref[None], j[None])[0] <= params.margin_px:
+            out.append(Candidate(part, parent, j, f"shared with {other!r}"))
+    overlap = overlap_centre(ref, np.asarray(tracks.reference[parent], float), params.margin_px)
+    if overlap is not None and not out:
+        out.append(Candidate(part, parent, overlap, "outline overlap"))
+    unique: list[Candidate] = []
+    for c in out:
+        if all(np.linalg.norm(c.joint - u.joint) > 1.0 for u in unique):
+            unique.append(c)
+    return unique
+
+
+def overlap_centre(p: np.ndarray, q: np.ndarray, margin: float) -> np.ndarray | None:
+    """Centre (px) of where two frame-0 polygons overlap, each grown by ``margin``/2 (None if
+    they do not): where the joint of two parts drawn overlapping at it lies."""
+    import cv2
+
+    lo = np.floor(np.minimum(p.min(0), q.min(0)) - margin).astype(int)
+    hi = np.ceil(np.maximum(p.max(0), q.max(0)) + margin).astype(int)
+    w, h = hi - lo + 1
+    masks = []
+    for poly in (p, q):
+        m = np.zeros((h, w), np.uint8)
+        cv2.fillPoly(m, [np.round(poly - lo).astype(np.int32)], 1)
+        r = int(round(margin / 2))
+        if r > 0:
+            m = cv2.dilate(m, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+        masks.append(m)
+    ys, xs = np.nonzero(masks[0] & masks[1])
+    if len(xs) == 0:
+        return None
+    return np.array([xs.mean(), ys.mean()]) + lo
+
+
+def coverage_bits(polygons: dict[int, np.ndarray], size: tuple[int, int]) -> np.ndarray:
+    """(h, w) int64: bit i set where polygon i covers the pixel."""
+    import cv2
+
+    w, h = size
+    out = np.zeros((h, w), np.int64)
+    for i, poly in polygons.items():
+        pts = np.round(poly).astype(np.int32)
+        x0, y0 = np.maximum(pts.min(0), 0)
+        x1, y1 = np.minimum(pts.max(0) + 1, (w, h))
+        if x1 <= x0 or y1 <= y0:
+            continue
+        layer = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillPoly(layer, [pts - (x0, y0)], 1)
+        out[y0:y1, x0:x1] |= layer.astype(np.int64) << i
+    return out
+
+
+def possibly_nearer(names: list[str], occlusion: np.ndarray, lead: float = 2.0) -> dict[str, int]:
+    """Per part, the bit mask of the parts that may be in front of it: all others except those
+    it is seen in front of by at least ``lead`` votes (track.parts' belief rule)."""
+    occ = np.asarray(occlusion, float)
+    out = {}
+    for i, n in enumerate(names):
+        bits = 0
+        for j in range(len(names)):
+            if j != i and occ[i, j] - occ[j, i] < lead:
+                bits |= 1 << j
+        out[n] = bits
+    return out
+
+
+def evaluate_candidates(
+    frames,
+    candidates: list[Candidate],
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    params: HingeParams,
+) -> None:
+    """One pass over the frames: each candidate's (T, A) cost and visibility tables."""
+    import cv2
+
+    T = len(tracks)
+    names = list(tracks.names)
+    nearer = possibly_nearer(names, tracks.occlusion)
+    grid = np.radians(np.arange(-180.0, 180.0, params.angle_step_deg))
+    refs = {}
+    for c in candidates:
+        c.cost = np.full((T, len(grid)), np.nan, np.float32)
+        c.visible = np.zeros((T, len(grid)), np.float32)
+    for t, frame in enumerate(frames):
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+        grey = grey.astype(np.float32)
+        if params.blur_sigma > 0:
+            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
+        polys = {
+            n: apply_transforms(transforms[n][t : t + 1], np.asarray(tracks.reference[n], float))[0]
+            for n in tracks.names
+            if known[n][t]
+        }
+        bits = coverage_bits({names.index(n): q for n, q in polys.items()}, tracks.size)
+        if t == 0:
+            for c in candidates:
+                if c.part in refs:
+                    continue
+                hidden0 = (bits & nearer[c.part]) != 0
+                pts, vals = reference_samples(
+                    grey, np.asarray(tracks.reference[c.part], float), hidden0, params.max_points
+                )
+                refs[c.part] = (pts, vals)
+        for c in candidates:
+            pts, vals = refs[c.part]
+            if len(pts) < params.min_points or not known[c.parent][t] or known[c.part][t]:
+                continue
+            A_par = transforms[c.parent][t : t + 1]
+            joint_t = apply_transforms(A_par, c.joint)[0, 0]
+            scale = float(transform_scales(A_par)[0])
+            cost, vis = angle_costs(
+                grey,
+                (bits & nearer[c.part]) != 0,
+                pts - c.joint,
+                vals,
+                joint_t,
+                scale,
+                grid,
+                params.truncate,
+                params.hidden_cost,
+            )
+            c.cost[t], c.visible[t] = cost, vis
+        if t + 1 >= T:
+            break
+    for c in candidates:
+        c.extra["grid"] = grid
+        c.extra["points"] = len(refs[c.part][0])
+
+
+def solve_candidate(
+    c: Candidate, tracks: PartTracks, known: dict[str, np.ndarray], transforms, params: HingeParams
+) -> None:
+    """The smooth angle path of a candidate, its per-frame cost and its score (mean visible cost
+    over measured frames, lower is better)."""
+    grid = c.extra["grid"]
+    measured = (c.visible >= params.min_visible) & (
+        c.visible * c.extra["points"] >= params.min_points
+    )
+    cost = np.where(measured, c.cost, np.nan)
+    # frames where the part itself was tracked anchor the path at the tracked angle
+    found = tracked_frames(tracks, c.part)
+    anchor = np.zeros_like(cost)
+    if found.any():
+        phi = transform_angles(tracks.transforms[c.part][found])
+        d = np.abs((grid[None, :] - phi[:, None] + np.pi) % (2 * np.pi) - np.pi)
+        anchor[found] = np.minimum(np.degrees(d), 10.0) * 0.5
+    path = smooth_path(
+        c.cost,
+        int(round(params.max_step_deg / params.angle_step_deg)),
+        params.smoothness * params.angle_step_deg,
+        anchor,
+    )
+    full = np.where(np.isfinite(c.cost), c.cost, np.nan)
+    c.angles = refine_on_grid(full, path, grid)
+    c.path_cost = cost[np.arange(len(path)), path]
+    ok = np.isfinite(c.path_cost)
+    c.score = float(np.nanmean(c.path_cost)) if ok.any() else np.inf
+    c.extra["measured"] = ok
+
+
+def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
+    """Offset (dx, dy) in grid steps of the minimum of a quadratic fitted to a 3x3 grid of scores
+    (scores[i, j] at dx = i - 1, dy = j - 1), clipped to +-1; None where it is not convex."""
+    d = np.array([(i - 1, j - 1) for i in range(3) for j in range(3)], float)
+    M = np.stack([d[:, 0] ** 2, d[:, 1] ** 2, d[:, 0] * d[:, 1], d[:, 0], d[:, 1], np.ones(9)], 1)
+    a, b, c, e, f, _ = np.linalg.lstsq(M, scores.reshape(9), rcond=None)[0]
+    H = np.array([[2 * a, c], [c, 2 * b]])
+    if np.linalg.eigvalsh(H).min() <= 1e-9:
+        return None
+    return np.clip(np.linalg.solve(H, [-e, -f]), -1.0, 1.0)
+
+
+def refine_joints(
+    video_frames,
+    chosen: dict[str, Candidate],
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    params: HingeParams,
+) -> dict[str, Candidate]:
+    """Each chosen joint moved to where the images fit best: costs on a 3x3 grid of joints
+    (``refine_joint_px`` apart; scored over the frames the chosen joint measured), a quadratic's
+    minimum, and that joint kept if it scores better than the chosen one."""
+    T = len(tracks)
+    step = params.refine_joint_px
+    offsets = [(i - 1, j - 1) for i in range(3) for j in range(3)]
+
+    def evaluate(joints: dict[str, list[np.ndarray]]) -> dict[str, list[Candidate]]:
+        cands = {
+            p: [Candidate(p, chosen[p].parent, j, chosen[p].source) for j in js]
+            for p, js in joints.items()
+        }
+        flat = [c for cs in cands.values() for c in cs]
+        evaluate_candidates(
+            video_frames(tracks.start_frame, tracks.start_frame + T),
+            flat,
+            tracks,
+            known,
+            transforms,
+            params,
+        )
+        for c in flat:
+            solve_candidate(c, tracks, known, transforms, params)
+        return cands
+
+    def score(c: Candidate, frames: np.ndarray) -> float:
+        vals = c.path_cost[frames]
+        return float(np.nanmean(vals)) if np.isfinite(vals).any() else np.inf
+
+    grid = evaluate({p: [c.joint + step * np.array(o) for o in offsets] for p, c in chosen.items()})
+    moved = {}
+    for p, cands in grid.items():
+        frames = chosen[p].extra["measured"]
+        scores = np.array([score(c, frames) for c in cands]).reshape(3, 3)
+        if not np.isfinite(scores).all():
+            continue
+        shift = quadratic_minimum(scores)
+        if shift is not None:
+            moved[p] = [chosen[p].joint + step * shift]
+    out = dict(chosen)
+    for p, (c,) in evaluate(moved).items() if moved else ():
+        frames = chosen[p].extra["measured"]
+        if score(c, frames) < score(chosen[p], frames):
+            c.extra["candidates"] = chosen[p].extra["candidates"]
+            out[p] = c
+    return out
+
+
+# --- the re-fit ---------------------------------------------------------------------------------
+def hinge_parts(
+    video_frames, tracks: PartTracks, pivots: PivotGraph, params: HingeParams
+) -> tuple[PartTracks, PivotGraph, dict]:
+    """Re-fit every part's lost frames as a hinge on a neighbour; returns new tracks, a pivot
+    graph with the hinge joints added, and a report. ``video_frames(start, stop)`` yields frames."""
+    names = list(tracks.names)
+    T = len(tracks)
+    transforms = {n: np.array(tracks.transforms[n], float) for n in names}
+    known = {n: tracked_frames(tracks, n) for n in names}
+    lost = {n: ~known[n] for n in names}
+    confidence = {n: np.array(tracks.confidence[n], float) for n in names}
+    edges = [dict(e) for e in pivots.edges]
+    ref = {n: np.asarray(tracks.reference[n], float) for n in names}
+    report: dict = {"hinged": {}, "rejected": {}, "messages": []}
+    points: dict[str, int] = {}
+
+    todo = {n for n in names if lost[n].any() and known[n].any()}
+    done = {n for n in names if n not in todo}
+    if not done:  # every part is lost somewhere: start from the one tracked most
+        first = max(names, key=lambda n: known[n].sum())
+        done.add(first)
+        todo.discard(first)
+    while todo:
+        candidates = []
+        for p in sorted(todo):
+            for q in sorted(done):
+                if _adjacent(ref[p], ref[q], params.margin_px):
+                    candidates += joint_candidates(p, q, tracks, known, transforms, edges, params)
+        if not candidates:
+            break
+        evaluate_candidates(
+            video_frames(tracks.start_frame, tracks.start_frame + T),
+            candidates,
+            tracks,
+            known,
+            transforms,
+            params,
+        )
+        for c in candidates:
+            points[c.part] = c.extra["points"]
+        progressed = False
+        chosen: dict[str, Candidate] = {}
+        for p in sorted(todo):
+            mine = [c for c in candidates if c.part == p]
+            for c in mine:
+                solve_candidate(c, tracks, known, transforms, params)
+            mine = [c for c in mine if np.isfinite(c.score)]
+            if not mine:
+                continue
+            best = min(mine, key=lambda c: c.score)
+            if best.score > params.part_cost * params.hidden_cost:
+                report["rejected"][p] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
+                continue
+            best.extra["candidates"] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
+            chosen[p] = best
+        if chosen and params.refine_joint_px > 0:
+            chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params)
+        for p, best in chosen.items():
+            take = lost[p] & best.extra["measured"] & known[best.parent]
+            take &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
+            scale = transform_scales(transforms[best.parent])
+            A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
+            guess = lost[p] & known[best.parent]
+            transforms[p][guess] = A_h[guess]
+            known[p] = known[p] | take
+            lost[p] = lost[p] & ~take
+            confidence[p][take] = 0.5 * np.clip(1 - best.path_cost[take] / params.truncate, 0, 1)
+            report["hinged"][p] = {
+                "parent": best.parent,
+                "joint": [float(best.joint[0]), float(best.joint[1])],
+                "source": best.source,
+                "frames": int(take.sum()),
+                "still_lost": int(lost[p].sum()),
+                "cost": float(best.score),
+                "candidates": best.extra["candidates"],
+            }
+            report["messages"].append(
+                f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
+                f"{best.joint[1]:.1f}) px ({best.source}): found on {int(take.sum())} more "
+                f"frames, still lost on {int(lost[p].sum())} of {T}"
+            )
+            edges = _with_hinge_edge(edges, best, int(take.sum()), T)
+            todo.discard(p)
+            done.add(p)
+            progressed = True
+        if not progressed:
+            break
+    for p in sorted(todo):
+        if points.get(p, 1) < params.min_points:
+            why = (
+                f"only {points[p]} of its pixels show on the first frame (nearer or undecided "
+                f"parts cover the rest), too few to find it by"
+            )
+        elif p in report["rejected"]:
+            best = min(report["rejected"][p].items(), key=lambda kv: kv[1])
+            why = (
+                f"no hinge fits the images: best {best[0]} costs {best[1]:.1f} grey levels "
+                f"(part_cost x hidden_cost = {params.part_cost * params.hidden_cost:.1f})"
+            )
+        else:
+            why = "no neighbour with a known pose to hinge it on"
+        report["messages"].append(
+            f"part {p!r}: not hinged ({why}); lost on {int(lost[p].sum())} of {T} frames as tracked"
+        )
+    out = PartTracks(
+        names=names,
+        reference=tracks.reference,
+        transforms=transforms,
+        inliers=tracks.inliers,
+        confidence=confidence,
+        lost=lost,
+        occlusion=tracks.occlusion,
+        fps=tracks.fps,
+        size=tracks.size,
+        start_frame=tracks.start_frame,
+        meta={**tracks.meta, "hinged": report["hinged"]},
+    )
+    graph = PivotGraph(
+        names=list(pivots.names), edges=edges, messages=list(pivots.messages) + report["messages"]
+    )
+    return out, graph, report
+
+
+def _with_hinge_edge(edges: list[dict], c: Candidate, frames: int, T: int) -> list[dict]:
+    """Edges with the (parent, part) edge replaced by the hinge's joint (the hinged frames hold
+    the part at it, so the doll must use it too)."""
+    j = [float(c.joint[0]), float(c.joint[1])]
+    keep = [e for e in edges if {e["a"], e["b"]} != {c.part, c.parent}]
+    keep.append(
+        {
+            "a": c.parent,
+            "b": c.part,
+            "method": "hinge",
+            "source": "hinge",
+            "pivot": j,
+            "pivot_in": {c.parent: j, c.part: j},
+            "frames_used": frames,
+            "frames_total": T,
+            "accepted": True,
+            "barely_rotate": False,
+            "score": 0.5,
+            "why": f"hinge at ({j[0]:.1f}, {j[1]:.1f}) px ({c.source}), track.hinged",
+        }
+    )
+    return keep
+
+
+# --- node wrapper ------------------------------------------------------------------------------
+@node(
+    "track.hinged",
+    version=1,
+    params=HingeParams,
+    inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
+    outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
+)
+def run_track_hinged(ctx, params: HingeParams, video, tracks: PartTracks, pivots: PivotGraph):
+    """Lost frames of weakly seen parts re-fit as rotations about a joint with a neighbour."""
+    if tracks.start_frame + len(tracks) > video.frame_count:
+        raise NodeError(
+            f"track.hinged: the tracks cover frames {tracks.start_frame}.."
+            f"{tracks.start_frame + len(tracks) - 1} but the video has {video.frame_count}"
+        )
+    out, graph, report = hinge_parts(lambda a, b: video.frames(a, b), tracks, pivots, params)
+    for m in report["messages"]:
+        ctx.log(m)
+    return {"tracks": out, "pivots": graph}

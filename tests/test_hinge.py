@@ -1,0 +1,149 @@
+"""track.hinged: weakly seen parts re-fit as a rotation about a joint with a tracked neighbour."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from engine.registry import NodeError
+from nodes.hinge import (
+    HingeParams,
+    distinct_minimum,
+    hinge_parts,
+    hinge_transforms,
+    overlap_centre,
+    run_track_hinged,
+    smooth_path,
+)
+from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
+from nodes.synth import SynthParams, synthesize
+from nodes.track import TrackParams, track_parts
+from tests.test_track import SYNTH_BOUNDS, errors, rms
+
+
+def test_hinge_transforms_rotate_about_the_carried_joint() -> None:
+    rng = np.random.default_rng(0)
+    T = 20
+    angles_parent = rng.uniform(-1, 1, T)
+    c, s = np.cos(angles_parent), np.sin(angles_parent)
+    A_parent = np.zeros((T, 2, 3))
+    A_parent[:, 0, :2] = np.stack([c, -s], 1)
+    A_parent[:, 1, :2] = np.stack([s, c], 1)
+    A_parent[:, :, 2] = rng.uniform(-50, 50, (T, 2))
+    joint = np.array([120.0, 80.0])
+    angles = rng.uniform(-2, 2, T)
+    A = hinge_transforms(joint, A_parent, angles, np.full(T, 1.0))
+    held = apply_transforms(A, joint)[:, 0]
+    carried = apply_transforms(A_parent, joint)[:, 0]
+    assert np.abs(held - carried).max() < 1e-9
+    d = (transform_angles(A) - angles + np.pi) % (2 * np.pi) - np.pi
+    assert np.abs(d).max() < 1e-12
+
+
+def test_smooth_path_follows_the_minimum_across_the_seam_and_gaps() -> None:
+    """A minimum moving 3 grid steps a frame across +-180 deg, with noise, two unmeasured frames
+    and a decoy cheaper than the truth on one frame: the path is the truth within one step."""
+    rng = np.random.default_rng(1)
+    T, A = 40, 360
+    truth = (340 + 3 * np.arange(T)) % A
+    grid = np.arange(A)
+    d = np.abs((grid[None, :] - truth[:, None] + A // 2) % A - A // 2)
+    cost = np.minimum(d, 30).astype(float) + rng.normal(0, 0.5, (T, A))
+    cost[10] = np.nan
+    cost[11] = np.nan
+    cost[25, (truth[25] + 90) % A] = -5.0  # one frame's decoy, 90 steps away
+    path = smooth_path(cost, max_step=10, penalty=0.1)
+    err = np.abs((path - truth + A // 2) % A - A // 2)
+    assert err.max() <= 1, err
+
+
+def test_distinct_minimum_needs_a_dip() -> None:
+    grid = np.radians(np.arange(-180.0, 180.0, 1.0))
+    params = HingeParams()
+    flat = np.full((2, len(grid)), 10.0)
+    sharp = np.abs(np.degrees(grid))[None, :].repeat(2, 0) * 0.5 + 3.0
+    angles = np.zeros(2)
+    assert not distinct_minimum(flat, angles, grid, params).any()
+    assert distinct_minimum(sharp, angles, grid, params).all()
+
+
+def test_overlap_centre_of_two_rectangles() -> None:
+    a = np.array([[0, 0], [40, 0], [40, 10], [0, 10]], float)
+    b = np.array([[30, 0], [70, 0], [70, 10], [30, 10]], float)
+    c = overlap_centre(a, b, margin=0.0)
+    assert np.allclose(c, [35, 5], atol=1.0)
+    assert overlap_centre(a, b + [100, 0], margin=4.0) is None
+
+
+# --- the bvh walker: far leg behind the near one --------------------------------------------------
+@pytest.fixture(scope="module")
+def bvh_walker(shared_data, tmp_path_factory):
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    params = SynthParams(
+        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
+    )
+    video, _rough, truth = synthesize(params, tmp_path_factory.mktemp("bvh"))
+    polygons = {n: p[0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, hinged_graph, report = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
+    )
+    return video, truth, tracks, hinged, hinged_graph, report
+
+
+@pytest.mark.slow
+def test_bvh_walker_far_leg_found_by_hinge(bvh_walker) -> None:
+    """track.parts loses the far thigh on 59 of 60 frames (measured); hinged on the torso it is
+    found on >= 85% of frames, within the walker bounds (1.5 deg, 2.5 px RMS) like the far shin
+    and foot; parts tracked on every frame are left exactly as they were."""
+    _video, truth, tracks, hinged, _graph, report = bvh_walker
+    assert tracks.lost["thigh_L"].sum() >= 50  # the case this node is for
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    err = errors(hinged, truth.world_polygons, use="found")
+    for name in ("thigh_L", "shin_L", "foot_L"):
+        found = 1 - hinged.lost[name].mean()
+        verr, aerr = err[name]
+        assert found >= 0.85, (name, found)
+        assert rms(aerr) <= angle_bound, (name, rms(aerr))
+        assert rms(verr) <= vertex_bound, (name, rms(verr))
+    assert report["hinged"]["thigh_L"]["parent"] == "torso"
+    assert report["hinged"]["shin_L"]["parent"] == "thigh_L"
+    assert report["hinged"]["foot_L"]["parent"] == "shin_L"
+    for name in tracks.names:
+        if not tracks.lost[name].any():
+            assert np.array_equal(hinged.transforms[name], tracks.transforms[name]), name
+
+
+@pytest.mark.slow
+def test_bvh_walker_hinge_joints_near_truth(bvh_walker) -> None:
+    """The joints the hinges use lie within 2 px of the true hip, knee and ankle."""
+    from nodes.kinematics import world_pivots
+
+    _video, truth, _tracks, _hinged, graph, report = bvh_walker
+    true = world_pivots(truth.doll, truth.pose)
+    for name in ("thigh_L", "shin_L", "foot_L"):
+        joint = np.asarray(report["hinged"][name]["joint"])
+        assert np.linalg.norm(joint - true[name][0]) <= 2.0, (name, joint, true[name][0])
+        edge = next(
+            e
+            for e in graph.edges
+            if e["accepted"] and {e["a"], e["b"]} == {name, report["hinged"][name]["parent"]}
+        )
+        assert np.allclose(edge["pivot_in"][report["hinged"][name]["parent"]], joint)
+
+
+def test_bvh_walker_far_arm_hidden_on_frame_0_is_explained(bvh_walker) -> None:
+    """The far upper arm shows no pixel on the first frame (behind the torso and near arm): it is
+    not hinged, and the message says why."""
+    *_, report = bvh_walker
+    assert "upper_arm_L" not in report["hinged"]
+    text = "\n".join(report["messages"])
+    assert "part 'upper_arm_L': not hinged (only 0 of its pixels show on the first frame" in text
+
+
+def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
+    video, _truth, tracks, *_ = bvh_walker
+    short = type(video)(**{**vars(video), "frame_count": 30})
+    with pytest.raises(NodeError, match="tracks cover frames 0..59 but the video has 30"):
+        run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
