@@ -329,9 +329,23 @@ def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int])
 # earlier mean-shift variant)
 SILHOUETTE_NOISE = 5.0
 SILHOUETTE_RATIO = 0.5  # colour bins less than this part-vs-scene ratio score 0
-SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projection before template matching
+SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projections before their edges are taken
 PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
 MIN_VOTE_MARGIN = 2  # a depth order is believed once it leads by this many votes
+
+
+def silhouette_edges(bp: np.ndarray) -> np.ndarray:
+    """Gradient magnitude of a back-projection (float32) blurred by SILHOUETTE_BLUR: the
+    silhouette's outline, what the match locates. Matching the back-projection itself weighs every
+    pixel by how well its colour matches frame 0's, so a part whose inner colours change (the
+    globe's beads, spinning) pulls the match towards the pixels that still match; its outline stays
+    (measured on pendulum_globe: bob-pivot distance spread 2.6% -> 1.4%, docs/tracking.md)."""
+    import cv2
+
+    b = cv2.GaussianBlur(bp, (0, 0), SILHOUETTE_BLUR)
+    gx = cv2.Sobel(b, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(b, cv2.CV_32F, 0, 1, ksize=3)
+    return np.sqrt(gx * gx + gy * gy)
 
 
 def boundary_contrast(
@@ -497,7 +511,7 @@ class PartState:
     mask_cache: dict = field(default_factory=dict)
     colour_hist: np.ndarray | None = None  # silhouette: part / surroundings H-S ratio histogram
     colour_score: float = 0.0  # its mean back-projection inside the frame-0 outline
-    colour_template: np.ndarray | None = None  # its frame-0 back-projection inside the outline
+    colour_template: np.ndarray | None = None  # edges of its frame-0 back-projection (outline)
     colour_offset: np.ndarray | None = None  # frame-0 centroid - the template's corner (px)
     silhouette_frames: int = 0  # frames followed by the silhouette
 
@@ -822,20 +836,21 @@ class Tracker:
         hi = np.ceil(state.polygon.max(0)).astype(int) + 1
         tx0, ty0 = np.maximum(lo - [x0, y0], 0)
         tx1, ty1 = hi - [x0, y0]
-        state.colour_template = (bp * inside)[ty0:ty1, tx0:tx1].copy()
+        state.colour_template = silhouette_edges((bp * inside)[ty0:ty1, tx0:tx1])
         # frame-0 centroid relative to the template's top-left corner
         state.colour_offset = state.centre - np.array([tx0 + x0, ty0 + y0], float)
 
     def _silhouette(
         self, state: PartState, frame: np.ndarray, A_pred: np.ndarray, nearer: list[np.ndarray]
     ) -> tuple[np.ndarray | None, float]:
-        """Find the part by its colour silhouette near the prediction: the frame-0 back-projection
-        template matched (normalised cross-correlation, sub-pixel peak) against this frame's
-        back-projection, lightly blurred. Gives a translation; rotation and scale are carried from
-        the last good pose. (None, 0) when the part's colours score below ``silhouette_score`` x
-        frame 0's inside the matched outline, or the match lies farther from the prediction than
-        ``silhouette_jump_px`` (while lost: plus ``search_px_per_frame`` per frame lost, at most 3
-        radii): no silent jump. Else (transform, confidence <= 0.45: below the depth votes' 0.5;
+        """Find the part by its colour silhouette near the prediction: the edges of the frame-0
+        back-projection inside the outline (``silhouette_edges``) matched (normalised
+        cross-correlation, sub-pixel peak) against the edges of this frame's back-projection.
+        Gives a translation; rotation and scale are carried from the last good pose. (None, 0)
+        when the part's colours score below ``silhouette_score`` x frame 0's inside the matched
+        outline, or the match lies farther from the prediction than ``silhouette_jump_px``
+        (while lost: plus ``search_px_per_frame`` per frame lost, at most 3 radii): no silent
+        jump. Else (transform, confidence <= 0.45: below the depth votes' 0.5;
         a silhouette fit is coarser than an appearance fit)."""
         import cv2
 
@@ -859,8 +874,7 @@ class Tracker:
         bp = self._colour_crop(state, frame, box)
         if nearer:
             bp[raster(nearer, box) > 0] = 0
-        bp = cv2.GaussianBlur(bp, (0, 0), SILHOUETTE_BLUR)
-        res = cv2.matchTemplate(bp, T, cv2.TM_CCORR_NORMED)
+        res = cv2.matchTemplate(silhouette_edges(bp), T, cv2.TM_CCORR_NORMED)
         _, _, _, (mx, my) = cv2.minMaxLoc(res)
         sub = []
         for i, (a, b, c) in enumerate(
@@ -1448,7 +1462,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=3,
+    version=4,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

@@ -32,11 +32,12 @@ FAST_BOB = dict(
 # a ball that spins on its string: its texture never looks like the reference frame again, so no
 # correlation floor while tracking, and rigid motions (similarities shrink the polygon to a point:
 # measured scale 0.11 by frame 300). Its position comes from its colour silhouette wherever that
-# matches (track.parts silhouette "prefer"): measured, frames 122-721, lost 0 of 600, world pivot
-# (283, -117) px from the arc, radius 242 px, distance spread 2.6%; the centroid lies within 2.4 /
-# 0.8 px (median; 95th percentile 5.9 / 2.3 px) in x / y of the blue lower half's (moved by its
-# frame-0 offset). With "fallback" (silhouette only where the appearance fails) the drifting
-# appearance fits win: lost 41, no arc accepted. Without it: lost 269-411 of 600.
+# matches (track.parts silhouette "prefer", v4: the back-projection's edges matched): measured,
+# frames 122-721, lost 0 of 600, world pivot (282, -173) px from the arc, radius 297 px, distance
+# spread 1.4% (blur sigma 1-3 px: 1.3-1.9%; v3, which matched the back-projection itself and was
+# pulled by the spinning beads' colours: pivot (283, -117), radius 242 px, spread 2.6%). With
+# "fallback" (silhouette only where the appearance fails) the drifting appearance fits win: lost
+# 27 (v3: 41), no arc accepted. Without it: lost 269-411 of 600.
 SPINNING_BOB = dict(
     FAST_BOB,
     track_correlation=-1.0,
