@@ -55,17 +55,20 @@ class HingeParams(BaseModel):
     hidden_cost: float = Field(
         20.0, ge=0, description="cost of a point that a nearer part covers (grey levels)"
     )
+    inset_px: int = Field(
+        3, ge=0, le=10, description="reference points keep this far inside the outline (px)"
+    )
     max_points: int = Field(400, ge=20, description="reference points per part, at most")
     min_visible: float = Field(
         0.15, gt=0, le=1, description="a frame is measured when this fraction of points shows"
     )
     min_points: int = Field(20, ge=3, description="... and at least this many points show")
     part_cost: float = Field(
-        0.5,
+        0.35,
         gt=0,
         le=1,
-        description="a hinge is taken when its median cost over measured frames is at most this "
-        "fraction of hidden_cost",
+        description="a hinge is taken when the median cost of its visible points over measured "
+        "frames is at most this fraction of hidden_cost (and a frame when its own is)",
     )
     contrast: float = Field(
         2.0,
@@ -102,6 +105,7 @@ class Candidate:
     source: str
     cost: np.ndarray | None = None  # (T, A) mean cost per frame and angle, NaN where unmeasured
     visible: np.ndarray | None = None  # (T, A) fraction of points visible
+    seen_cost: np.ndarray | None = None  # (T, A) mean cost of the visible points
     angles: np.ndarray | None = None  # (T,) chosen world angle since frame 0 (rad)
     path_cost: np.ndarray | None = None  # (T,) cost at the chosen angle
     score: float = np.inf
@@ -110,16 +114,18 @@ class Candidate:
 
 # --- pure functions ------------------------------------------------------------------------------
 def reference_samples(
-    grey0: np.ndarray, polygon: np.ndarray, hidden0: np.ndarray, max_points: int
+    grey0: np.ndarray, polygon: np.ndarray, hidden0: np.ndarray, max_points: int, inset: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Points (K, 2) on a grid inside ``polygon`` (eroded 1 px) where no nearer part covers it on
-    frame 0 (``hidden0`` bool image), and their grey values (K,)."""
+    """Points (K, 2) on a grid inside ``polygon`` (at least ``inset`` px from its edge and from
+    any part that may cover it on frame 0, ``hidden0`` bool image), and their grey values (K,)."""
     import cv2
 
     h, w = grey0.shape
     mask = np.zeros((h, w), np.uint8)
     cv2.fillPoly(mask, [np.round(polygon).astype(np.int32)], 1)
-    mask = cv2.erode(mask, np.ones((3, 3), np.uint8)) & ~hidden0.astype(np.uint8) & 1
+    mask &= ~hidden0.astype(np.uint8) & 1
+    if inset > 0:
+        mask = cv2.erode(mask, np.ones((2 * inset + 1, 2 * inset + 1), np.uint8))
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
         return np.zeros((0, 2)), np.zeros(0)
@@ -156,8 +162,9 @@ def angle_costs(
     grid: np.ndarray,
     truncate: float,
     hidden_cost: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Mean cost (A,) and visible fraction (A,) of the reference points rotated by each grid angle
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean cost (A,), visible fraction (A,) and mean cost of the visible points (A,; NaN where
+    none shows) of the reference points rotated by each grid angle
     about the joint (frame-0 px ``joint``... carried to ``joint_t`` at this frame).
 
     ``points`` are relative to the frame-0 joint. A point is hidden where ``hidden`` (bool image)
@@ -182,8 +189,11 @@ def angle_costs(
     )
     diff = np.minimum(np.abs(sampled - values[None, :].astype(np.float32)), truncate)
     n = points.shape[0]
-    total = np.where(shown, diff, hidden_cost).sum(1)
-    return total / n, shown.mean(1)
+    seen = shown.sum(1)
+    visible_sum = np.where(shown, diff, 0.0).sum(1)
+    total = visible_sum + hidden_cost * (n - seen)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return total / n, shown.mean(1), visible_sum / seen
 
 
 def smooth_path(
@@ -364,6 +374,7 @@ def evaluate_candidates(
     for c in candidates:
         c.cost = np.full((T, len(grid)), np.nan, np.float32)
         c.visible = np.zeros((T, len(grid)), np.float32)
+        c.seen_cost = np.full((T, len(grid)), np.nan, np.float32)
     for t, frame in enumerate(frames):
         grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
         grey = grey.astype(np.float32)
@@ -381,7 +392,11 @@ def evaluate_candidates(
                     continue
                 hidden0 = (bits & nearer[c.part]) != 0
                 pts, vals = reference_samples(
-                    grey, np.asarray(tracks.reference[c.part], float), hidden0, params.max_points
+                    grey,
+                    np.asarray(tracks.reference[c.part], float),
+                    hidden0,
+                    params.max_points,
+                    params.inset_px,
                 )
                 refs[c.part] = (pts, vals)
         for c in candidates:
@@ -391,7 +406,7 @@ def evaluate_candidates(
             A_par = transforms[c.parent][t : t + 1]
             joint_t = apply_transforms(A_par, c.joint)[0, 0]
             scale = float(transform_scales(A_par)[0])
-            cost, vis = angle_costs(
+            cost, vis, seen_cost = angle_costs(
                 grey,
                 (bits & nearer[c.part]) != 0,
                 pts - c.joint,
@@ -402,7 +417,7 @@ def evaluate_candidates(
                 params.truncate,
                 params.hidden_cost,
             )
-            c.cost[t], c.visible[t] = cost, vis
+            c.cost[t], c.visible[t], c.seen_cost[t] = cost, vis, seen_cost
         if t + 1 >= T:
             break
     for c in candidates:
@@ -435,9 +450,9 @@ def solve_candidate(
     )
     full = np.where(np.isfinite(c.cost), c.cost, np.nan)
     c.angles = refine_on_grid(full, path, grid)
-    c.path_cost = cost[np.arange(len(path)), path]
+    c.path_cost = np.where(measured, c.seen_cost, np.nan)[np.arange(len(path)), path]
     ok = np.isfinite(c.path_cost)
-    c.score = float(np.nanmean(c.path_cost)) if ok.any() else np.inf
+    c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
 
 
@@ -569,6 +584,7 @@ def hinge_parts(
             chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params)
         for p, best in chosen.items():
             take = lost[p] & best.extra["measured"] & known[best.parent]
+            take &= best.path_cost <= params.part_cost * params.hidden_cost
             take &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
             scale = transform_scales(transforms[best.parent])
             A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
@@ -598,7 +614,7 @@ def hinge_parts(
         if not progressed:
             break
     for p in sorted(todo):
-        if points.get(p, 1) < params.min_points:
+        if p in points and points[p] < params.min_points:
             why = (
                 f"only {points[p]} of its pixels show on the first frame (nearer or undecided "
                 f"parts cover the rest), too few to find it by"
@@ -610,7 +626,7 @@ def hinge_parts(
                 f"(part_cost x hidden_cost = {params.part_cost * params.hidden_cost:.1f})"
             )
         else:
-            why = "no neighbour with a known pose to hinge it on"
+            why = "none of the parts it touches is tracked or hinged where it is lost"
         report["messages"].append(
             f"part {p!r}: not hinged ({why}); lost on {int(lost[p].sum())} of {T} frames as tracked"
         )

@@ -1,0 +1,21 @@
+# Doll recovery on the mocap-driven walker (synth.figure bvh: the Bandai walk of ../shared/data,
+# seen side-on). The far leg hides behind the near one, so track.parts loses the far thigh on
+# almost every frame; track.hinged finds it again as a rotation about the hip it shares with the
+# near thigh, and the far shin and foot about their knee and ankle (docs/hinge.md). The far arm
+# shows no pixel on the first frame and is not hinged; known defect: with snake.fit's outlines
+# pivot.detect accepts a joint between the two upper arms from frames where track.parts reports
+# the far arm found, so the doll hangs upper_arm_L from upper_arm_R (FK max 27 px; docs/hinge.md). The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
+pipeline: bvh-walker
+nodes:
+  clip:
+    type: synth.figure
+    params: {figure: bvh, frames: 60, noise_sigma: 3,
+             bvh_path: ../../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh}
+  fit:      {type: snake.fit, inputs: {video: clip.video, contours: clip.contours}}
+  track:    {type: track.parts, inputs: {video: clip.video, polygons: fit}}
+  pivots:   {type: pivot.detect, inputs: {tracks: track}}
+  hinged:   {type: track.hinged, inputs: {video: clip.video, tracks: track, pivots: pivots}}
+  doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
+             params: {unjoined: drop}}
+  save:     {type: doll.save, inputs: {doll: doll.doll, pose: doll.pose},
+             params: {path: ../out/bvh-walker/doll.json}}
