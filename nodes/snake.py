@@ -302,11 +302,12 @@ class SnakeParams(BaseModel):
         json_schema_extra={"unit": "px"},
     )
     hidden_length: float | None = Field(
-        20.0,
+        10.0,
         gt=0.0,
         le=1000.0,
-        description="snake: a hidden stretch's looseness is bridged from its ends, relaxing over "
-        "this length towards the median looseness seen on all outlines (None: linear)",
+        description="snake: a stretch without a boundary measurement (hidden, or no edge in "
+        "range) is bridged from its ends, relaxing over this length towards the median "
+        "looseness seen on all outlines (None: linear)",
         json_schema_extra={"unit": "px"},
     )
     min_area_fraction: float = Field(
@@ -604,13 +605,15 @@ def robust_looseness(
     half: int,
     prior: float,
     length: float | None,
+    hidden: np.ndarray | None = None,
     rounds: int = 1,
 ) -> np.ndarray:
     """Smooth looseness (px) along a closed outline from measurements ``d`` where ``valid``.
 
     A running median (+-``half`` points) of the valid measurements (gaps linearly bridged) gives
-    the looseness where the boundary is seen; invalid runs are filled from it by ``bridge_fill``
-    (towards ``prior`` over gaps much longer than ``length``), and a running mean (+-half/2)
+    the looseness where the boundary is seen; invalid runs are filled from it by ``bridge_fill``:
+    on ``hidden`` points (behind a nearer part) towards ``prior`` over gaps much longer than
+    ``length``, elsewhere (no edge in range, outliers) linearly; a running mean (+-half/2)
     smooths the result. Measured points farther than ROBUST_TOLERANCE from it are dropped and the
     smoothing is redone (``rounds`` times).
     """
@@ -618,7 +621,9 @@ def robust_looseness(
 
     def smooth(mask: np.ndarray) -> np.ndarray:
         median = np.median(_circular_window(circular_interp(d, mask), half), axis=1)
-        filled = bridge_fill(median, mask, prior, length)
+        filled = bridge_fill(median, mask, prior, None)
+        if hidden is not None and hidden.any():
+            filled = np.where(hidden, bridge_fill(median, mask, prior, length), filled)
         return _circular_window(filled, max(1, half // 2)).mean(axis=1)
 
     estimate = smooth(ok)
@@ -740,7 +745,12 @@ class _Outline:
 
     def polygon(self, params: SnakeParams, prior: float) -> np.ndarray:
         self.estimate = robust_looseness(
-            self.d, self.valid & self.inrange(params), params.window, prior, params.hidden_length
+            self.d,
+            self.valid & self.inrange(params),
+            params.window,
+            prior,
+            params.hidden_length,
+            ~(self.valid & self.inrange(params)),
         )
         return self.points + self.estimate[:, None] * self.normals
 

@@ -134,19 +134,19 @@ def assert_synth_iou(figure: str, texture: str, seed: int, tmp_path: Path, ctx) 
 @pytest.mark.parametrize("texture", ["rich", "sparse", "flat"])
 @pytest.mark.parametrize("figure", ["metronome", "pendulum", "contraption", "lamp", "walker"])
 def test_synth_figure_iou(figure: str, texture: str, tmp_path: Path, ctx) -> None:
-    """Every part, hidden boundary included, IoU >= 0.90 on seed 0 (measured worst: 0.911,
-    walker/rich forearm; docs/snake.md has the table)."""
+    """Every part, hidden boundary included, IoU >= 0.90 on seed 0 (measured worst: 0.915,
+    walker/rich foot_near; docs/snake.md has the table)."""
     assert_synth_iou(figure, texture, 0, tmp_path, ctx)
 
 
 @pytest.mark.parametrize(
     "figure,texture,seed",
     [
-        ("contraption", "rich", 1),  # flap, 46% hidden: 0.888 before v3, now 0.905
-        ("contraption", "rich", 2),  # flap: 0.893 before v3, now 0.930
-        ("walker", "rich", 1),  # shin_near / thigh_near: 0.895 before v3, now 0.906
-        ("walker", "rich", 2),  # foot_near: 0.898 before v3, now 0.910
-        ("walker", "flat", 1),  # shin_far: 0.910, now 0.911
+        ("contraption", "rich", 1),  # flap, 46% hidden: 0.888 before v3, now 0.913
+        ("contraption", "rich", 2),  # flap: 0.893 before v3, now 0.931
+        ("walker", "rich", 1),  # shin_near / thigh_near: 0.895 before v3, now 0.909
+        ("walker", "rich", 2),  # foot_near 0.898 before v3, now 0.910 (shin_far)
+        ("walker", "flat", 1),  # shin_far: 0.910, now 0.913
     ],
 )
 def test_synth_figure_iou_other_seeds(
