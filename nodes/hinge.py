@@ -425,19 +425,16 @@ def evaluate_candidates(
         c.extra["points"] = len(refs[c.part][0])
 
 
-def solve_candidate(
-    c: Candidate, tracks: PartTracks, known: dict[str, np.ndarray], transforms, params: HingeParams
-) -> None:
-    """The smooth angle path of a candidate, its per-frame cost and its score (mean visible cost
-    over measured frames, lower is better)."""
+def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> None:
+    """The smooth angle path of a candidate, its per-frame visible cost and its score (median
+    visible cost over measured frames, lower is better)."""
     grid = c.extra["grid"]
     measured = (c.visible >= params.min_visible) & (
         c.visible * c.extra["points"] >= params.min_points
     )
-    cost = np.where(measured, c.cost, np.nan)
     # frames where the part itself was tracked anchor the path at the tracked angle
     found = tracked_frames(tracks, c.part)
-    anchor = np.zeros_like(cost)
+    anchor = np.zeros_like(c.cost)
     if found.any():
         phi = transform_angles(tracks.transforms[c.part][found])
         d = np.abs((grid[None, :] - phi[:, None] + np.pi) % (2 * np.pi) - np.pi)
@@ -448,8 +445,7 @@ def solve_candidate(
         params.smoothness * params.angle_step_deg,
         anchor,
     )
-    full = np.where(np.isfinite(c.cost), c.cost, np.nan)
-    c.angles = refine_on_grid(full, path, grid)
+    c.angles = refine_on_grid(c.cost, path, grid)
     c.path_cost = np.where(measured, c.seen_cost, np.nan)[np.arange(len(path)), path]
     ok = np.isfinite(c.path_cost)
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
@@ -498,7 +494,7 @@ def refine_joints(
             params,
         )
         for c in flat:
-            solve_candidate(c, tracks, known, transforms, params)
+            solve_candidate(c, tracks, params)
         return cands
 
     def score(c: Candidate, frames: np.ndarray) -> float:
@@ -570,7 +566,7 @@ def hinge_parts(
         for p in sorted(todo):
             mine = [c for c in candidates if c.part == p]
             for c in mine:
-                solve_candidate(c, tracks, known, transforms, params)
+                solve_candidate(c, tracks, params)
             mine = [c for c in mine if np.isfinite(c.score)]
             if not mine:
                 continue
