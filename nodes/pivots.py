@@ -526,6 +526,15 @@ class PivotParams(BaseModel):
         description="fewest frames (svd: instants) a pair needs for a pivot",
         json_schema_extra={"unit": "frames"},
     )
+    ride_px: float = Field(
+        2.0,
+        ge=0,
+        le=50,
+        description="a part lying mostly inside another's outline whose polygon stays within "
+        "this of where that part carries it (90% of shared frames) moves as that part: its "
+        "joints with third parts are that part's and are not claimed (0 = off)",
+        json_schema_extra={"unit": "px"},
+    )
 
 
 def _names(a: str, b: str) -> str:
@@ -711,6 +720,63 @@ def _overlap_fraction(p: np.ndarray, q: np.ndarray) -> float:
     return float((d < 0).mean())
 
 
+def inside_fraction(p: np.ndarray, q: np.ndarray) -> float:
+    """Fraction of polygon p's interior points inside polygon q (first-frame px)."""
+    pts = interior_points(p)
+    d = signed_distance(np.broadcast_to(q, (len(pts),) + q.shape), pts)
+    return float((d < 0).mean())
+
+
+def riding_motion(A_x: np.ndarray, A_n: np.ndarray, ref_x: np.ndarray) -> np.ndarray:
+    """(T,) px: farthest any vertex of x's polygon lies from where n's motion carries it (x's
+    motion relative to n, per frame)."""
+    rel = compose_transforms(invert_transforms(A_n), A_x)
+    return np.linalg.norm(apply_transforms(rel, ref_x) - ref_x, axis=-1).max(1)
+
+
+def riders(
+    names: list[str],
+    A: dict[str, np.ndarray],
+    ref: dict[str, np.ndarray],
+    valid: dict[str, np.ndarray],
+    params: PivotParams,
+) -> dict[str, tuple[str, str]]:
+    """Parts that move as another part they lie inside: {rider: (carrier, explanation)}.
+
+    A part hidden behind a bigger one on the outlines' frame (a far arm behind the torso) has only
+    the bigger part's texture inside its outline; tracked, it moves with that part, and every joint
+    the bigger part has is found again as the rider's. Of a pair, the part with fewer tracked
+    frames (then the smaller) rides."""
+    out: dict[str, tuple[str, str]] = {}
+    if params.ride_px <= 0:
+        return out
+    for x in names:
+        for n in names:
+            if n == x or x in out or out.get(n, ("",))[0] == x:
+                continue
+            both = valid[x] & valid[n]
+            if both.sum() < params.min_frames:
+                continue
+            if (valid[x].sum(), abs(polygon_area(ref[x]))) > (
+                valid[n].sum(),
+                abs(polygon_area(ref[n])),
+            ):
+                continue
+            inside = inside_fraction(ref[x], ref[n])
+            if inside < 0.5:
+                continue
+            moves = float(np.percentile(riding_motion(A[x][both], A[n][both], ref[x]), 90))
+            if moves <= params.ride_px:
+                out[x] = (
+                    n,
+                    f"part {x!r} lies {100 * inside:.0f}% inside {n!r}'s outline and moves with it "
+                    f"(within {moves:.1f} px on 90% of the {int(both.sum())} frames both are "
+                    f"tracked; ride_px {params.ride_px:g}): what was tracked is {n!r}'s texture "
+                    f"or a part fixed on it",
+                )
+    return out
+
+
 def _adjacent(p: np.ndarray, q: np.ndarray, margin: float) -> bool:
     """Do the first-frame polygons touch (within margin)?"""
     dp = signed_distance(np.broadcast_to(q, (len(p),) + q.shape), p)
@@ -763,6 +829,17 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
         near = a == WORLD or _adjacent(ref[a], ref[b], params.margin_px)
         if not edge["accepted"] and near and (a != WORLD or len(names) == 1):
             messages.append(edge["why"])
+    for x, (n, explanation) in riders(names, A, ref, valid, params).items():
+        messages.append(explanation)
+        for e in edges:
+            if e["accepted"] and x in (e["a"], e["b"]) and n not in (e["a"], e["b"]):
+                other = e["b"] if e["a"] == x else e["a"]
+                e["accepted"], e["score"] = False, 0.0
+                e["why"] = (
+                    f"no pivot: {explanation}, so its joint with {other!r} would be {n!r}'s "
+                    f"(was: {e['why']})"
+                )
+                messages.append(e["why"])
     for n in names:
         mine = [e for e in edges if n in (e["a"], e["b"])]
         if not any(e["accepted"] for e in mine):
@@ -786,7 +863,7 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "pivot.detect",
-    version=2,
+    version=3,
     params=PivotParams,
     inputs={"tracks": "PartTracks"},
     outputs={"pivots": "PivotGraph"},

@@ -2,9 +2,9 @@
 # seen side-on). The far leg hides behind the near one, so track.parts loses the far thigh on
 # almost every frame; track.hinged finds it again as a rotation about the hip it shares with the
 # near thigh, and the far shin and foot about their knee and ankle (docs/hinge.md). The far arm
-# shows no pixel on the first frame and is not hinged; known defect: with snake.fit's outlines
-# pivot.detect accepts a joint between the two upper arms from frames where track.parts reports
-# the far arm found, so the doll hangs upper_arm_L from upper_arm_R (FK max 27 px; docs/hinge.md). The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
+# shows no pixel on the first frame and is not hinged; its snake outline holds torso texture, so
+# pivot.detect treats it as riding on the torso and claims none of its other joints (docs/pivots.md).
+# The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-walker
 nodes:
   clip:

@@ -147,3 +147,34 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
     short = type(video)(**{**vars(video), "frame_count": 30})
     with pytest.raises(NodeError, match="tracks cover frames 0..59 but the video has 30"):
         run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
+
+
+@pytest.mark.slow
+def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_path) -> None:
+    """The chain of pipelines/bvh-walker.yaml (rough outlines -> snake.fit -> track.parts ->
+    pivot.detect -> track.hinged -> doll.build): every part in the doll hangs from its true parent.
+    The far upper arm's outline covers only torso texture (it is behind the torso on frame 0), so
+    it moves with the torso; pivot.detect refuses its joints with other parts (measured before:
+    the doll hung it from the near upper arm, its shoulder joint found again). Only the far arm
+    may be left out."""
+    from nodes.doll import DollParams, build_doll
+    from nodes.snake import SnakeParams, fit_contours
+
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    params = SynthParams(
+        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
+    )
+    video, rough, truth = synthesize(params, tmp_path)
+    polygons = fit_contours(video.frame(0), rough, SnakeParams())
+    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, hinged_graph, _ = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
+    )
+    doll, _pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    true_parent = {p.name: p.parent for p in truth.doll.parts}
+    assert {p.name: p.parent for p in doll.parts} == {
+        p.name: true_parent[p.name] for p in doll.parts
+    }
+    assert set(report["dropped"]) <= {"upper_arm_L", "forearm_L"}, report["dropped"]
+    assert len(doll.parts) >= 9

@@ -20,6 +20,7 @@ from nodes.pivots import (
     WORLD,
     PivotParams,
     apply_transforms,
+    compose_transforms,
     detect_pivots,
     fixed_points_svd,
     pivot_global,
@@ -318,3 +319,34 @@ def test_a_straight_path_gives_no_arc_pivot():
     )
     assert not edge["accepted"], edge["why"]
     assert "circle fit to its centroid" in edge["why"]
+
+
+def test_a_part_riding_inside_another_claims_none_of_its_joints():
+    """An outline drawn over a part hidden behind the torso holds only torso texture: tracked, it
+    moves with the torso, and the torso's shoulder joint with the near arm is found again as its
+    own. The rider's joints with third parts are refused, naming the carrier; with the rule off
+    (ride_px 0) the false joint is accepted, so the rule is what refuses it."""
+    T = 60
+    t = np.arange(T)
+    torso = np.array([[280, 100], [330, 100], [330, 260], [280, 260]], float)
+    arm = np.array([[295, 110], [315, 110], [315, 220], [295, 220]], float)
+    hidden = np.array([[290, 105], [322, 105], [322, 200], [290, 200]], float)
+    shoulder = np.array([305.0, 120.0])
+    A_torso = rotation_about(np.array([305.0, 250.0]), 0.05 * np.sin(t / 9))
+    A_torso[:, 0, 2] += 2.0 * t  # walking right
+    A_arm = compose_transforms(A_torso, rotation_about(shoulder, 0.5 * np.sin(t / 7)))
+    tracks = _tracks(
+        ["torso", "arm_R", "arm_L"],
+        {"torso": _jitter(A_torso, 5), "arm_R": _jitter(A_arm, 6), "arm_L": _jitter(A_torso, 7)},
+        {"torso": torso, "arm_R": arm, "arm_L": hidden},
+    )
+    off = detect_pivots(tracks, PivotParams(ride_px=0.0))
+    assert edge_between(off, "arm_L", "arm_R")["accepted"]  # the false joint, without the rule
+    graph = detect_pivots(tracks, PivotParams())
+    assert edge_between(graph, "torso", "arm_R")["accepted"]
+    refused = edge_between(graph, "arm_L", "arm_R")
+    assert not refused["accepted"]
+    assert "part 'arm_L' lies 100% inside 'torso''s outline and moves with it" in refused["why"]
+    assert "its joint with 'arm_R' would be 'torso''s" in refused["why"]
+    pivot = np.asarray(edge_between(graph, "torso", "arm_R")["pivot"])
+    assert np.linalg.norm(pivot - shoulder) <= 1.0
