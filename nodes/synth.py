@@ -573,10 +573,15 @@ def _gait(
 
 def _fig_walker(t: np.ndarray, amp: float, speed: float, duration: float) -> tuple:
     floor_y = 440.0
-    s = 1.0
     step = 62.0 * (0.6 + 0.4 * amp)
     period = 1.1 / speed
     travel = 2 * step / period * duration
+    # the walk crosses the frame once over the clip, the hip from 320 - 275 to 320 + 275 at most
+    # (the body reaches ~45 px beyond it): a longer walk is drawn smaller, so the walker is in
+    # the frame from the first frame to the last (at the default speed, clips up to 126 frames
+    # at 30 fps are drawn at full size)
+    s = min(1.0, 275.0 / (travel / 2 + step * 0.6))
+    step, travel = step * s, travel * s
     x_start = 320.0 - travel / 2 - step * 0.6
     meta = {"floor_y": floor_y, "far_parts": ["thigh_far", "shin_far", "foot_far"]}
     return _gait(t, s, amp, speed, step, x_start, lambda j: floor_y - 13.0 * s, meta)
@@ -1133,7 +1138,7 @@ def synthesize(
 
 @node(
     "synth.figure",
-    version=2,
+    version=3,
     params=SynthParams,
     inputs={},
     outputs={

@@ -321,3 +321,19 @@ def test_stairs_one_frame_and_upright_gait() -> None:
     frames = np.arange(len(hip_y))
     detrended = hip_y - np.polyval(np.polyfit(frames, hip_y, 1), frames)
     assert np.ptp(detrended) > 10, f"hip height varies by {np.ptp(detrended):.1f} px only"
+
+
+@pytest.mark.parametrize("frames", [90, 150, 300, 600])
+def test_walker_stays_in_the_frame_on_long_clips(frames):
+    """The walk crosses the frame once over the clip; a longer walk is drawn smaller, so every part
+    is inside the 640x480 frame on every frame (before: from 150 frames on, the walker started half
+    outside the frame, measured leftmost x -37.6 px at 150 frames, -319 px at 300)."""
+    truth = figure_truth(SynthParams(figure="walker", frames=frames))
+    pts = np.concatenate(list(truth.world_polygons.values()), 1)  # (T, N, 2)
+    assert pts[..., 0].min() >= 0 and pts[..., 0].max() <= 640, (
+        pts[..., 0].min(),
+        pts[..., 0].max(),
+    )
+    assert pts[..., 1].min() >= 0 and pts[..., 1].max() <= 480
+    if frames <= 120:  # short clips keep the full-size figure
+        assert truth.meta.get("step_px") == pytest.approx(62.0)
