@@ -277,13 +277,78 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
         )
 
 
+def shirt_flow_path(video, polygon: np.ndarray, rows: tuple[int, int], window: int = 15):
+    """Displacement (T, 2) px since frame 0 of the pixels of ``polygon`` between image rows
+    ``rows`` (eroded by 3 px), followed frame to frame by the median of OpenCV's dense Farneback
+    flow over them (the region carried by its own accumulated flow): a measure that shares nothing
+    with track.parts. NaN once a tenth of the region is off the frame."""
+    import cv2
+
+    from nodes.track import raster
+
+    w, h = video.size
+    mask = raster([polygon], (0, 0, w, h))
+    mask[: rows[0]], mask[rows[1] :] = 0, 0
+    ys, xs = np.nonzero(cv2.erode(mask, np.ones((7, 7), np.uint8)))
+    pos, path, prev = np.zeros(2), [np.zeros(2)], None
+    for frame in video.frames():
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if prev is not None:
+            flow = cv2.calcOpticalFlowFarneback(prev, grey, None, 0.5, 4, window, 3, 7, 1.5, 0)
+            q = np.round(np.stack([xs, ys], 1) + pos).astype(int)
+            ok = (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
+            if ok.mean() < 0.9:
+                path.append(np.full(2, np.nan))
+            else:
+                pos = pos + np.median(flow[q[ok, 1], q[ok, 0]], 0)
+                path.append(pos.copy())
+        prev = grey
+    return np.asarray(path), np.array([xs.mean(), ys.mean()])
+
+
+def test_walk_torso_follows_its_shirt(shared_data: Path) -> None:
+    """No silent slip of the torso (checked shirt, arms folded): where found, the tracked torso
+    carries its shirt's pixels (rows 142-200 of frame 48: chest and folded arms) where dense optical
+    flow takes them, within 3 px on every frame.
+
+    Measured: 2.1 px at worst over the 79 of its 82 found frames the flow can follow (Farneback
+    window 15 px; 3.0 px with 21 px).
+    The torso is not one rigid body in this clip, though: by the same measure its belt falls
+    behind the tracked pose by 4.7 px at frame 40 and 10.6 px at frame 70, its head by 4.3 and
+    15.3 px (window 21; 2.7-5.1 and 9.7-10.7 px for the belt over windows 15-31). They move more
+    slowly than the shirt and folded arms, a steady 2.5-3% of the distance walked for the belt,
+    as parts nearer the camera would (the shirt's side and the arms are nearer than the belt's
+    visible edges and the head), and the silhouette widens at the back as the walker passes the
+    camera (the back edge 20 px behind the tracked back edge by frame 75, the front edge within
+    2.5 px). The "slip" of the earlier report is this, not a jump by a period of the checks."""
+    video, polygons, tracks, _graph = recover_walk(shared_data)
+    found = ~tracks.lost["torso"]
+    # the walker leaves the frame from frame ~80 of 97 (measured: found on 82)
+    assert found.sum() >= 78, f"torso found on {found.sum()} of {len(tracks)} frames"
+    path, centre = shirt_flow_path(video, polygons["torso"], (142, 200))
+    tracked = np.array([apply_one(A, centre) - centre for A in tracks.transforms["torso"]])
+    d = np.linalg.norm(tracked - path, axis=1)
+    measured = found & np.isfinite(d)
+    assert measured.sum() >= 75, f"shirt followed on {measured.sum()} found frames"
+    worst = int(np.argmax(np.where(measured, d, -1)))
+    assert d[worst] <= 3.0, f"torso {d[worst]:.1f} px off its shirt's flow at frame {worst}"
+
+
+def apply_one(A: np.ndarray, point: np.ndarray) -> np.ndarray:
+    return A[:, :2] @ point + A[:, 2]
+
+
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured (drawn polygons, tracker versions of 14 Dec): track.parts loses thigh_far in "
-        "57-82, shin_far 19-48, foot_far 22-23 of 97 frames (dark jeans behind the near leg), "
-        "and no pivot joins thigh_far to the torso or the other thigh, so doll.build keeps "
-        "torso + near leg and drops thigh_far, shin_far, foot_far"
+        "measured (drawn polygons, track.parts v4, track.hinged of 14 Dec): thigh_far is lost on "
+        "82, shin_far 36, foot_far 21 of 97 frames (dark jeans behind the near leg); track.hinged "
+        "hinges nothing: the best hinges of the thighs on the torso cost 9.7 (thigh_far, on the "
+        "hip it shares with thigh_near) and 9.9 grey levels (thigh_near), limit 7; even where "
+        "track.parts finds it, the near thigh's frame-0 pixels at its tracked pose cost 8.7 "
+        "(median; 7.4-11.3 quartiles), and moving the torso onto its belt's optical flow leaves "
+        "9.4 and 10.2, so the torso's pose is not what stops it (and 8 of thigh_far's 15 found "
+        "frames are on the near leg); doll.build drops the far leg (docs/hinge.md, 'Real walk')"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
