@@ -26,6 +26,7 @@ from nodes.pivots import (
     WORLD,
     _adjacent,
     apply_transforms,
+    invert_transforms,
     pivot_global,
     signed_distance,
     tracked_frames,
@@ -520,6 +521,99 @@ def refine_joints(
     return out
 
 
+def depth_votes(
+    frames, tracks: PartTracks, hinged: dict[str, np.ndarray], min_pixels: int
+) -> np.ndarray:
+    """Occlusion votes (n, n; [i, j]: i seen in front of j) on the frames a part was hinged.
+
+    track.parts votes only where both parts are found, so a part it lost (a far thigh behind the
+    near leg) has no depth order with the parts it passes behind. The same rule is applied on each
+    hinged frame: where the hinged part's polygon overlaps another known part's, the frame's pixels
+    are compared with each part's frame-0 pixels fetched through its motion, and the part whose
+    fetched pixels match is in front. Only pixels the two motions send to frame-0 places 1.5 px
+    or more apart count, and the two mean differences must differ by max(1.5, 20%) grey levels.
+
+    ``hinged``: per part, (T,) bool frames it was hinged. Frames: BGR or grey, the tracks' clip.
+    """
+    import cv2
+
+    names = list(tracks.names)
+    votes = np.zeros((len(names), len(names)), np.int64)
+    known = {q: tracked_frames(tracks, q) for q in names}
+    ref = {q: np.asarray(tracks.reference[q], float) for q in names}
+    grey0 = None
+    for t, frame in enumerate(frames):
+        if t >= len(tracks):
+            break
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+        grey = grey.astype(np.float32)
+        if grey0 is None:
+            grey0 = grey
+        now = {
+            q: apply_transforms(tracks.transforms[q][t : t + 1], ref[q])[0]
+            for q in names
+            if known[q][t]
+        }
+        for p, take in hinged.items():
+            if not take[t]:
+                continue
+            for q, poly_q in now.items():
+                if q == p:
+                    continue
+                e = overlap_errors(grey, grey0, now[p], poly_q, tracks, p, q, t, min_pixels)
+                if e is None:
+                    continue
+                e_p, e_q = e
+                if abs(e_p - e_q) > max(1.5, 0.2 * max(e_p, e_q)):
+                    i, j = names.index(p), names.index(q)
+                    votes[(i, j) if e_p < e_q else (j, i)] += 1
+    return votes
+
+
+def overlap_errors(
+    grey: np.ndarray,
+    grey0: np.ndarray,
+    poly_p: np.ndarray,
+    poly_q: np.ndarray,
+    tracks: PartTracks,
+    p: str,
+    q: str,
+    t: int,
+    min_pixels: int,
+) -> tuple[float, float] | None:
+    """Mean grey difference of the frame's overlap pixels from p's and from q's frame-0 pixels
+    fetched through their motions (informative pixels only), or None with too few of them."""
+    import cv2
+
+    h, w = grey.shape
+    lo = np.floor(np.maximum(np.maximum(poly_p.min(0), poly_q.min(0)), 0)).astype(int)
+    hi = np.ceil(np.minimum(np.minimum(poly_p.max(0), poly_q.max(0)), (w - 1, h - 1))).astype(int)
+    if np.any(hi - lo < 3):
+        return None
+    masks = []
+    for poly in (poly_p, poly_q):
+        m = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
+        cv2.fillPoly(m, [np.round(poly - lo).astype(np.int32)], 1)
+        masks.append(cv2.erode(m, np.ones((3, 3), np.uint8)))
+    ys, xs = np.nonzero(masks[0] & masks[1])
+    if len(xs) < min_pixels:
+        return None
+    pix = np.stack([xs + lo[0], ys + lo[1]], 1).astype(np.float64)
+    back = [
+        apply_transforms(invert_transforms(tracks.transforms[n][t : t + 1]), pix)[0] for n in (p, q)
+    ]
+    informative = np.sum((back[0] - back[1]) ** 2, 1) > 1.5**2
+    if informative.sum() < min_pixels:
+        return None
+    cur = grey[ys[informative] + lo[1], xs[informative] + lo[0]]
+    errors = []
+    for b in back:
+        b = b[informative].astype(np.float32)
+        fetched = cv2.remap(grey0, b[None, :, 0], b[None, :, 1], cv2.INTER_LINEAR)[0]
+        errors.append(float(np.mean(np.abs(cur - fetched))))
+    return errors[0], errors[1]
+
+
 # --- the re-fit ---------------------------------------------------------------------------------
 def hinge_parts(
     video_frames, tracks: PartTracks, pivots: PivotGraph, params: HingeParams
@@ -536,6 +630,7 @@ def hinge_parts(
     ref = {n: np.asarray(tracks.reference[n], float) for n in names}
     report: dict = {"hinged": {}, "rejected": {}, "messages": []}
     points: dict[str, int] = {}
+    hinged_frames: dict[str, np.ndarray] = {}
 
     todo = {n for n in names if lost[n].any() and known[n].any()}
     done = {n for n in names if n not in todo}
@@ -589,6 +684,7 @@ def hinge_parts(
             known[p] = known[p] | take
             lost[p] = lost[p] & ~take
             confidence[p][take] = 0.5 * np.clip(1 - best.path_cost[take] / params.truncate, 0, 1)
+            hinged_frames[p] = take
             report["hinged"][p] = {
                 "parent": best.parent,
                 "joint": [float(best.joint[0]), float(best.joint[1])],
@@ -639,6 +735,21 @@ def hinge_parts(
         start_frame=tracks.start_frame,
         meta={**tracks.meta, "hinged": report["hinged"]},
     )
+    if hinged_frames:
+        votes = depth_votes(
+            video_frames(tracks.start_frame, tracks.start_frame + T),
+            out,
+            hinged_frames,
+            params.min_points,
+        )
+        out.occlusion = np.asarray(tracks.occlusion) + votes
+        report["depth_votes"] = votes.tolist()
+        for i, j in zip(*np.nonzero(votes), strict=True):
+            if votes[i, j] > votes[j, i]:
+                report["messages"].append(
+                    f"depth: {names[i]!r} in front of {names[j]!r} on {int(votes[i, j])} hinged "
+                    f"frames (behind on {int(votes[j, i])})"
+                )
     graph = PivotGraph(
         names=list(pivots.names), edges=edges, messages=list(pivots.messages) + report["messages"]
     )
@@ -672,7 +783,7 @@ def _with_hinge_edge(edges: list[dict], c: Candidate, frames: int, T: int) -> li
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=1,
+    version=2,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

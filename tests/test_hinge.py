@@ -133,6 +133,43 @@ def test_bvh_walker_hinge_joints_near_truth(bvh_walker) -> None:
         assert np.allclose(edge["pivot_in"][report["hinged"][name]["parent"]], joint)
 
 
+@pytest.mark.slow
+def test_bvh_walker_doll_parents_pivots_and_hinged_depth(bvh_walker) -> None:
+    """doll.build on the hinged tracks: every part it keeps has its true parent, every joint is
+    within the issue's bound (2 px or 2% of the child), and every overlapping pair with a hinged
+    part is in the true depth order. track.parts casts no vote between the torso and the far
+    thigh (it lost the thigh), so before the hinge's own votes the torso ranked behind the far leg
+    (measured: rank 8 of 9); now 21 hinged frames put it in front. Only the far arm (no pixel on
+    frame 0) is dropped."""
+    from doll_truth import child_length, overlapping_pairs
+
+    from nodes.doll import DollParams, build_doll
+    from nodes.kinematics import world_pivots
+
+    _video, truth, _tracks, hinged, graph, report = bvh_walker
+    doll, pose, doll_report = build_doll(hinged, graph, DollParams(unjoined="drop"))
+    assert set(doll_report["dropped"]) <= {"upper_arm_L", "forearm_L"}
+    true_parent = {p.name: p.parent for p in truth.doll.parts}
+    assert {p.name: p.parent for p in doll.parts} == {
+        p.name: true_parent[p.name] for p in doll.parts
+    }
+    est = world_pivots(doll, pose)
+    for p in doll.parts:
+        if p.parent is not None:
+            err = float(np.median(np.linalg.norm(est[p.name] - truth.world_pivots[p.name], axis=1)))
+            assert err <= max(2.0, 0.02 * child_length(truth, p.name)), (p.name, err)
+    true_depth = {p.name: p.depth for p in truth.doll.parts}
+    kept = set(doll.names)
+    checked = 0
+    for a, b in overlapping_pairs(truth):
+        if a in kept and b in kept and ({a, b} & set(report["hinged"])):
+            checked += 1
+            got = np.sign(doll_report["depth"][a] - doll_report["depth"][b])
+            assert got == np.sign(true_depth[a] - true_depth[b]), (a, b)
+    assert checked >= 10
+    assert "depth: 'torso' in front of 'thigh_L'" in "\n".join(report["messages"])
+
+
 def test_bvh_walker_far_arm_hidden_on_frame_0_is_explained(bvh_walker) -> None:
     """The far upper arm shows no pixel on the first frame (behind the torso and near arm): it is
     not hinged, and the message says why."""
