@@ -332,6 +332,7 @@ SILHOUETTE_RATIO = 0.5  # colour bins less than this part-vs-scene ratio score 0
 SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projections before their edges are taken
 PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
 MIN_VOTE_MARGIN = 2  # a depth order is believed once it leads by this many votes
+SMALL_OVERLAP_PX = 8  # informative pixels below which an overlap is not even pooled
 
 
 def silhouette_edges(bp: np.ndarray) -> np.ndarray:
@@ -648,6 +649,9 @@ class Tracker:
         self.prev_gray = self.ref_gray
         n = len(self.names)
         self.votes = np.zeros((n, n), np.int64)
+        # small overlaps (a joint's): per pair, summed |error| of a's and b's reference, pixels,
+        # frames; decided once pooled over the clip (``pooled_votes``)
+        self.small = np.zeros((n, n, 4), np.float64)
         self.frame = 0  # index in the clip from start_frame
         self.start = int(start_frame)  # clip frame of index 0, for messages
         self._check_outlines(polygons)
@@ -1339,7 +1343,8 @@ class Tracker:
                 back_a = apply(invert(self.parts[a].A), pix)
                 back_b = apply(invert(self.parts[b].A), pix)
                 informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
-                if np.count_nonzero(informative) < self.params.min_overlap:
+                n_info = np.count_nonzero(informative)
+                if n_info < SMALL_OVERLAP_PX:
                     continue
                 cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
                 errors = []
@@ -1349,12 +1354,31 @@ class Tracker:
                     ref = cv2.remap(self.ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
                     errors.append(float(np.mean(np.abs(cur - ref.astype(np.float32)))))
                 ea, eb = errors
-                if abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
-                    i, j = self.names.index(a), self.names.index(b)
+                i, j = self.names.index(a), self.names.index(b)
+                if n_info < self.params.min_overlap:
+                    self.small[i, j] += (ea * n_info, eb * n_info, n_info, 1)
+                elif abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
                     if ea < eb:
                         self.votes[i, j] += 1
                     else:
                         self.votes[j, i] += 1
+
+    def pooled_votes(self) -> np.ndarray:
+        """Votes (n, n) for pairs whose overlap stays below ``min_overlap`` on every frame (two
+        limbs meeting at a joint): their small overlaps' errors pooled over the clip decide, as
+        one frame's would (max(1.5, 20%) grey levels), once they hold ``min_overlap`` pixels; the
+        winner gets a vote per frame pooled. Pairs with votes of their own are left as voted."""
+        out = np.zeros_like(self.votes)
+        n = len(self.names)
+        for i in range(n):
+            for j in range(i + 1, n):
+                sa, sb, pixels, frames = self.small[i, j]
+                if self.votes[i, j] + self.votes[j, i] > 0 or pixels < self.params.min_overlap:
+                    continue
+                ea, eb = sa / pixels, sb / pixels
+                if abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
+                    out[(i, j) if ea < eb else (j, i)] = int(frames)
+        return out
 
     def result(self, fps: float, start_frame: int) -> PartTracks:
         events = [e for s in self.parts.values() for e in s.events]
@@ -1378,7 +1402,7 @@ class Tracker:
             inliers={k: np.asarray(v, np.int64) for k, v in self.inliers.items()},
             confidence={k: np.asarray(v, np.float64) for k, v in self.confidence.items()},
             lost={k: np.asarray(v, bool) for k, v in self.lost.items()},
-            occlusion=self.votes + self.prior,
+            occlusion=self.votes + self.pooled_votes() + self.prior,
             fps=float(fps),
             size=self.size,
             start_frame=int(start_frame),
@@ -1462,7 +1486,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=4,
+    version=5,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

@@ -134,13 +134,14 @@ def test_bvh_walker_hinge_joints_near_truth(bvh_walker) -> None:
 
 
 @pytest.mark.slow
-def test_bvh_walker_doll_parents_pivots_and_hinged_depth(bvh_walker) -> None:
+def test_bvh_walker_doll_parents_pivots_and_depth(bvh_walker) -> None:
     """doll.build on the hinged tracks: every part it keeps has its true parent, every joint is
-    within the issue's bound (2 px or 2% of the child), and every overlapping pair with a hinged
-    part is in the true depth order. track.parts casts no vote between the torso and the far
-    thigh (it lost the thigh), so before the hinge's own votes the torso ranked behind the far leg
-    (measured: rank 8 of 9); now 21 hinged frames put it in front. Only the far arm (no pixel on
-    frame 0) is dropped."""
+    within the issue's bound (2 px or 2% of the child), and every overlapping pair (17) is in the
+    true depth order. track.parts casts no vote between the torso and the far thigh (it lost the
+    thigh), so before the hinge's own votes the torso ranked behind the far leg (measured: rank 8
+    of 9); now 21 hinged frames put it in front. The near elbow's overlap never reaches
+    min_overlap on one frame (0 votes; the forearm ranked behind the upper arm) and is decided by
+    track.parts v5's pooled small overlaps. Only the far arm (no pixel on frame 0) is dropped."""
     from doll_truth import child_length, overlapping_pairs
 
     from nodes.doll import DollParams, build_doll
@@ -162,11 +163,11 @@ def test_bvh_walker_doll_parents_pivots_and_hinged_depth(bvh_walker) -> None:
     kept = set(doll.names)
     checked = 0
     for a, b in overlapping_pairs(truth):
-        if a in kept and b in kept and ({a, b} & set(report["hinged"])):
+        if a in kept and b in kept:
             checked += 1
             got = np.sign(doll_report["depth"][a] - doll_report["depth"][b])
             assert got == np.sign(true_depth[a] - true_depth[b]), (a, b)
-    assert checked >= 10
+    assert checked >= 17
     assert "depth: 'torso' in front of 'thigh_L'" in "\n".join(report["messages"])
 
 
