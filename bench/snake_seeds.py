@@ -6,8 +6,13 @@ The bound of issue 4 is 0.90 per part. Prints a table (worst part and IoU per ca
 writes bench/results/snake_seeds.json. Decoded frames are cached in bench/results/snake_cache/
 (delete it when synth changes).
 
+The mocap walker (figure ``bvh``, dataset-1_walk_normal_001.bvh, 60 frames: the figure is placed
+relative to the clip's middle, so frame 0 depends on the clip length) is measured too, seeds
+``--bvh-seeds`` (0-2), per part with its visibility on frame 0 (the part's truth polygon minus the
+polygons of nearer parts, ``Part.depth``); the bound counts the parts at least half visible.
+
     .venv/bin/python bench/snake_seeds.py [--seeds 0 1 2 3 4] [--figures walker ...]
-        [--method snake] [--out bench/results/snake_seeds.json]
+        [--bvh-seeds 0 1 2] [--method snake] [--out bench/results/snake_seeds.json]
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from nodes.snake import SnakeParams, fit_contours, polygon_iou  # noqa: E402
+from nodes.snake import SnakeParams, fit_contours, polygon_iou, rasterise  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.types import Contours  # noqa: E402
 
@@ -65,6 +70,58 @@ def load_case(figure: str, texture: str, seed: int) -> dict:
     }
 
 
+BVH_PATH = REPO.parent / "shared" / "data" / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+BVH_FRAMES = 60
+MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are reported, not bounded
+
+
+def load_bvh_case(seed: int, bvh: Path = BVH_PATH) -> dict:
+    """Frame 0 of the mocap walker (640x480, noise 3, h264, 60 frames), outlines, truth, depth."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    path = CACHE / f"bvh_walk_{seed}.npz"
+    if not path.exists():
+        params = SynthParams(
+            figure="bvh",
+            width=640,
+            height=480,
+            frames=BVH_FRAMES,
+            noise_sigma=3.0,
+            compression="h264",
+            bvh_path=str(bvh),
+            seed=seed,
+        )
+        with tempfile.TemporaryDirectory() as tmp:
+            video, contours, truth = synthesize(params, Path(tmp))
+            frame = video.frame(0)
+        arrays = {"frame": frame}
+        for part in truth.doll.parts:
+            arrays[f"outline:{part.name}"] = contours.parts[part.name]
+            arrays[f"truth:{part.name}"] = truth.world_polygons[part.name][0]
+            arrays[f"depth:{part.name}"] = np.array(part.depth)
+        np.savez_compressed(path, **arrays)
+    data = np.load(path)
+    names = [k.split(":", 1)[1] for k in data.files if k.startswith("outline:")]
+    return {
+        "frame": data["frame"],
+        "outlines": {n: data[f"outline:{n}"] for n in names},
+        "truth": {n: data[f"truth:{n}"] for n in names},
+        "depth": {n: int(data[f"depth:{n}"]) for n in names},
+    }
+
+
+def visibility(truth: dict[str, np.ndarray], depth: dict[str, int], size: tuple[int, int]):
+    """Per part: the fraction of its truth polygon's pixels that no nearer part's polygon covers."""
+    masks = {n: rasterise(p, size) for n, p in truth.items()}
+    out = {}
+    for n, mask in masks.items():
+        shown = mask.copy()
+        for other, m in masks.items():
+            if depth[other] < depth[n]:
+                shown &= ~m
+        out[n] = float(shown.sum() / max(mask.sum(), 1))
+    return out
+
+
 def run_case(case: dict, params: SnakeParams) -> tuple[dict[str, float], float]:
     """IoU per part and the fit's wall time (s)."""
     frame = case["frame"]
@@ -82,6 +139,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     parser.add_argument("--figures", nargs="+", default=list(FIGURES))
     parser.add_argument("--textures", nargs="+", default=list(TEXTURES))
+    parser.add_argument("--bvh-seeds", type=int, nargs="*", default=[0, 1, 2])
     parser.add_argument("--method", default="snake")
     parser.add_argument("--out", type=Path, default=REPO / "bench/results/snake_seeds.json")
     args = parser.parse_args()
@@ -140,6 +198,37 @@ def main() -> None:
             else "-"
         )
     )
+    bvh_rows = []
+    if args.bvh_seeds and BVH_PATH.exists():
+        print(f"\nbvh walker ({BVH_PATH.name}, {BVH_FRAMES} frames): IoU (visibility on frame 0)")
+        for seed in args.bvh_seeds:
+            case = load_bvh_case(seed)
+            ious, elapsed = run_case(case, params)
+            shown = visibility(case["truth"], case["depth"], case["frame"].shape[1::-1])
+            counted = {n: v for n, v in ious.items() if shown[n] >= MIN_VISIBLE}
+            worst = min(counted, key=counted.get)
+            bvh_rows.append(
+                dict(
+                    seed=seed,
+                    ious={n: round(v, 4) for n, v in ious.items()},
+                    visibility={n: round(v, 3) for n, v in shown.items()},
+                    worst_counted=worst,
+                    worst_counted_iou=round(counted[worst], 4),
+                    below=[n for n, v in counted.items() if v < BOUND],
+                    seconds=round(elapsed, 3),
+                )
+            )
+            print(
+                f"seed {seed}: "
+                + " ".join(
+                    f"{n} {v:.3f}{'*' if n in counted and v < BOUND else ''}({shown[n]:.2f})"
+                    for n, v in ious.items()
+                )
+            )
+            print(
+                f"  parts >= {MIN_VISIBLE:.0%} visible: worst {worst} {counted[worst]:.3f}, "
+                f"{len(bvh_rows[-1]['below'])} of {len(counted)} below {BOUND}"
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(
         json.dumps(
@@ -148,6 +237,7 @@ def main() -> None:
                 "bound": BOUND,
                 "machine": platform.platform(),
                 "cases": rows,
+                "bvh": bvh_rows,
             },
             indent=1,
         )

@@ -177,3 +177,91 @@ def test_depth_order_from_colour_matches_truth(figure: str) -> None:
     judged = {(p, q): f for (p, q), f in front.items() if f is not None}
     wrong = [(p, q) for (p, q), f in judged.items() if f != (depth[p] < depth[q])]
     assert len(judged) >= 6 and not wrong, f"{figure}: {len(judged)} judged, wrong {wrong}"
+
+
+# --- the mocap walker (figure "bvh"): thin limbs over a textured torso --------------------------
+BVH_SEEDS = (0, 1, 2)
+MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are measured, not bounded
+
+
+@pytest.fixture(scope="module")
+def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict, dict]]:
+    """Per seed: (IoU per part, visibility per part on frame 0) of the default snake on the bvh
+    walker, 640x480, noise 3, h264, 60 frames (frame 0 depends on the clip length: the walker
+    is placed relative to the clip's middle)."""
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    if not bvh.exists():
+        pytest.skip(f"{bvh} not present")
+    out = {}
+    for seed in BVH_SEEDS:
+        params = synth.SynthParams(
+            figure="bvh",
+            width=640,
+            height=480,
+            frames=60,
+            noise_sigma=3.0,
+            compression="h264",
+            bvh_path=str(bvh),
+            seed=seed,
+        )
+        video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(f"bvh{seed}"))
+        polygons = fit_contours(video.frame(0), contours, SnakeParams())
+        world = {n: truth.world_polygons[n][0] for n in polygons}
+        masks = {n: rasterise(p, video.size) for n, p in world.items()}
+        depth = {p.name: p.depth for p in truth.doll.parts}
+        shown = {}
+        for n, mask in masks.items():
+            visible = mask.copy()
+            for other, m in masks.items():
+                if depth[other] < depth[n]:
+                    visible &= ~m
+            shown[n] = float(visible.sum() / max(mask.sum(), 1))
+        ious = {n: polygon_iou(p, world[n], video.size) for n, p in polygons.items()}
+        out[seed] = (ious, shown)
+    return out
+
+
+# measured 14 Dec, snake.fit v3 (docs/snake.md "bvh walker"): IoU on seeds 0 / 1 / 2
+BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R")  # 0.921-0.967
+BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
+    "foot_L": 0.82,  # 0.849 / 0.900 / 0.875, 57% visible (the near shin hides its top)
+    "foot_R": 0.86,  # 0.896 / 0.921 / 0.908
+    "upper_arm_R": 0.77,  # 0.885 / 0.933 / 0.799: torso blotches taken for its boundary
+    "forearm_R": 0.66,  # 0.689 / 0.706 / 0.728: the torso's colour over the torso
+}
+
+
+@pytest.mark.slow
+def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
+    """Mocap walker, seeds 0-2: which parts are >= 50% visible on frame 0 (shin_L 53%, foot_L
+    57%, torso 67%, thigh_R 74%, upper_arm_R 83%, shin_R 88%, foot_R and forearm_R 100%; thigh_L
+    26%, forearm_L 22%, upper_arm_L 0% are reported only), the four that meet the issue's 0.90
+    (measured 0.908-0.967) and floors under the four that do not (measured in BVH_SHORT), so a
+    change that makes them worse fails here. The full bound is test_bvh_walker_issue_bound."""
+    for seed, (ious, shown) in bvh_walker_fits.items():
+        counted = {n for n, v in shown.items() if v >= MIN_VISIBLE}
+        assert counted == set(BVH_MEET_BOUND) | set(BVH_SHORT), f"seed {seed}: visible {shown}"
+        for name in BVH_MEET_BOUND:
+            assert ious[name] >= IOU_BOUND, f"seed {seed} {name}: IoU {ious[name]:.3f}"
+        for name, floor in BVH_SHORT.items():
+            assert ious[name] >= floor, f"seed {seed} {name}: IoU {ious[name]:.3f} < {floor}"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="forearm_R (the torso's palette colour, lying on the torso: 0.69-0.73, the level of "
+    "the outline moved in by the median looseness, 0.68-0.75), upper_arm_R, the feet: "
+    "docs/snake.md 'bvh walker'",
+)
+def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
+    """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
+    0.90, seeds 0-2. Not met (4 of 8 parts below on seed 0, 1 on seed 1, 3 on seed 2); strict,
+    so it reports when a change meets it."""
+    below = {
+        (seed, n): round(ious[n], 3)
+        for seed, (ious, shown) in bvh_walker_fits.items()
+        for n in ious
+        if shown[n] >= MIN_VISIBLE and ious[n] < IOU_BOUND
+    }
+    assert not below, f"below {IOU_BOUND}: {below}"
