@@ -221,11 +221,11 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
     return out
 
 
-# measured 14 Dec, snake.fit v3 (docs/snake.md "bvh walker"): IoU on seeds 0 / 1 / 2
-BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R")  # 0.921-0.967
+# measured 14 Dec, snake.fit v3 (docs/snake.md "The mocap walker"): IoU on seeds 0 / 1 / 2
+BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R")  # 0.908-0.967
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
     "foot_L": 0.82,  # 0.849 / 0.900 / 0.875, 57% visible (the near shin hides its top)
-    "foot_R": 0.86,  # 0.896 / 0.921 / 0.908
+    "foot_R": 0.86,  # 0.896 / 0.920 / 0.908
     "upper_arm_R": 0.77,  # 0.885 / 0.933 / 0.799: torso blotches taken for its boundary
     "forearm_R": 0.66,  # 0.689 / 0.706 / 0.728: the torso's colour over the torso
 }
