@@ -402,7 +402,7 @@ def evaluate_candidates(
                 refs[c.part] = (pts, vals)
         for c in candidates:
             pts, vals = refs[c.part]
-            if len(pts) < params.min_points or not known[c.parent][t] or known[c.part][t]:
+            if len(pts) < params.min_points or not known[c.parent][t]:
                 continue
             A_par = transforms[c.parent][t : t + 1]
             joint_t = apply_transforms(A_par, c.joint)[0, 0]
@@ -433,13 +433,24 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     measured = (c.visible >= params.min_visible) & (
         c.visible * c.extra["points"] >= params.min_points
     )
-    # frames where the part itself was tracked anchor the path at the tracked angle
+    # frames where the part itself was tracked anchor the path at the tracked angle, unless the
+    # images say the tracked pose is wrong: its cost is contrast and 1.5x above the frame's best
+    # (a few points of a mostly hidden part pin a similarity poorly; the hinge has one unknown)
     found = tracked_frames(tracks, c.part)
     anchor = np.zeros_like(c.cost)
+    overrule = np.zeros(len(found), bool)
     if found.any():
         phi = transform_angles(tracks.transforms[c.part][found])
         d = np.abs((grid[None, :] - phi[:, None] + np.pi) % (2 * np.pi) - np.pi)
-        anchor[found] = np.minimum(np.degrees(d), 10.0) * 0.5
+        at_tracked = c.seen_cost[found, np.argmin(d, 1)]
+        seen = np.where(
+            measured[found] & np.isfinite(c.seen_cost[found]), c.seen_cost[found], np.inf
+        )
+        best = seen.min(1)  # inf on frames not measured: never wrong there
+        with np.errstate(invalid="ignore"):
+            wrong = (at_tracked > best + params.contrast) & (at_tracked > 1.5 * best)
+        overrule[np.nonzero(found)[0][wrong]] = True
+        anchor[found & ~overrule] = np.minimum(np.degrees(d[~wrong]), 10.0) * 0.5
     path = smooth_path(
         c.cost,
         int(round(params.max_step_deg / params.angle_step_deg)),
@@ -448,9 +459,10 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     )
     c.angles = refine_on_grid(c.cost, path, grid)
     c.path_cost = np.where(measured, c.seen_cost, np.nan)[np.arange(len(path)), path]
-    ok = np.isfinite(c.path_cost)
+    ok = np.isfinite(c.path_cost) & ~found  # scored where track.parts lost the part
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
+    c.extra["overrule"] = overrule
 
 
 def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
@@ -674,22 +686,26 @@ def hinge_parts(
         if chosen and params.refine_joint_px > 0:
             chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params)
         for p, best in chosen.items():
-            take = lost[p] & best.extra["measured"] & known[best.parent]
-            take &= best.path_cost <= params.part_cost * params.hidden_cost
-            take &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
+            fits = np.isfinite(best.path_cost) & known[best.parent]
+            fits &= best.path_cost <= params.part_cost * params.hidden_cost
+            fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
+            take = lost[p] & fits
+            corrected = best.extra["overrule"] & fits
             scale = transform_scales(transforms[best.parent])
             A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
-            guess = lost[p] & known[best.parent]
+            guess = (lost[p] & known[best.parent]) | corrected
             transforms[p][guess] = A_h[guess]
             known[p] = known[p] | take
             lost[p] = lost[p] & ~take
-            confidence[p][take] = 0.5 * np.clip(1 - best.path_cost[take] / params.truncate, 0, 1)
-            hinged_frames[p] = take
+            hinge_conf = 0.5 * np.clip(1 - best.path_cost / params.truncate, 0, 1)
+            confidence[p][take | corrected] = hinge_conf[take | corrected]
+            hinged_frames[p] = take | corrected
             report["hinged"][p] = {
                 "parent": best.parent,
                 "joint": [float(best.joint[0]), float(best.joint[1])],
                 "source": best.source,
                 "frames": int(take.sum()),
+                "corrected": int(corrected.sum()),
                 "still_lost": int(lost[p].sum()),
                 "cost": float(best.score),
                 "candidates": best.extra["candidates"],
@@ -697,7 +713,8 @@ def hinge_parts(
             report["messages"].append(
                 f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
                 f"{best.joint[1]:.1f}) px ({best.source}): found on {int(take.sum())} more "
-                f"frames, still lost on {int(lost[p].sum())} of {T}"
+                f"frames, still lost on {int(lost[p].sum())} of {T}; {int(corrected.sum())} "
+                f"tracked frames re-fitted (the images fit the hinge better than track.parts' pose)"
             )
             edges = _with_hinge_edge(edges, best, int(take.sum()), T)
             todo.discard(p)

@@ -762,9 +762,15 @@ _PALETTE = np.array(
         [60, 110, 230],
         [150, 180, 40],
         [200, 80, 110],
+        [230, 150, 40],
+        [40, 210, 170],
+        [130, 40, 220],
+        [210, 160, 210],
     ],
     float,
-)  # BGR, saturated: parts stand out from the muted background
+)  # BGR, saturated: parts stand out from the muted background; 14 colours, so no two parts of a
+# figure share one (the bvh doll has 11: with 10, its near forearm got the torso's orange and lay
+# on the torso, snake IoU 0.69-0.73)
 
 
 def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: float) -> np.ndarray:
@@ -1138,7 +1144,7 @@ def synthesize(
 
 @node(
     "synth.figure",
-    version=3,
+    version=4,
     params=SynthParams,
     inputs={},
     outputs={

@@ -414,6 +414,15 @@ def _signed_area(poly: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+# frame-0 cue, one outline inside the other: its edge contrast over the texture's baseline above
+# EDGE_SEEN: it is in front; below EDGE_UNSEEN: behind. Measured on the first frames of 6 figures x
+# 5 seeds (107-111 pairs decided): EDGE_UNSEEN 0.8 and 0.85 both make 8 wrong calls (thighs at the
+# hip), 0.85 one more right one (the bvh walker's far upper arm, wholly behind the torso: 0.81;
+# undecided, track.parts followed the torso's texture with it); 0.9 makes 3 more wrong calls
+EDGE_SEEN = 1.3
+EDGE_UNSEEN = 0.85
+
+
 def first_frame_depth(
     frame: np.ndarray, polygons: dict[str, np.ndarray], names: list[str], min_samples: int = 6
 ) -> np.ndarray:
@@ -445,9 +454,9 @@ def first_frame_depth(
                     prior[(i, j) if sa > sb else (j, i)] = 1
             elif sa is not None or sb is not None:
                 k, other_k, s_k = (i, j, sa) if sa is not None else (j, i, sb)
-                if s_k > 1.3:
+                if s_k > EDGE_SEEN:
                     prior[k, other_k] = 1
-                elif s_k < 0.8:
+                elif s_k < EDGE_UNSEEN:
                     prior[other_k, k] = 1
     return prior
 

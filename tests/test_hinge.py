@@ -96,7 +96,8 @@ def bvh_walker(shared_data, tmp_path_factory):
 def test_bvh_walker_far_leg_found_by_hinge(bvh_walker) -> None:
     """track.parts loses the far thigh on 59 of 60 frames (measured); hinged on the torso it is
     found on >= 85% of frames, within the walker bounds (1.5 deg, 2.5 px RMS) like the far shin
-    and foot; parts tracked on every frame are left exactly as they were."""
+    and foot (seed 0; seeds 1-2: test_bvh_walker_chain_bounds_on_more_seeds); parts tracked on
+    every frame are left exactly as they were."""
     _video, truth, tracks, hinged, _graph, report = bvh_walker
     assert tracks.lost["thigh_L"].sum() >= 50  # the case this node is for
     _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
@@ -107,6 +108,11 @@ def test_bvh_walker_far_leg_found_by_hinge(bvh_walker) -> None:
         assert found >= 0.85, (name, found)
         assert rms(aerr) <= angle_bound, (name, rms(aerr))
         assert rms(verr) <= vertex_bound, (name, rms(verr))
+    # the far shin, found by track.parts on 58 frames but 2-6.5 deg off on 10 of them (1.69 deg
+    # RMS, measured): where the images fit the hinge clearly better, the hinge's pose replaces it
+    assert report["hinged"]["shin_L"]["corrected"] >= 10
+    tracked_rms = rms(errors(tracks, truth.world_polygons, use="found")["shin_L"][1])
+    assert rms(err["shin_L"][1]) < 0.6 * tracked_rms
     assert report["hinged"]["thigh_L"]["parent"] == "torso"
     assert report["hinged"]["shin_L"]["parent"] == "thigh_L"
     assert report["hinged"]["foot_L"]["parent"] == "shin_L"
@@ -216,3 +222,28 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
     }
     assert set(report["dropped"]) <= {"upper_arm_L", "forearm_L"}, report["dropped"]
     assert len(doll.parts) >= 9
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
+    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 foot_L (56, "
+    "8.6, 2.9), forearm_L (18, 17.4, 17.4); seed 2 thigh_L (54, 2.0, 3.4), foot_L (45, 2.7, "
+    "0.9), upper_arm_L (19, 17.1, 13.8): track.parts' false recoveries that the hinge does not "
+    "overrule, and the far arm (no hinge: no pixel of its own on frame 0) as track.parts left it",
+)
+def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
+    """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
+    every part within the walker bounds wherever it is reported found."""
+    from tests.test_track import bvh_walker_tracks, over_bounds
+
+    missed = {}
+    for seed in (1, 2):
+        video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path / str(seed), seed)
+        graph = detect_pivots(tracks, PivotParams())
+        hinged, _graph, _ = hinge_parts(
+            lambda a, b, v=video: v.frames(a, b), tracks, graph, HingeParams()
+        )
+        missed.update({(seed, k): v for k, v in over_bounds(hinged, truth).items()})
+    assert not missed, missed

@@ -221,13 +221,13 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
     return out
 
 
-# measured 14 Dec, snake.fit v3 (docs/snake.md "The mocap walker"): IoU on seeds 0 / 1 / 2
-BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R")  # 0.908-0.967
+# measured 14 Dec, snake.fit v3, synth.figure v4 (14 colours: before, the near forearm had the
+# torso's; docs/snake.md "The mocap walker"): IoU on seeds 0 / 1 / 2
+BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R")  # 0.908-0.967
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.82,  # 0.849 / 0.900 / 0.875, 57% visible (the near shin hides its top)
-    "foot_R": 0.86,  # 0.896 / 0.920 / 0.908
-    "upper_arm_R": 0.77,  # 0.885 / 0.933 / 0.799: torso blotches taken for its boundary
-    "forearm_R": 0.66,  # 0.689 / 0.706 / 0.728: the torso's colour over the torso
+    "foot_L": 0.82,  # 0.854 / 0.900 / 0.875, 57% visible (the near shin hides its top)
+    "upper_arm_R": 0.81,  # 0.849 / 0.941 / 0.845: torso blotches taken for its boundary
+    "forearm_R": 0.83,  # 0.866 / 0.912 / 0.897: a thin limb lying on the torso
 }
 
 
@@ -235,8 +235,8 @@ BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured
 def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
     """Mocap walker, seeds 0-2: which parts are >= 50% visible on frame 0 (shin_L 53%, foot_L
     57%, torso 67%, thigh_R 74%, upper_arm_R 83%, shin_R 88%, foot_R and forearm_R 100%; thigh_L
-    26%, forearm_L 22%, upper_arm_L 0% are reported only), the four that meet the issue's 0.90
-    (measured 0.908-0.967) and floors under the four that do not (measured in BVH_SHORT), so a
+    26%, forearm_L 22%, upper_arm_L 0% are reported only), the five that meet the issue's 0.90
+    (measured 0.908-0.967) and floors under the three that do not (measured in BVH_SHORT), so a
     change that makes them worse fails here. The full bound is test_bvh_walker_issue_bound."""
     for seed, (ious, shown) in bvh_walker_fits.items():
         counted = {n for n, v in shown.items() if v >= MIN_VISIBLE}
@@ -250,13 +250,13 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="forearm_R (the torso's palette colour, lying on the torso: 0.69-0.73, the level of "
-    "the outline moved in by the median looseness, 0.68-0.75), upper_arm_R, the feet: "
-    "docs/snake.md 'bvh walker'",
+    reason="forearm_R (0.866 / 0.912 / 0.897), upper_arm_R (0.849 / 0.941 / 0.845), foot_L "
+    "(0.854 / 0.900 / 0.875): thin limbs over the textured torso, the far foot under the near "
+    "shin; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
-    0.90, seeds 0-2. Not met (4 of 8 parts below on seed 0, 1 on seed 1, 3 on seed 2); strict,
+    0.90, seeds 0-2. Not met (3 of 8 parts below on seeds 0 and 2, 0 on seed 1); strict,
     so it reports when a change meets it."""
     below = {
         (seed, n): round(ious[n], 3)
