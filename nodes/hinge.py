@@ -463,6 +463,16 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
     c.extra["overrule"] = overrule
+    # a tracked angle the smooth path cannot reach (more than a frame's largest step away) is a
+    # jump of track.parts' that the clip's other frames contradict
+    if found.any():
+        gap = np.abs((c.angles[found] - phi + np.pi) % (2 * np.pi) - np.pi)
+        jumped = np.zeros(len(found), bool)
+        jumped[np.nonzero(found)[0][gap > np.radians(params.max_step_deg)]] = True
+        jumped[0] = False  # frame 0 defines the reference
+        c.extra["jumped"] = jumped
+    else:
+        c.extra["jumped"] = np.zeros(len(found), bool)
 
 
 def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
@@ -690,11 +700,15 @@ def hinge_parts(
             fits &= best.path_cost <= params.part_cost * params.hidden_cost
             fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
             take = lost[p] & fits
-            corrected = best.extra["overrule"] & fits
+            corrected = (best.extra["overrule"] | best.extra["jumped"]) & fits
+            # a jump the images cannot confirm either way is not believed: flagged lost
+            demoted = best.extra["jumped"] & ~fits & known[best.parent]
             scale = transform_scales(transforms[best.parent])
             A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
-            guess = (lost[p] & known[best.parent]) | corrected
+            guess = (lost[p] & known[best.parent]) | corrected | demoted
             transforms[p][guess] = A_h[guess]
+            lost[p] = lost[p] | demoted
+            known[p] = known[p] & ~demoted
             known[p] = known[p] | take
             lost[p] = lost[p] & ~take
             hinge_conf = 0.5 * np.clip(1 - best.path_cost / params.truncate, 0, 1)
@@ -706,6 +720,7 @@ def hinge_parts(
                 "source": best.source,
                 "frames": int(take.sum()),
                 "corrected": int(corrected.sum()),
+                "demoted": int(demoted.sum()),
                 "still_lost": int(lost[p].sum()),
                 "cost": float(best.score),
                 "candidates": best.extra["candidates"],
@@ -714,7 +729,9 @@ def hinge_parts(
                 f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
                 f"{best.joint[1]:.1f}) px ({best.source}): found on {int(take.sum())} more "
                 f"frames, still lost on {int(lost[p].sum())} of {T}; {int(corrected.sum())} "
-                f"tracked frames re-fitted (the images fit the hinge better than track.parts' pose)"
+                f"tracked frames re-fitted (the images fit the hinge better than track.parts' "
+                f"pose), {int(demoted.sum())} flagged lost (track.parts' pose jumps off the "
+                f"hinge's path and the images do not decide)"
             )
             edges = _with_hinge_edge(edges, best, int(take.sum()), T)
             todo.discard(p)

@@ -228,10 +228,11 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
 @pytest.mark.xfail(
     strict=True,
     reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
-    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 foot_L (56, "
-    "8.6, 2.9), forearm_L (18, 17.4, 17.4); seed 2 thigh_L (54, 2.0, 3.4), foot_L (45, 2.7, "
-    "0.9), upper_arm_L (19, 17.1, 13.8): track.parts' false recoveries that the hinge does not "
-    "overrule, and the far arm (no hinge: no pixel of its own on frame 0) as track.parts left it",
+    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 forearm_L "
+    "(18, 17.4, 17.4); seed 2 thigh_L (54, 2.0, 3.4: one frame 14 deg off, track.parts' last "
+    "before losing it), foot_L (45, 2.7, 0.9), upper_arm_L (19, 17.1, 13.8): the far arm (no "
+    "hinge: no pixel of its own on frame 0) as track.parts left it, and frames the hinge cannot "
+    "overrule",
 )
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
