@@ -28,6 +28,7 @@ from nodes.pivots import (
     apply_transforms,
     invert_transforms,
     pivot_global,
+    riders,
     signed_distance,
     tracked_frames,
     transform_angles,
@@ -654,6 +655,14 @@ def hinge_parts(
     points: dict[str, int] = {}
     hinged_frames: dict[str, np.ndarray] = {}
 
+    # a part that rides on one it lies inside (its outline holds only that part's texture: a far
+    # arm behind the torso) was not tracked itself; its frames after the first count as lost
+    for x, (_carrier, why) in riders(names, transforms, ref, known).items():
+        flagged = known[x].copy()
+        flagged[0] = False
+        known[x] &= ~flagged
+        lost[x] |= flagged
+        report["messages"].append(f"{why}: its {int(flagged.sum())} tracked frames count as lost")
     todo = {n for n in names if lost[n].any() and known[n].any()}
     done = {n for n in names if n not in todo}
     if not done:  # every part is lost somewhere: start from the one tracked most

@@ -531,7 +531,7 @@ class PivotParams(BaseModel):
         ge=0,
         le=50,
         description="a part lying mostly inside another's outline whose polygon stays within "
-        "this of where that part carries it (90% of shared frames) moves as that part: its "
+        "this of where that part carries it (80% of shared frames) moves as that part: its "
         "joints with third parts are that part's and are not claimed (0 = off)",
         json_schema_extra={"unit": "px"},
     )
@@ -739,23 +739,25 @@ def riders(
     A: dict[str, np.ndarray],
     ref: dict[str, np.ndarray],
     valid: dict[str, np.ndarray],
-    params: PivotParams,
+    ride_px: float = 2.0,
+    min_frames: int = 5,
 ) -> dict[str, tuple[str, str]]:
     """Parts that move as another part they lie inside: {rider: (carrier, explanation)}.
 
     A part hidden behind a bigger one on the outlines' frame (a far arm behind the torso) has only
     the bigger part's texture inside its outline; tracked, it moves with that part, and every joint
     the bigger part has is found again as the rider's. Of a pair, the part with fewer tracked
-    frames (then the smaller) rides."""
+    frames (then the smaller) rides. ``ride_px``: see PivotParams; ``min_frames``: frames both
+    must be tracked on."""
     out: dict[str, tuple[str, str]] = {}
-    if params.ride_px <= 0:
+    if ride_px <= 0:
         return out
     for x in names:
         for n in names:
             if n == x or x in out or out.get(n, ("",))[0] == x:
                 continue
             both = valid[x] & valid[n]
-            if both.sum() < params.min_frames:
+            if both.sum() < min_frames:
                 continue
             if (valid[x].sum(), abs(polygon_area(ref[x]))) > (
                 valid[n].sum(),
@@ -765,14 +767,15 @@ def riders(
             inside = inside_fraction(ref[x], ref[n])
             if inside < 0.5:
                 continue
-            moves = float(np.percentile(riding_motion(A[x][both], A[n][both], ref[x]), 90))
-            if moves <= params.ride_px:
+            # most frames, not all: a rider's false recoveries elsewhere are what it also shows
+            riding = riding_motion(A[x][both], A[n][both], ref[x]) <= ride_px
+            if riding.mean() >= 0.8:
                 out[x] = (
                     n,
                     f"part {x!r} lies {100 * inside:.0f}% inside {n!r}'s outline and moves with it "
-                    f"(within {moves:.1f} px on 90% of the {int(both.sum())} frames both are "
-                    f"tracked; ride_px {params.ride_px:g}): what was tracked is {n!r}'s texture "
-                    f"or a part fixed on it",
+                    f"(within ride_px {ride_px:g} px on {int(riding.sum())} of the "
+                    f"{int(both.sum())} frames both are tracked): what was tracked is {n!r}'s "
+                    f"texture or a part fixed on it",
                 )
     return out
 
@@ -829,7 +832,9 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
         near = a == WORLD or _adjacent(ref[a], ref[b], params.margin_px)
         if not edge["accepted"] and near and (a != WORLD or len(names) == 1):
             messages.append(edge["why"])
-    for x, (n, explanation) in riders(names, A, ref, valid, params).items():
+    for x, (n, explanation) in riders(
+        names, A, ref, valid, params.ride_px, params.min_frames
+    ).items():
         messages.append(explanation)
         for e in edges:
             if e["accepted"] and x in (e["a"], e["b"]) and n not in (e["a"], e["b"]):

@@ -18,6 +18,7 @@ from nodes.hinge import (
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
 from nodes.synth import SynthParams, synthesize
 from nodes.track import TrackParams, track_parts
+from nodes.types import PivotGraph
 from tests.test_track import SYNTH_BOUNDS, errors, rms
 
 
@@ -73,6 +74,38 @@ def test_overlap_centre_of_two_rectangles() -> None:
     c = overlap_centre(a, b, margin=0.0)
     assert np.allclose(c, [35, 5], atol=1.0)
     assert overlap_centre(a, b + [100, 0], margin=4.0) is None
+
+
+def test_a_rider_is_not_taken_as_tracked() -> None:
+    """A part lying inside the torso's outline and tracked moving exactly as the torso (what
+    track.parts does with a far arm hidden behind it on frame 0) counts as lost after frame 0,
+    with the reason; a part tracked on its own is left as it was. Flat frames: nothing to hinge."""
+    from tests.test_pivots import _jitter, _tracks, rotation_about
+
+    T = 30
+    t = np.arange(T)
+    torso = np.array([[280, 100], [330, 100], [330, 260], [280, 260]], float)
+    hidden = np.array([[290, 105], [322, 105], [322, 200], [290, 200]], float)
+    A_torso = rotation_about(np.array([305.0, 250.0]), 0.05 * np.sin(t / 9))
+    A_torso[:, 0, 2] += 2.0 * t
+    tracks = _tracks(
+        ["torso", "arm_L"],
+        {"torso": _jitter(A_torso, 5), "arm_L": _jitter(A_torso, 7)},
+        {"torso": torso, "arm_L": hidden},
+    )
+    flat = np.full((480, 640), 128, np.uint8)
+    hinged, _graph, report = hinge_parts(
+        lambda a, b: (flat for _ in range(a, b)),
+        tracks,
+        PivotGraph(["torso", "arm_L"], []),
+        HingeParams(),
+    )
+    assert hinged.lost["arm_L"][1:].all() and not hinged.lost["arm_L"][0]
+    assert not hinged.lost["torso"].any()
+    assert np.array_equal(hinged.transforms["torso"], tracks.transforms["torso"])
+    text = "\n".join(report["messages"])
+    assert "part 'arm_L' lies 100% inside 'torso''s outline and moves with it" in text
+    assert "its 29 tracked frames count as lost" in text
 
 
 # --- the bvh walker: far leg behind the near one --------------------------------------------------
@@ -229,10 +262,10 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
     strict=True,
     reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
     "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 forearm_L "
-    "(18, 17.4, 17.4); seed 2 thigh_L (54, 2.0, 3.4: one frame 14 deg off, track.parts' last "
-    "before losing it), foot_L (45, 2.7, 0.9), upper_arm_L (19, 17.1, 13.8): the far arm (no "
-    "hinge: no pixel of its own on frame 0) as track.parts left it, and frames the hinge cannot "
-    "overrule",
+    "(18, 17.4, 17.4: loosely following the torso's texture, 0.4-3.3 px); seed 2 thigh_L (54, "
+    "2.0, 3.4: one frame 14 deg off, track.parts' last before losing it), foot_L (45, 2.7, 0.9): "
+    "the far arm (no hinge: no pixel of its own on frame 0) as track.parts left it, and frames "
+    "the hinge cannot overrule",
 )
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
