@@ -2,11 +2,11 @@
 # testing only). Polygons drawn along the parts on frame 48 (legs apart;
 # tests/data/walk_side_markers.polygons.json) go to track.parts directly: snake.fit is left out
 # (docs/pivots.md, "Real footage": the snake under development folds the leg outlines; swap `outline`
-# for `fit` below, with walk_side_markers.contours.json, to use it) -> pivot.detect -> doll.build
-# -> gait.phases -> futurist.still (version-II).
-# track.parts holds the near leg (thigh, shin, foot) but loses the torso and the far leg in most
-# frames (docs/pivots.md, "Real footage"), so doll.build keeps the near leg's group (unjoined: drop,
-# rooted at the best-tracked shin) and logs the parts it drops.
+# for `fit` below, with walk_side_markers.contours.json, to use it) -> pivot.detect ->
+# track.hinged -> doll.build -> gait.phases -> futurist.still (version-II).
+# track.parts holds the near leg (thigh, shin, foot) but loses the far leg in most frames
+# (docs/pivots.md, "Real footage"); track.hinged brings back the far thigh and shin, and doll.build
+# keeps what is joined (unjoined: drop, rooted at the best-tracked shin; the far foot is dropped).
 pipeline: walk-futurist
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/walk_side_markers/walk_side_markers.mp4}}
@@ -19,7 +19,12 @@ nodes:
              track_correlation: 0.3, recover_correlation: 0.5}
   # thigh and shin meet across the knee: a wider inside test
   pivots:   {type: pivot.detect, inputs: {tracks: track}, params: {margin_px: 12}}
-  doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots},
+  # the far leg behind the near one, as rotations about the hip and knee; real cloth costs more
+  # than synth at the true pose (median 8.7 grey levels), so the limit is 13 (docs/hinge.md,
+  # tests/test_real_footage.py WALK_HINGE): far thigh and shin join, the far foot does not
+  hinged:   {type: track.hinged, inputs: {video: clip, tracks: track, pivots: pivots},
+             params: {part_cost: 0.65}}
+  doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
              params: {root: shin_near, unjoined: drop}}
   phases:   {type: gait.phases, inputs: {pose: doll.pose, doll: doll.doll}}
   still:

@@ -338,22 +338,79 @@ def apply_one(A: np.ndarray, point: np.ndarray) -> np.ndarray:
     return A[:, :2] @ point + A[:, 2]
 
 
+# track.hinged on real cloth: the frame-0 pixels of a part at its true pose cost far more than on
+# synth (the near thigh at the poses track.parts finds for it: median 8.7 grey levels, quartiles
+# 7.4-11.3; synth: ~1-2), so the synth-tuned limit part_cost 0.35 (7 grey levels) hinges nothing
+# here. 0.65 puts the limit at 13, 1.5x that median (measured: thigh_far hinged at 9.7, shin_far at
+# 12.2 on thigh_far, foot_far 16.9 on shin_far: not hinged; the near leg re-fitted on the frames
+# where track.parts' pose fits worse, knee and ankle still on the tape). pipelines/walk-futurist.yaml
+WALK_HINGE = dict(part_cost=0.65)
+
+
+@functools.cache
+def recover_walk_hinged(shared_data: Path):
+    """recover_walk, then track.hinged (WALK_HINGE)."""
+    from nodes.hinge import HingeParams, hinge_parts
+
+    video, polygons, tracks, graph = recover_walk(shared_data)
+    hinged, hinged_graph, report = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams(**WALK_HINGE)
+    )
+    return video, hinged, hinged_graph, report
+
+
+def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
+    """With track.hinged the walk's doll, rooted at the torso, holds the far thigh and shin with
+    their true parents (before: torso + near leg only), and its near knee and ankle still land on
+    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 98.7%; the
+    same doll without the hinge, rooted at the torso: 67% and 74%). The far hip is the near one
+    (a side view: the thighs share it)."""
+    from nodes.doll import DollParams, build_doll
+
+    video, tracks, graph, report = recover_walk_hinged(shared_data)
+    doll, pose, doll_report = build_doll(tracks, graph, DollParams(unjoined="drop"))
+    parents = {p.name: p.parent for p in doll.parts}
+    assert parents == {
+        "torso": None,
+        "thigh_near": "torso",
+        "shin_near": "thigh_near",
+        "foot_near": "shin_near",
+        "thigh_far": "torso",
+        "shin_far": "thigh_far",
+    }, parents
+    assert doll_report["dropped"] == ["foot_far"]
+    assert report["hinged"]["thigh_far"]["source"] == "shared with 'thigh_near'"
+    hips = doll_joint(doll, pose, "torso", "thigh_far") - doll_joint(
+        doll, pose, "torso", "thigh_near"
+    )
+    assert np.abs(hips).max() < 1.0
+    seen = {"yellow": [], "pink": []}
+    for frame in video.frames():
+        for kind in seen:
+            c = marker_centre(frame, kind)
+            seen[kind].append(np.full(2, np.nan) if c is None else c)
+    for name, (a, b), kind in (
+        ("knee", ("thigh_near", "shin_near"), "yellow"),
+        ("ankle", ("shin_near", "foot_near"), "pink"),
+    ):
+        marker = np.asarray(seen[kind])
+        visible = np.isfinite(marker[:, 0])
+        d = np.linalg.norm(doll_joint(doll, pose, a, b)[visible] - marker[visible], axis=1)
+        assert (d <= 12).mean() >= 0.9, (name, float((d <= 12).mean()), float(np.median(d)))
+
+
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured (drawn polygons, track.parts v4, track.hinged of 14 Dec): thigh_far is lost on "
-        "82, shin_far 36, foot_far 21 of 97 frames (dark jeans behind the near leg); track.hinged "
-        "hinges nothing: the best hinges of the thighs on the torso cost 9.7 (thigh_far, on the "
-        "hip it shares with thigh_near) and 9.9 grey levels (thigh_near), limit 7; even where "
-        "track.parts finds it, the near thigh's frame-0 pixels at its tracked pose cost 8.7 "
-        "(median; 7.4-11.3 quartiles), and moving the torso onto its belt's optical flow leaves "
-        "9.4 and 10.2, so the torso's pose is not what stops it (and 8 of thigh_far's 15 found "
-        "frames are on the near leg); doll.build drops the far leg (docs/hinge.md, 'Real walk')"
+        "measured (drawn polygons, track.parts v5, track.hinged v2 with WALK_HINGE): foot_far "
+        "(lost on 21 of 97 frames as tracked) is not hinged: its best hinge, on shin_far at the "
+        "outlines' overlap, costs 16.9 grey levels (limit 13); doll.build drops it. Without "
+        "track.hinged the whole far leg is dropped (docs/hinge.md, 'Real walk')"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
     from nodes.doll import DollParams, build_doll
 
-    _, _, tracks, graph = recover_walk(shared_data)
+    _, tracks, graph, _ = recover_walk_hinged(shared_data)
     _, _, report = build_doll(tracks, graph, DollParams(unjoined="drop"))
     assert report["dropped"] == [], f"parts not joined into the doll: {report['dropped']}"
