@@ -450,6 +450,8 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
         best = seen.min(1)  # inf on frames not measured: never wrong there
         with np.errstate(invalid="ignore"):
             wrong = (at_tracked > best + params.contrast) & (at_tracked > 1.5 * best)
+        # the tracked pose hides the part entirely while another angle shows it: not believed
+        wrong |= ~np.isfinite(at_tracked) & np.isfinite(best)
         overrule[np.nonzero(found)[0][wrong]] = True
         anchor[found & ~overrule] = np.minimum(np.degrees(d[~wrong]), 10.0) * 0.5
     path = smooth_path(

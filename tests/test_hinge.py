@@ -262,10 +262,9 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
     strict=True,
     reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
     "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 forearm_L "
-    "(18, 17.4, 17.4: loosely following the torso's texture, 0.4-3.3 px); seed 2 thigh_L (54, "
-    "2.0, 3.4: one frame 14 deg off, track.parts' last before losing it), foot_L (45, 2.7, 0.9): "
-    "the far arm (no hinge: no pixel of its own on frame 0) as track.parts left it, and frames "
-    "the hinge cannot overrule",
+    "(18, 17.4, 17.4: loosely following the torso's texture, 0.4-3.3 px), as track.parts left "
+    "it (no hinge: 7 px of it show on frame 0); seed 2 foot_L (45, 2.7, 0.9: hinged frames 4-7 "
+    "deg off)",
 )
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
