@@ -3,8 +3,8 @@
 synth.figure 640x480, noise sigma 3, h264, rough outlines from ``rough_outlines`` (6-15 px loose),
 frame 0, seeds 0-4; IoU of each fitted polygon against the true part polygon (visible + hidden).
 The bound of issue 4 is 0.90 per part. Prints a table (worst part and IoU per case, per seed) and
-writes bench/results/snake_seeds.json. Decoded frames are cached in bench/results/snake_cache/
-(delete it when synth changes).
+writes bench/results/snake_seeds.json. Decoded frames are cached in bench/results/snake_cache/,
+keyed by the synth parameters and nodes/synth.py's text.
 
 The mocap walker (figure ``bvh``, dataset-1_walk_normal_001.bvh, 60 frames: the figure is placed
 relative to the clip's middle, so frame 0 depends on the clip length) is measured too, seeds
@@ -18,6 +18,7 @@ polygons of nearer parts, ``Part.depth``); the bound counts the parts at least h
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import platform
 import sys
@@ -40,56 +41,16 @@ BOUND = 0.90
 CACHE = REPO / "bench" / "results" / "snake_cache"
 
 
-def load_case(figure: str, texture: str, seed: int) -> dict:
-    """Frame 0 (decoded h264), outlines and truth polygons of one synth case (cached npz)."""
+def load_frame0(params: SynthParams) -> dict:
+    """Frame 0 (decoded h264), rough outlines, truth polygons and depth ranks of a synth clip,
+    cached as npz under a key of the parameters and nodes/synth.py's text (so a synth change
+    re-renders)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"{figure}_{texture}_{seed}.npz"
+    key = hashlib.sha1(
+        params.model_dump_json().encode() + (REPO / "nodes" / "synth.py").read_bytes()
+    ).hexdigest()[:16]
+    path = CACHE / f"{params.figure}_{params.texture}_{params.seed}_{key}.npz"
     if not path.exists():
-        params = SynthParams(
-            figure=figure,
-            frames=1,
-            noise_sigma=3.0,
-            texture=texture,
-            compression="h264",
-            seed=seed,
-        )
-        with tempfile.TemporaryDirectory() as tmp:
-            video, contours, truth = synthesize(params, Path(tmp))
-            frame = video.frame(0)
-        arrays = {"frame": frame}
-        for name, outline in contours.parts.items():
-            arrays[f"outline:{name}"] = outline
-            arrays[f"truth:{name}"] = truth.world_polygons[name][0]
-        np.savez_compressed(path, **arrays)
-    data = np.load(path)
-    names = [k.split(":", 1)[1] for k in data.files if k.startswith("outline:")]
-    return {
-        "frame": data["frame"],
-        "outlines": {n: data[f"outline:{n}"] for n in names},
-        "truth": {n: data[f"truth:{n}"] for n in names},
-    }
-
-
-BVH_PATH = REPO.parent / "shared" / "data" / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-BVH_FRAMES = 60
-MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are reported, not bounded
-
-
-def load_bvh_case(seed: int, bvh: Path = BVH_PATH) -> dict:
-    """Frame 0 of the mocap walker (640x480, noise 3, h264, 60 frames), outlines, truth, depth."""
-    CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"bvh_walk_{seed}.npz"
-    if not path.exists():
-        params = SynthParams(
-            figure="bvh",
-            width=640,
-            height=480,
-            frames=BVH_FRAMES,
-            noise_sigma=3.0,
-            compression="h264",
-            bvh_path=str(bvh),
-            seed=seed,
-        )
         with tempfile.TemporaryDirectory() as tmp:
             video, contours, truth = synthesize(params, Path(tmp))
             frame = video.frame(0)
@@ -107,6 +68,36 @@ def load_bvh_case(seed: int, bvh: Path = BVH_PATH) -> dict:
         "truth": {n: data[f"truth:{n}"] for n in names},
         "depth": {n: int(data[f"depth:{n}"]) for n in names},
     }
+
+
+def load_case(figure: str, texture: str, seed: int) -> dict:
+    """One case of the grid: 640x480, noise 3, h264, a 1-frame clip."""
+    return load_frame0(
+        SynthParams(
+            figure=figure, frames=1, noise_sigma=3.0, texture=texture, compression="h264", seed=seed
+        )
+    )
+
+
+BVH_PATH = REPO.parent / "shared" / "data" / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+BVH_FRAMES = 60
+MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are reported, not bounded
+
+
+def load_bvh_case(seed: int, bvh: Path = BVH_PATH) -> dict:
+    """Frame 0 of the mocap walker (640x480, noise 3, h264, 60 frames), outlines, truth, depth."""
+    return load_frame0(
+        SynthParams(
+            figure="bvh",
+            width=640,
+            height=480,
+            frames=BVH_FRAMES,
+            noise_sigma=3.0,
+            compression="h264",
+            bvh_path=str(bvh),
+            seed=seed,
+        )
+    )
 
 
 def visibility(truth: dict[str, np.ndarray], depth: dict[str, int], size: tuple[int, int]):
