@@ -58,6 +58,41 @@ def test_smooth_path_follows_the_minimum_across_the_seam_and_gaps() -> None:
     assert err.max() <= 1, err
 
 
+def test_solve_candidate_overrules_and_catches_jumps() -> None:
+    """Synthetic cost tables: the images' minimum follows a smooth path; track.parts' angle agrees
+    except on frame 10 (60 deg off: a jump the path cannot reach), frame 20 (6 deg off where the
+    images clearly prefer the path) and frame 30 (a pose at which the part is hidden). Those three
+    are overruled or caught; the anchors elsewhere hold; frame 0 is never touched."""
+    from nodes.hinge import Candidate, solve_candidate
+    from tests.test_pivots import _tracks, rotation_about
+
+    T, step = 40, 1.0
+    grid = np.radians(np.arange(-180.0, 180.0, step))
+    truth = np.radians(20 * np.sin(np.arange(T) / 6))
+    d = np.degrees(np.abs((grid[None, :] - truth[:, None] + np.pi) % (2 * np.pi) - np.pi))
+    seen = np.minimum(1.0 + 0.5 * d, 30.0)
+    tracked = truth.copy()
+    tracked[10] += np.radians(60)
+    tracked[20] += np.radians(6)
+    tracked[30] += np.radians(40)
+    i30 = int(np.argmin(np.abs((grid - tracked[30] + np.pi) % (2 * np.pi) - np.pi)))
+    seen[30, i30 - 3 : i30 + 4] = np.nan  # hidden there: nothing to compare
+    box = np.array([[0, 0], [40, 0], [40, 10], [0, 10]], float)
+    tracks = _tracks(["part"], {"part": rotation_about(np.zeros(2), tracked)}, {"part": box})
+    c = Candidate("part", "parent", np.zeros(2), "test")
+    c.cost, c.seen_cost = seen.copy(), seen
+    c.visible = np.where(np.isfinite(seen), 1.0, 0.0)
+    c.extra = {"grid": grid, "points": 100}
+    solve_candidate(c, tracks, HingeParams())
+    caught = c.extra["overrule"] | c.extra["jumped"]
+    assert caught[10] and c.extra["jumped"][10]
+    assert c.extra["overrule"][20] and c.extra["overrule"][30]
+    assert not caught[0]
+    assert set(np.nonzero(caught)[0]) <= {10, 20, 30}, np.nonzero(caught)[0]
+    err = np.degrees(np.abs((c.angles - truth + np.pi) % (2 * np.pi) - np.pi))
+    assert err.max() <= 1.0, err.max()
+
+
 def test_distinct_minimum_needs_a_dip() -> None:
     grid = np.radians(np.arange(-180.0, 180.0, 1.0))
     params = HingeParams()
