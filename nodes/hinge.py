@@ -427,33 +427,65 @@ def evaluate_candidates(
         c.extra["points"] = len(refs[c.part][0])
 
 
+def overruled_frames(
+    seen_cost: np.ndarray,
+    measured: np.ndarray,
+    found: np.ndarray,
+    phi: np.ndarray,
+    grid: np.ndarray,
+    contrast: float,
+) -> np.ndarray:
+    """(T,) bool: tracked frames whose pose the images reject. ``phi``: tracked angles (rad) on
+    the ``found`` frames. Rejected: the visible cost at the tracked angle exceeds the frame's best
+    by ``contrast`` and by 1.5x, or the tracked pose hides the part while another angle shows it
+    (a few points of a mostly hidden part pin a similarity poorly; the hinge has one unknown)."""
+    out = np.zeros(len(found), bool)
+    if not found.any():
+        return out
+    d = np.abs((grid[None, :] - phi[:, None] + np.pi) % (2 * np.pi) - np.pi)
+    cost = seen_cost[found]
+    at_tracked = cost[np.arange(len(phi)), np.argmin(d, 1)]
+    best = np.where(measured[found] & np.isfinite(cost), cost, np.inf).min(1)  # inf: unmeasured
+    with np.errstate(invalid="ignore"):
+        wrong = (at_tracked > best + contrast) & (at_tracked > 1.5 * best)
+    wrong |= ~np.isfinite(at_tracked) & np.isfinite(best)
+    out[np.nonzero(found)[0][wrong]] = True
+    return out
+
+
+def jumped_frames(
+    angles: np.ndarray, found: np.ndarray, phi: np.ndarray, max_step: float
+) -> np.ndarray:
+    """(T,) bool: tracked frames (not frame 0, which defines the reference) whose tracked angle
+    ``phi`` lies more than ``max_step`` (rad) from the smooth path ``angles``: a jump of
+    track.parts' that the path, held by the clip's other frames, cannot follow."""
+    out = np.zeros(len(found), bool)
+    if found.any():
+        gap = np.abs((angles[found] - phi + np.pi) % (2 * np.pi) - np.pi)
+        out[np.nonzero(found)[0][gap > max_step]] = True
+        out[0] = False
+    return out
+
+
 def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> None:
     """The smooth angle path of a candidate, its per-frame visible cost and its score (median
-    visible cost over measured frames, lower is better)."""
+    visible cost over the measured frames track.parts lost, lower is better); the tracked frames
+    it overrules and the jumps it catches (``extra``)."""
     grid = c.extra["grid"]
     measured = (c.visible >= params.min_visible) & (
         c.visible * c.extra["points"] >= params.min_points
     )
     # frames where the part itself was tracked anchor the path at the tracked angle, unless the
-    # images say the tracked pose is wrong: its cost is contrast and 1.5x above the frame's best
-    # (a few points of a mostly hidden part pin a similarity poorly; the hinge has one unknown)
+    # images reject the tracked pose
     found = tracked_frames(tracks, c.part)
+    phi = transform_angles(tracks.transforms[c.part][found])
+    overrule = overruled_frames(c.seen_cost, measured, found, phi, grid, params.contrast)
     anchor = np.zeros_like(c.cost)
-    overrule = np.zeros(len(found), bool)
-    if found.any():
-        phi = transform_angles(tracks.transforms[c.part][found])
-        d = np.abs((grid[None, :] - phi[:, None] + np.pi) % (2 * np.pi) - np.pi)
-        at_tracked = c.seen_cost[found, np.argmin(d, 1)]
-        seen = np.where(
-            measured[found] & np.isfinite(c.seen_cost[found]), c.seen_cost[found], np.inf
-        )
-        best = seen.min(1)  # inf on frames not measured: never wrong there
-        with np.errstate(invalid="ignore"):
-            wrong = (at_tracked > best + params.contrast) & (at_tracked > 1.5 * best)
-        # the tracked pose hides the part entirely while another angle shows it: not believed
-        wrong |= ~np.isfinite(at_tracked) & np.isfinite(best)
-        overrule[np.nonzero(found)[0][wrong]] = True
-        anchor[found & ~overrule] = np.minimum(np.degrees(d[~wrong]), 10.0) * 0.5
+    held = found & ~overrule
+    if held.any():
+        phi_held = transform_angles(tracks.transforms[c.part][held])
+        d = np.abs((grid[None, :] - phi_held[:, None] + np.pi) % (2 * np.pi) - np.pi)
+        anchor[held] = np.minimum(np.degrees(d), 10.0) * 0.5
     path = smooth_path(
         c.cost,
         int(round(params.max_step_deg / params.angle_step_deg)),
@@ -466,16 +498,7 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
     c.extra["overrule"] = overrule
-    # a tracked angle the smooth path cannot reach (more than a frame's largest step away) is a
-    # jump of track.parts' that the clip's other frames contradict
-    if found.any():
-        gap = np.abs((c.angles[found] - phi + np.pi) % (2 * np.pi) - np.pi)
-        jumped = np.zeros(len(found), bool)
-        jumped[np.nonzero(found)[0][gap > np.radians(params.max_step_deg)]] = True
-        jumped[0] = False  # frame 0 defines the reference
-        c.extra["jumped"] = jumped
-    else:
-        c.extra["jumped"] = np.zeros(len(found), bool)
+    c.extra["jumped"] = jumped_frames(c.angles, found, phi, np.radians(params.max_step_deg))
 
 
 def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
