@@ -775,9 +775,16 @@ def hinge_parts(
             break
     for p in sorted(todo):
         if p in points and points[p] < params.min_points:
+            # nothing of its own to match, so what track.parts found for it after frame 0 was
+            # other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
+            unseen = known[p].copy()
+            unseen[0] = False
+            lost[p] |= unseen
             why = (
                 f"only {points[p]} of its pixels show on the first frame (nearer or undecided "
-                f"parts cover the rest), too few to find it by"
+                f"parts cover the rest), too few to find it by; the {int(unseen.sum())} frames "
+                "track.parts found it on after the first count as lost (it had nothing of its own "
+                "to match)"
             )
         elif p in report["rejected"]:
             best = min(report["rejected"][p].items(), key=lambda kv: kv[1])

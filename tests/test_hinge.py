@@ -296,10 +296,8 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
 @pytest.mark.xfail(
     strict=True,
     reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
-    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 1 forearm_L "
-    "(18, 17.4, 17.4: loosely following the torso's texture, 0.4-3.3 px), as track.parts left "
-    "it (no hinge: 7 px of it show on frame 0); seed 2 foot_L (45, 2.7, 0.9: hinged frames 4-7 "
-    "deg off)",
+    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 2 foot_L (45, "
+    "2.7, 0.9: hinged frames 4-7 deg off; seed 3, not run here: 50, 1.58, 0.7)",
 )
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
