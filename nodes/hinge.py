@@ -26,13 +26,13 @@ from nodes.pivots import (
     WORLD,
     _adjacent,
     apply_transforms,
-    invert_transforms,
     pivot_global,
     riders,
     signed_distance,
     tracked_frames,
     transform_angles,
 )
+from nodes.track import front_by_error, overlap_errors
 from nodes.types import PartTracks, PivotGraph
 
 
@@ -481,11 +481,10 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     phi = transform_angles(tracks.transforms[c.part][found])
     overrule = overruled_frames(c.seen_cost, measured, found, phi, grid, params.contrast)
     anchor = np.zeros_like(c.cost)
-    held = found & ~overrule
+    held = ~overrule[found]  # of the found frames
     if held.any():
-        phi_held = transform_angles(tracks.transforms[c.part][held])
-        d = np.abs((grid[None, :] - phi_held[:, None] + np.pi) % (2 * np.pi) - np.pi)
-        anchor[held] = np.minimum(np.degrees(d), 10.0) * 0.5
+        d = np.abs((grid[None, :] - phi[held, None] + np.pi) % (2 * np.pi) - np.pi)
+        anchor[found & ~overrule] = np.minimum(np.degrees(d), 10.0) * 0.5
     path = smooth_path(
         c.cost,
         int(round(params.max_step_deg / params.angle_step_deg)),
@@ -575,11 +574,9 @@ def depth_votes(
     """Occlusion votes (n, n; [i, j]: i seen in front of j) on the frames a part was hinged.
 
     track.parts votes only where both parts are found, so a part it lost (a far thigh behind the
-    near leg) has no depth order with the parts it passes behind. The same rule is applied on each
-    hinged frame: where the hinged part's polygon overlaps another known part's, the frame's pixels
-    are compared with each part's frame-0 pixels fetched through its motion, and the part whose
-    fetched pixels match is in front. Only pixels the two motions send to frame-0 places 1.5 px
-    or more apart count, and the two mean differences must differ by max(1.5, 20%) grey levels.
+    near leg) has no depth order with the parts it passes behind. Its rule (``overlap_errors``,
+    ``front_by_error``) is applied on each hinged frame to the hinged part and every known part it
+    overlaps, with at least ``min_pixels`` overlapping and informative pixels.
 
     ``hinged``: per part, (T,) bool frames it was hinged. Frames: BGR or grey, the tracks' clip.
     """
@@ -594,7 +591,6 @@ def depth_votes(
         if t >= len(tracks):
             break
         grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-        grey = grey.astype(np.float32)
         if grey0 is None:
             grey0 = grey
         now = {
@@ -608,58 +604,16 @@ def depth_votes(
             for q, poly_q in now.items():
                 if q == p:
                     continue
-                e = overlap_errors(grey, grey0, now[p], poly_q, tracks, p, q, t, min_pixels)
-                if e is None:
+                found = overlap_errors(
+                    grey, grey0, now[p], poly_q, tracks.transforms[p][t], tracks.transforms[q][t]
+                )
+                if found is None or min(found[0], found[1]) < min_pixels:
                     continue
-                e_p, e_q = e
-                if abs(e_p - e_q) > max(1.5, 0.2 * max(e_p, e_q)):
+                front = front_by_error(found[2], found[3])
+                if front:
                     i, j = names.index(p), names.index(q)
-                    votes[(i, j) if e_p < e_q else (j, i)] += 1
+                    votes[(i, j) if front > 0 else (j, i)] += 1
     return votes
-
-
-def overlap_errors(
-    grey: np.ndarray,
-    grey0: np.ndarray,
-    poly_p: np.ndarray,
-    poly_q: np.ndarray,
-    tracks: PartTracks,
-    p: str,
-    q: str,
-    t: int,
-    min_pixels: int,
-) -> tuple[float, float] | None:
-    """Mean grey difference of the frame's overlap pixels from p's and from q's frame-0 pixels
-    fetched through their motions (informative pixels only), or None with too few of them."""
-    import cv2
-
-    h, w = grey.shape
-    lo = np.floor(np.maximum(np.maximum(poly_p.min(0), poly_q.min(0)), 0)).astype(int)
-    hi = np.ceil(np.minimum(np.minimum(poly_p.max(0), poly_q.max(0)), (w - 1, h - 1))).astype(int)
-    if np.any(hi - lo < 3):
-        return None
-    masks = []
-    for poly in (poly_p, poly_q):
-        m = np.zeros((hi[1] - lo[1] + 1, hi[0] - lo[0] + 1), np.uint8)
-        cv2.fillPoly(m, [np.round(poly - lo).astype(np.int32)], 1)
-        masks.append(cv2.erode(m, np.ones((3, 3), np.uint8)))
-    ys, xs = np.nonzero(masks[0] & masks[1])
-    if len(xs) < min_pixels:
-        return None
-    pix = np.stack([xs + lo[0], ys + lo[1]], 1).astype(np.float64)
-    back = [
-        apply_transforms(invert_transforms(tracks.transforms[n][t : t + 1]), pix)[0] for n in (p, q)
-    ]
-    informative = np.sum((back[0] - back[1]) ** 2, 1) > 1.5**2
-    if informative.sum() < min_pixels:
-        return None
-    cur = grey[ys[informative] + lo[1], xs[informative] + lo[0]]
-    errors = []
-    for b in back:
-        b = b[informative].astype(np.float32)
-        fetched = cv2.remap(grey0, b[None, :, 0], b[None, :, 1], cv2.INTER_LINEAR)[0]
-        errors.append(float(np.mean(np.abs(cur - fetched))))
-    return errors[0], errors[1]
 
 
 # --- the re-fit ---------------------------------------------------------------------------------
@@ -773,16 +727,20 @@ def hinge_parts(
             progressed = True
         if not progressed:
             break
+    # a part with nothing of its own to match: what track.parts found for it after frame 0 was
+    # other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
+    unseen = {
+        p: known[p] & (np.arange(T) > 0)
+        for p in todo
+        if p in points and points[p] < params.min_points
+    }
+    for p, frames in unseen.items():
+        lost[p] |= frames
     for p in sorted(todo):
-        if p in points and points[p] < params.min_points:
-            # nothing of its own to match, so what track.parts found for it after frame 0 was
-            # other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
-            unseen = known[p].copy()
-            unseen[0] = False
-            lost[p] |= unseen
+        if p in unseen:
             why = (
                 f"only {points[p]} of its pixels show on the first frame (nearer or undecided "
-                f"parts cover the rest), too few to find it by; the {int(unseen.sum())} frames "
+                f"parts cover the rest), too few to find it by; the {int(unseen[p].sum())} frames "
                 "track.parts found it on after the first count as lost (it had nothing of its own "
                 "to match)"
             )

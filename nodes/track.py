@@ -461,6 +461,59 @@ def first_frame_depth(
     return prior
 
 
+def overlap_errors(
+    gray: np.ndarray,
+    ref_gray: np.ndarray,
+    poly_a: np.ndarray,
+    poly_b: np.ndarray,
+    A_a: np.ndarray,
+    A_b: np.ndarray,
+) -> tuple[int, int, float, float] | None:
+    """Depth evidence where two parts' current polygons (image px) overlap, each eroded by 1 px:
+    (overlap pixels, informative pixels, mean |frame - a's frame-0 pixels fetched through A_a|,
+    the same for b) over the informative pixels, those the two motions (2x3, frame 0 -> now) send
+    to frame-0 places more than 1.5 px apart: there the front part's reference matches the
+    frame and the hidden one's does not, whatever the order on frame 0. Errors in grey levels,
+    NaN without informative pixels; None where the boxes barely overlap. Grey images uint8."""
+    import cv2
+
+    lo = np.maximum(poly_a.min(0), poly_b.min(0))
+    hi = np.minimum(poly_a.max(0), poly_b.max(0))
+    if np.any(hi - lo < 2):
+        return None
+    box = bbox(np.array([lo, hi]), 1, gray.shape[1::-1])
+    x0, y0, x1, y1 = box
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    kernel = np.ones((3, 3), np.uint8)
+    overlap = (cv2.erode(raster([poly_a], box), kernel) > 0) & (
+        cv2.erode(raster([poly_b], box), kernel) > 0
+    )
+    ys, xs = np.nonzero(overlap)
+    pix = np.stack([xs + x0, ys + y0], 1).astype(np.float64)
+    back_a, back_b = apply(invert(A_a), pix), apply(invert(A_b), pix)
+    informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
+    n_info = int(np.count_nonzero(informative))
+    if n_info == 0:
+        return len(xs), 0, np.nan, np.nan
+    cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
+    errors = []
+    for back in (back_a[informative], back_b[informative]):
+        mx = back[:, 0].astype(np.float32).reshape(1, -1)
+        my = back[:, 1].astype(np.float32).reshape(1, -1)
+        ref = cv2.remap(ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
+        errors.append(float(np.mean(np.abs(cur - ref.astype(np.float32)))))
+    return len(xs), n_info, errors[0], errors[1]
+
+
+def front_by_error(error_a: float, error_b: float) -> int:
+    """1 when a is in front (its reference matches the overlap clearly better: by max(1.5, 20%)
+    grey levels), -1 when b is, 0 when neither."""
+    if abs(error_a - error_b) > max(1.5, 0.2 * max(error_a, error_b)):
+        return 1 if error_a < error_b else -1
+    return 0
+
+
 # --- Kalman filter: constant acceleration per pose parameter (paper eq. 2) ----------------------
 @dataclass
 class PoseKalman:
@@ -1319,58 +1372,28 @@ class Tracker:
         return [A for _score, A in scored[:2]]
 
     def _vote_depth(self, gray: np.ndarray, current: dict[str, np.ndarray]) -> None:
-        """Where two found parts overlap, the one whose warped reference matches is in front.
-
-        Only overlap pixels that the two parts' motions since frame 0 map to different frame-0
-        positions (more than 1.5 px apart) are informative: there the front part's reference matches
-        the current pixels and the hidden part's does not, whatever the depth order was on frame 0.
-        """
-        import cv2
-
+        """Where two found parts overlap, the one whose warped reference matches is in front
+        (``overlap_errors``, ``front_by_error``); overlaps with fewer than ``min_overlap``
+        informative pixels are pooled (``pooled_votes``)."""
         # only parts found with a clean fit vote: a mis-tracked part would vote for nonsense
         names = [n for n in self.names if not self.parts[n].lost and self.confidence[n][-1] >= 0.5]
         for ia, a in enumerate(names):
             for b in names[ia + 1 :]:
-                pa, pb = current[a], current[b]
-                lo = np.maximum(pa.min(0), pb.min(0))
-                hi = np.minimum(pa.max(0), pb.max(0))
-                if np.any(hi - lo < 2):
-                    continue
-                box = bbox(np.array([lo, hi]), 1, self.size)
-                x0, y0, x1, y1 = box
-                bw, bh = x1 - x0, y1 - y0
-                if bw < 3 or bh < 3:
-                    continue
-                kernel = np.ones((3, 3), np.uint8)
-                overlap = (cv2.erode(raster([pa], box), kernel) > 0) & (
-                    cv2.erode(raster([pb], box), kernel) > 0
+                found = overlap_errors(
+                    gray, self.ref_gray, current[a], current[b], self.parts[a].A, self.parts[b].A
                 )
-                if np.count_nonzero(overlap) < self.params.min_overlap:
+                if found is None:
                     continue
-                ys, xs = np.nonzero(overlap)
-                pix = np.stack([xs + x0, ys + y0], 1).astype(np.float64)
-                back_a = apply(invert(self.parts[a].A), pix)
-                back_b = apply(invert(self.parts[b].A), pix)
-                informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
-                n_info = np.count_nonzero(informative)
-                if n_info < SMALL_OVERLAP_PX:
+                n_overlap, n_info, ea, eb = found
+                if n_overlap < self.params.min_overlap or n_info < SMALL_OVERLAP_PX:
                     continue
-                cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
-                errors = []
-                for back in (back_a[informative], back_b[informative]):
-                    mx = back[:, 0].astype(np.float32).reshape(1, -1)
-                    my = back[:, 1].astype(np.float32).reshape(1, -1)
-                    ref = cv2.remap(self.ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
-                    errors.append(float(np.mean(np.abs(cur - ref.astype(np.float32)))))
-                ea, eb = errors
                 i, j = self.names.index(a), self.names.index(b)
                 if n_info < self.params.min_overlap:
                     self.small[i, j] += (ea * n_info, eb * n_info, n_info, 1)
-                elif abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
-                    if ea < eb:
-                        self.votes[i, j] += 1
-                    else:
-                        self.votes[j, i] += 1
+                elif front_by_error(ea, eb) > 0:
+                    self.votes[i, j] += 1
+                elif front_by_error(ea, eb) < 0:
+                    self.votes[j, i] += 1
 
     def pooled_votes(self) -> np.ndarray:
         """Votes (n, n) for pairs whose overlap stays below ``min_overlap`` on every frame (two
@@ -1384,9 +1407,9 @@ class Tracker:
                 sa, sb, pixels, frames = self.small[i, j]
                 if self.votes[i, j] + self.votes[j, i] > 0 or pixels < self.params.min_overlap:
                     continue
-                ea, eb = sa / pixels, sb / pixels
-                if abs(ea - eb) > max(1.5, 0.2 * max(ea, eb)):
-                    out[(i, j) if ea < eb else (j, i)] = int(frames)
+                front = front_by_error(sa / pixels, sb / pixels)
+                if front:
+                    out[(i, j) if front > 0 else (j, i)] = int(frames)
         return out
 
     def result(self, fps: float, start_frame: int) -> PartTracks:

@@ -19,7 +19,7 @@ from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform
 from nodes.synth import SynthParams, synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
-from tests.test_track import SYNTH_BOUNDS, errors, rms
+from tests.test_track import SYNTH_BOUNDS, bvh_walker_tracks, errors, over_bounds, rms
 
 
 def test_hinge_transforms_rotate_about_the_carried_joint() -> None:
@@ -146,13 +146,7 @@ def test_a_rider_is_not_taken_as_tracked() -> None:
 # --- the bvh walker: far leg behind the near one --------------------------------------------------
 @pytest.fixture(scope="module")
 def bvh_walker(shared_data, tmp_path_factory):
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    params = SynthParams(
-        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
-    )
-    video, _rough, truth = synthesize(params, tmp_path_factory.mktemp("bvh"))
-    polygons = {n: p[0] for n, p in truth.world_polygons.items()}
-    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path_factory.mktemp("bvh"))
     graph = detect_pivots(tracks, PivotParams())
     hinged, hinged_graph, report = hinge_parts(
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
@@ -213,7 +207,7 @@ def test_bvh_walker_doll_parents_pivots_and_depth(bvh_walker) -> None:
     within the issue's bound (2 px or 2% of the child), and every overlapping pair (17) is in the
     true depth order. track.parts casts no vote between the torso and the far thigh (it lost the
     thigh), so before the hinge's own votes the torso ranked behind the far leg (measured: rank 8
-    of 9); now 21 hinged frames put it in front. The near elbow's overlap never reaches
+    of 9); now 20 hinged frames put it in front. The near elbow's overlap never reaches
     min_overlap on one frame (0 votes; the forearm ranked behind the upper arm) and is decided by
     track.parts v5's pooled small overlaps. Only the far arm (no pixel on frame 0) is dropped."""
     from doll_truth import child_length, overlapping_pairs
@@ -302,8 +296,6 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
     every part within the walker bounds wherever it is reported found."""
-    from tests.test_track import bvh_walker_tracks, over_bounds
-
     missed = {}
     for seed in (1, 2):
         video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path / str(seed), seed)
