@@ -167,6 +167,7 @@ def keep_joined(
         size=tracks.size,
         start_frame=tracks.start_frame,
         meta=tracks.meta,
+        reference_frame={n: r for n, r in tracks.reference_frame.items() if n in kept},
     )
     edges = [e for e in accepted if {e["a"], e["b"]} <= (keep | {WORLD})]
     return small, edges, [n for n in names if n not in keep]

@@ -26,6 +26,7 @@ from nodes.pivots import (
     WORLD,
     _adjacent,
     apply_transforms,
+    invert_transforms,
     pivot_global,
     riders,
     signed_distance,
@@ -357,6 +358,71 @@ def possibly_nearer(names: list[str], occlusion: np.ndarray, lead: float = 2.0) 
     return out
 
 
+def grey_of(frame: np.ndarray) -> np.ndarray:
+    """A frame as uint8 grey (BGR or grey in)."""
+    import cv2
+
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+
+
+def appearance_greys(video_frames, tracks: PartTracks) -> dict[int, np.ndarray]:
+    """Row -> uint8 grey of every row a part takes its appearance from (row 0 always)."""
+    rows = {0} | {tracks.appearance_row(n) for n in tracks.names}
+    out = {}
+    for row in sorted(rows):
+        frame = next(iter(video_frames(tracks.start_frame + row, tracks.start_frame + row + 1)))
+        out[row] = grey_of(frame)
+    return out
+
+
+def part_appearance(
+    tracks: PartTracks, transforms: dict[str, np.ndarray], name: str, greys: dict[int, np.ndarray]
+) -> np.ndarray:
+    """Part ``name``'s appearance in first-frame coordinates: row 0's grey, or, for a part
+    outlined on a later row k, row k's grey brought back by the part's transform there."""
+    import cv2
+
+    row = tracks.appearance_row(name)
+    if row == 0:
+        return greys[0]
+    w, h = tracks.size
+    A = transforms[name][row]
+    return cv2.warpAffine(greys[row], A, (w, h), flags=cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR)
+
+
+def part_samples(
+    part: str,
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    greys: dict[int, np.ndarray],
+    nearer: dict[str, int],
+    params: HingeParams,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``reference_samples`` of a part on its appearance row (first-frame coordinates)."""
+    import cv2
+
+    names = list(tracks.names)
+    row = tracks.appearance_row(part)
+    grey = greys[row].astype(np.float32)
+    if params.blur_sigma > 0:
+        grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
+    polys = {
+        n: apply_transforms(transforms[n][row : row + 1], np.asarray(tracks.reference[n], float))[0]
+        for n in names
+        if known[n][row]
+    }
+    bits = coverage_bits({names.index(n): q for n, q in polys.items()}, tracks.size)
+    A = transforms[part][row : row + 1]
+    polygon = apply_transforms(A, np.asarray(tracks.reference[part], float))[0]
+    pts, vals = reference_samples(
+        grey, polygon, (bits & nearer[part]) != 0, params.max_points, params.inset_px
+    )
+    if row and len(pts):
+        pts = apply_transforms(invert_transforms(A), pts)[0]
+    return pts, vals
+
+
 def evaluate_candidates(
     frames,
     candidates: list[Candidate],
@@ -364,22 +430,26 @@ def evaluate_candidates(
     known: dict[str, np.ndarray],
     transforms: dict[str, np.ndarray],
     params: HingeParams,
+    greys: dict[int, np.ndarray],
 ) -> None:
-    """One pass over the frames: each candidate's (T, A) cost and visibility tables."""
+    """One pass over the frames: each candidate's (T, A) cost and visibility tables. ``greys``:
+    the appearance rows (``appearance_greys``)."""
     import cv2
 
     T = len(tracks)
     names = list(tracks.names)
     nearer = possibly_nearer(names, tracks.occlusion)
     grid = np.radians(np.arange(-180.0, 180.0, params.angle_step_deg))
-    refs = {}
+    refs = {
+        p: part_samples(p, tracks, known, transforms, greys, nearer, params)
+        for p in {c.part for c in candidates}
+    }
     for c in candidates:
         c.cost = np.full((T, len(grid)), np.nan, np.float32)
         c.visible = np.zeros((T, len(grid)), np.float32)
         c.seen_cost = np.full((T, len(grid)), np.nan, np.float32)
     for t, frame in enumerate(frames):
-        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-        grey = grey.astype(np.float32)
+        grey = grey_of(frame).astype(np.float32)
         if params.blur_sigma > 0:
             grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
         polys = {
@@ -388,19 +458,6 @@ def evaluate_candidates(
             if known[n][t]
         }
         bits = coverage_bits({names.index(n): q for n, q in polys.items()}, tracks.size)
-        if t == 0:
-            for c in candidates:
-                if c.part in refs:
-                    continue
-                hidden0 = (bits & nearer[c.part]) != 0
-                pts, vals = reference_samples(
-                    grey,
-                    np.asarray(tracks.reference[c.part], float),
-                    hidden0,
-                    params.max_points,
-                    params.inset_px,
-                )
-                refs[c.part] = (pts, vals)
         for c in candidates:
             pts, vals = refs[c.part]
             if len(pts) < params.min_points or not known[c.parent][t]:
@@ -454,16 +511,17 @@ def overruled_frames(
 
 
 def jumped_frames(
-    angles: np.ndarray, found: np.ndarray, phi: np.ndarray, max_step: float
+    angles: np.ndarray, found: np.ndarray, phi: np.ndarray, max_step: float, row: int = 0
 ) -> np.ndarray:
-    """(T,) bool: tracked frames (not frame 0, which defines the reference) whose tracked angle
-    ``phi`` lies more than ``max_step`` (rad) from the smooth path ``angles``: a jump of
-    track.parts' that the path, held by the clip's other frames, cannot follow."""
+    """(T,) bool: tracked frames (not ``row``, the part's appearance row, which defines the
+    reference) whose tracked angle ``phi`` lies more than ``max_step`` (rad) from the smooth path
+    ``angles``: a jump of track.parts' that the path, held by the clip's other frames, cannot
+    follow."""
     out = np.zeros(len(found), bool)
     if found.any():
         gap = np.abs((angles[found] - phi + np.pi) % (2 * np.pi) - np.pi)
         out[np.nonzero(found)[0][gap > max_step]] = True
-        out[0] = False
+        out[row] = False
     return out
 
 
@@ -479,7 +537,9 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     # images reject the tracked pose
     found = tracked_frames(tracks, c.part)
     phi = transform_angles(tracks.transforms[c.part][found])
+    row = tracks.appearance_row(c.part)
     overrule = overruled_frames(c.seen_cost, measured, found, phi, grid, params.contrast)
+    overrule[row] = False  # its appearance row defines the reference
     anchor = np.zeros_like(c.cost)
     held = ~overrule[found]  # of the found frames
     if held.any():
@@ -497,7 +557,7 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
     c.extra["overrule"] = overrule
-    c.extra["jumped"] = jumped_frames(c.angles, found, phi, np.radians(params.max_step_deg))
+    c.extra["jumped"] = jumped_frames(c.angles, found, phi, np.radians(params.max_step_deg), row)
 
 
 def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
@@ -519,6 +579,7 @@ def refine_joints(
     known: dict[str, np.ndarray],
     transforms: dict[str, np.ndarray],
     params: HingeParams,
+    greys: dict[int, np.ndarray],
 ) -> dict[str, Candidate]:
     """Each chosen joint moved to where the images fit best: costs on a 3x3 grid of joints
     (``refine_joint_px`` apart; scored over the frames the chosen joint measured), a quadratic's
@@ -540,6 +601,7 @@ def refine_joints(
             known,
             transforms,
             params,
+            greys,
         )
         for c in flat:
             solve_candidate(c, tracks, params)
@@ -569,7 +631,11 @@ def refine_joints(
 
 
 def depth_votes(
-    frames, tracks: PartTracks, hinged: dict[str, np.ndarray], min_pixels: int
+    frames,
+    tracks: PartTracks,
+    hinged: dict[str, np.ndarray],
+    min_pixels: int,
+    greys: dict[int, np.ndarray],
 ) -> np.ndarray:
     """Occlusion votes (n, n; [i, j]: i seen in front of j) on the frames a part was hinged.
 
@@ -578,21 +644,18 @@ def depth_votes(
     ``front_by_error``) is applied on each hinged frame to the hinged part and every known part it
     overlaps, with at least ``min_pixels`` overlapping and informative pixels.
 
-    ``hinged``: per part, (T,) bool frames it was hinged. Frames: BGR or grey, the tracks' clip.
+    ``hinged``: per part, (T,) bool frames it was hinged. Frames: BGR or grey, the tracks' clip;
+    ``greys``: its appearance rows (``appearance_greys``).
     """
-    import cv2
-
     names = list(tracks.names)
     votes = np.zeros((len(names), len(names)), np.int64)
     known = {q: tracked_frames(tracks, q) for q in names}
     ref = {q: np.asarray(tracks.reference[q], float) for q in names}
-    grey0 = None
+    looks = {q: part_appearance(tracks, tracks.transforms, q, greys) for q in names}
     for t, frame in enumerate(frames):
         if t >= len(tracks):
             break
-        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-        if grey0 is None:
-            grey0 = grey
+        grey = grey_of(frame)
         now = {
             q: apply_transforms(tracks.transforms[q][t : t + 1], ref[q])[0]
             for q in names
@@ -605,7 +668,13 @@ def depth_votes(
                 if q == p:
                     continue
                 found = overlap_errors(
-                    grey, grey0, now[p], poly_q, tracks.transforms[p][t], tracks.transforms[q][t]
+                    grey,
+                    looks[p],
+                    looks[q],
+                    now[p],
+                    poly_q,
+                    tracks.transforms[p][t],
+                    tracks.transforms[q][t],
                 )
                 if found is None or min(found[0], found[1]) < min_pixels:
                     continue
@@ -633,12 +702,13 @@ def hinge_parts(
     report: dict = {"hinged": {}, "rejected": {}, "messages": []}
     points: dict[str, int] = {}
     hinged_frames: dict[str, np.ndarray] = {}
+    greys = appearance_greys(video_frames, tracks)
 
     # a part that rides on one it lies inside (its outline holds only that part's texture: a far
-    # arm behind the torso) was not tracked itself; its frames after the first count as lost
+    # arm behind the torso) was not tracked itself; its frames but its appearance row count as lost
     for x, (_carrier, why) in riders(names, transforms, ref, known).items():
         flagged = known[x].copy()
-        flagged[0] = False
+        flagged[tracks.appearance_row(x)] = False
         known[x] &= ~flagged
         lost[x] |= flagged
         report["messages"].append(f"{why}: its {int(flagged.sum())} tracked frames count as lost")
@@ -663,6 +733,7 @@ def hinge_parts(
             known,
             transforms,
             params,
+            greys,
         )
         for c in candidates:
             points[c.part] = c.extra["points"]
@@ -682,7 +753,7 @@ def hinge_parts(
             best.extra["candidates"] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
             chosen[p] = best
         if chosen and params.refine_joint_px > 0:
-            chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params)
+            chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params, greys)
         for p, best in chosen.items():
             fits = np.isfinite(best.path_cost) & known[best.parent]
             fits &= best.path_cost <= params.part_cost * params.hidden_cost
@@ -727,10 +798,10 @@ def hinge_parts(
             progressed = True
         if not progressed:
             break
-    # a part with nothing of its own to match: what track.parts found for it after frame 0 was
-    # other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
+    # a part with nothing of its own to match: what track.parts found for it after its appearance
+    # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
     unseen = {
-        p: known[p] & (np.arange(T) > 0)
+        p: known[p] & (np.arange(T) != tracks.appearance_row(p))
         for p in todo
         if p in points and points[p] < params.min_points
     }
@@ -739,10 +810,11 @@ def hinge_parts(
     for p in sorted(todo):
         if p in unseen:
             why = (
-                f"only {points[p]} of its pixels show on the first frame (nearer or undecided "
-                f"parts cover the rest), too few to find it by; the {int(unseen[p].sum())} frames "
-                "track.parts found it on after the first count as lost (it had nothing of its own "
-                "to match)"
+                f"only {points[p]} of its pixels show on frame "
+                f"{tracks.start_frame + tracks.appearance_row(p)}, where it is outlined (nearer or "
+                f"undecided parts cover the rest), too few to find it by; the "
+                f"{int(unseen[p].sum())} other frames track.parts found it on count as lost (it "
+                "had nothing of its own to match; outline it on a frame where it shows)"
             )
         elif p in report["rejected"]:
             best = min(report["rejected"][p].items(), key=lambda kv: kv[1])
@@ -767,6 +839,7 @@ def hinge_parts(
         size=tracks.size,
         start_frame=tracks.start_frame,
         meta={**tracks.meta, "hinged": report["hinged"]},
+        reference_frame=dict(tracks.reference_frame),
     )
     if hinged_frames:
         votes = depth_votes(
@@ -774,6 +847,7 @@ def hinge_parts(
             out,
             hinged_frames,
             params.min_points,
+            greys,
         )
         out.occlusion = np.asarray(tracks.occlusion) + votes
         report["depth_votes"] = votes.tolist()
@@ -816,7 +890,7 @@ def _with_hinge_edge(edges: list[dict], c: Candidate, frames: int, T: int) -> li
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=2,
+    version=3,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

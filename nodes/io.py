@@ -2,7 +2,8 @@
 
 Frames are counted by decoding (containers lie about their length), a truncated file yields its
 decodable part, and every failure names the file. Outlines come from our Contours JSON
-(``{"frame": 0, "parts": {"name": [[x, y], ...]}}``), LabelMe JSON (polygon shapes, label = part
+(``{"frame": 0, "parts": {"name": [[x, y], ...]}}``, optionally ``"part_frames": {"name": k}``
+for a part outlined on a later frame k, where it shows), LabelMe JSON (polygon shapes, label = part
 name) or a label-mask image (one grey level per part); each polygon is checked (>= 3 points, finite,
 non-zero area, not self-intersecting, inside the frame when the frame size is known).
 Coordinates are image pixels, x right, y down.
@@ -338,8 +339,9 @@ def _merge_size(source: Path, file_size, param_size) -> tuple[int, int] | None:
 
 def parse_contours_json(
     data: dict, source: Path, size=None
-) -> tuple[dict[str, np.ndarray], int, tuple | None]:
-    """Our Contours JSON -> (parts, frame, size). ``size`` (w, h) from the file or the caller."""
+) -> tuple[dict[str, np.ndarray], int, tuple | None, dict[str, int]]:
+    """Our Contours JSON -> (parts, frame, size, part_frames). ``size`` (w, h) from the file or
+    the caller; ``part_frames`` {name: frame} for parts outlined on a later frame than ``frame``."""
     parts = data.get("parts")
     if not isinstance(parts, dict) or not parts:
         raise NodeError(
@@ -354,7 +356,23 @@ def parse_contours_json(
     checked = {
         str(name): check_polygon(str(name), pts, source, size) for name, pts in parts.items()
     }
-    return checked, frame, size
+    part_frames = data.get("part_frames", {})
+    if not isinstance(part_frames, dict):
+        raise NodeError(
+            f"{source}: 'part_frames' must map part names to frames, got {part_frames!r}"
+        )
+    for name, k in part_frames.items():
+        if name not in checked:
+            raise NodeError(
+                f"{source}: part_frames names {name!r}, which has no outline in 'parts' "
+                f"(parts: {', '.join(checked)})"
+            )
+        if not isinstance(k, int) or isinstance(k, bool) or k < frame:
+            raise NodeError(
+                f"{source}: part_frames[{name!r}] must be a frame number >= 'frame' ({frame}), "
+                f"got {k!r}"
+            )
+    return checked, frame, size, {str(n): int(k) for n, k in part_frames.items()}
 
 
 def parse_labelme(
@@ -434,6 +452,7 @@ def load_contours(
         raise NodeError(f"{path}: file is empty (0 bytes)")
     size = None if size is None else (int(size[0]), int(size[1]))
     file_frame = 0
+    part_frames: dict[str, int] = {}
     if path.suffix.lower() in MASK_SUFFIXES:
         import cv2
 
@@ -471,13 +490,17 @@ def load_contours(
         if "shapes" in data:
             parts, size = parse_labelme(data, path, size)
         elif "parts" in data:
-            parts, file_frame, size = parse_contours_json(data, path, size)
+            parts, file_frame, size, part_frames = parse_contours_json(data, path, size)
         else:
             raise NodeError(
                 f"{path}: expected 'parts' (cuegraph contours) or 'shapes' (LabelMe); "
                 f"found keys {sorted(data)}"
             )
-    return Contours(parts=parts, frame=file_frame if frame is None else frame, size=size)
+    frame = file_frame if frame is None else frame
+    if part_frames and frame != file_frame:
+        shift = frame - file_frame  # the file's frames are numbered from its own 'frame'
+        part_frames = {n: k + shift for n, k in part_frames.items()}
+    return Contours(parts=parts, frame=frame, size=size, part_frames=part_frames)
 
 
 class ContoursLoadParams(BaseModel):

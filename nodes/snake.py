@@ -938,7 +938,7 @@ def _checked_fit(
 
 @node(
     "snake.fit",
-    version=3,
+    version=4,
     params=SnakeParams,
     inputs={"video": "Video", "contours": "Contours"},
     outputs={"polygons": "Contours"},
@@ -950,18 +950,34 @@ def run_snake_fit(ctx, params: SnakeParams, video, contours: Contours):
             f"contours were drawn on a {contours.size[0]}x{contours.size[1]} frame, "
             f"the video is {video.width}x{video.height}"
         )
-    if not 0 <= contours.frame < video.frame_count:
-        raise NodeError(
-            f"contours are on frame {contours.frame}, the clip has frames "
-            f"0..{video.frame_count - 1}"
-        )
-    image = video.frame(contours.frame)
+    by_frame: dict[int, dict[str, np.ndarray]] = {}
+    for name, outline in contours.parts.items():
+        by_frame.setdefault(contours.frame_of(name), {})[name] = outline
+    for frame, parts in sorted(by_frame.items()):
+        if not 0 <= frame < video.frame_count:
+            raise NodeError(
+                f"contours: {', '.join(parts)} outlined on frame {frame}, the clip has frames "
+                f"0..{video.frame_count - 1}"
+            )
     ctx.progress(0, len(contours.parts), "fitting outlines")
-    polygons = fit_contours(image, contours, params)
+    polygons: dict[str, np.ndarray] = {}
+    # parts outlined on a later frame are fitted on that frame, with the others outlined there
+    for frame, parts in sorted(by_frame.items()):
+        fitted = fit_contours(video.frame(frame), Contours(parts=parts, frame=frame), params)
+        polygons.update(fitted)
+    polygons = {name: polygons[name] for name in contours.parts}
     for name, polygon in polygons.items():
         ctx.log(
             f"part {name!r}: {len(polygon)} vertices, {abs(polygon_area(polygon)):.0f} px^2 "
             f"(outline {abs(polygon_area(contours.parts[name])):.0f} px^2)"
+            + (f", frame {contours.frame_of(name)}" if name in contours.part_frames else "")
         )
     ctx.progress(len(contours.parts), len(contours.parts), "fitted")
-    return {"polygons": Contours(parts=polygons, frame=contours.frame, size=video.size)}
+    return {
+        "polygons": Contours(
+            parts=polygons,
+            frame=contours.frame,
+            size=video.size,
+            part_frames=dict(contours.part_frames),
+        )
+    }

@@ -158,6 +158,12 @@ class SynthParams(BaseModel):
         description="figure 'bvh': figure height / frame height",
         json_schema_extra={"unit": "1"},
     )
+    outline_frames: dict[str, int] = Field(
+        default_factory=dict,
+        description="part -> frame its rough outline is drawn on (a part hidden on the first "
+        "frame outlined where it shows); other parts on frame 0",
+        json_schema_extra={"unit": "frame"},
+    )
 
 
 # --- small geometry helpers ------------------------------------------------------------------
@@ -1048,15 +1054,34 @@ def loose_outline(
 
 
 def rough_outlines(params: SynthParams, truth: GroundTruth) -> Contours:
-    """Outlines of every part on the clip's first frame, 6-15 px loose outside it, irregular."""
+    """Outlines of every part, 6-15 px loose outside it, irregular: on the clip's first frame, or
+    on the frame ``params.outline_frames`` names for the part."""
+    names = [p.name for p in truth.doll.parts]
+    for name, frame in params.outline_frames.items():
+        if name not in names:
+            raise NodeError(
+                f"outline_frames: figure {params.figure!r} has no part {name!r} "
+                f"(parts: {', '.join(names)})"
+            )
+        if not 0 <= frame < params.frames:
+            raise NodeError(
+                f"outline_frames: part {name!r} on frame {frame}, the clip has frames "
+                f"0..{params.frames - 1}"
+            )
     parts = {}
-    for i, p in enumerate(truth.doll.parts):
+    for i, name in enumerate(names):
         rng = np.random.default_rng([params.seed, 500 + i])
-        outline = loose_outline(truth.world_polygons[p.name][0], rng)
+        frame = params.outline_frames.get(name, 0)
+        outline = loose_outline(truth.world_polygons[name][frame], rng)
         outline[:, 0] = np.clip(outline[:, 0], 0, params.width - 1)
         outline[:, 1] = np.clip(outline[:, 1], 0, params.height - 1)
-        parts[p.name] = outline
-    return Contours(parts=parts, frame=0, size=(params.width, params.height))
+        parts[name] = outline
+    return Contours(
+        parts=parts,
+        frame=0,
+        size=(params.width, params.height),
+        part_frames={n: int(k) for n, k in params.outline_frames.items() if k},
+    )
 
 
 # --- writing the clip ------------------------------------------------------------------------

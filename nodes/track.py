@@ -463,7 +463,8 @@ def first_frame_depth(
 
 def overlap_errors(
     gray: np.ndarray,
-    ref_gray: np.ndarray,
+    ref_a: np.ndarray,
+    ref_b: np.ndarray,
     poly_a: np.ndarray,
     poly_b: np.ndarray,
     A_a: np.ndarray,
@@ -473,8 +474,10 @@ def overlap_errors(
     (overlap pixels, informative pixels, mean |frame - a's frame-0 pixels fetched through A_a|,
     the same for b) over the informative pixels, those the two motions (2x3, frame 0 -> now) send
     to frame-0 places more than 1.5 px apart: there the front part's reference matches the
-    frame and the hidden one's does not, whatever the order on frame 0. Errors in grey levels,
-    NaN without informative pixels; None where the boxes barely overlap. Grey images uint8."""
+    frame and the hidden one's does not, whatever the order on frame 0. ``ref_a``, ``ref_b``: each
+    part's appearance in frame-0 coordinates (frame 0's grey for parts outlined there). Errors in
+    grey levels, NaN without informative pixels; None where the boxes barely overlap. Grey images
+    uint8."""
     import cv2
 
     lo = np.maximum(poly_a.min(0), poly_b.min(0))
@@ -498,7 +501,7 @@ def overlap_errors(
         return len(xs), 0, np.nan, np.nan
     cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
     errors = []
-    for back in (back_a[informative], back_b[informative]):
+    for back, ref_gray in ((back_a[informative], ref_a), (back_b[informative], ref_b)):
         mx = back[:, 0].astype(np.float32).reshape(1, -1)
         my = back[:, 1].astype(np.float32).reshape(1, -1)
         ref = cv2.remap(ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
@@ -561,6 +564,10 @@ class PartState:
     kalman: PoseKalman
     A: np.ndarray  # current transform frame 0 -> frame t
     last_good: np.ndarray
+    # the part's appearance in frame-0 coordinates: frame 0's grey, or, for a part outlined on a
+    # later frame, that frame's grey brought back by its carrier's transform (``Tracker._start``)
+    ref_image: np.ndarray | None = None
+    cover: dict = field(default_factory=dict)  # other parts' polygons in the same coordinates
     lost: bool = False
     lost_since: int = -1
     prev_points: np.ndarray | None = None  # the part's points found in the previous frame
@@ -701,6 +708,7 @@ class Tracker:
         first: np.ndarray,
         params: TrackParams,
         start_frame: int = 0,
+        part_rows: dict[str, int] | None = None,
     ) -> None:
         import cv2
 
@@ -716,67 +724,175 @@ class Tracker:
         self.small = np.zeros((n, n, 4), np.float64)
         self.frame = 0  # index in the clip from start_frame
         self.start = int(start_frame)  # clip frame of index 0, for messages
-        self._check_outlines(polygons)
-        self.prior = first_frame_depth(
-            first, {k: np.asarray(v, float).reshape(-1, 2) for k, v in polygons.items()}, self.names
-        )
-        self.parts: dict[str, PartState] = {}
-        for name in self.names:
-            poly = np.asarray(polygons[name], np.float64).reshape(-1, 2)
-            box = bbox(poly, 0, self.size)
-            mask = raster([poly], box)
-            pts = harris_corners(self.ref_gray, mask, box, params)
-            ref_points = reference_points(self.ref_gray, mask, box, params, pts)
-            if len(ref_points) < params.min_corners:
-                raise NodeError(
-                    f"part {name!r}, frame {self.start}: only {len(ref_points)} corners or "
-                    f"textured points inside the outline (need at least {params.min_corners}); "
-                    "the outline covers no texture to track (a flat or blank region?) - check the "
-                    "outline, or lower min_corners / min_corner_strength"
-                )
-            centre = poly.mean(0)
-            diag = float(np.hypot(*(poly.max(0) - poly.min(0)))) / 2 or 1.0
-            jerk = np.array([params.kalman_jerk] * 2 + [params.kalman_jerk / diag] * 2)
-            meas = np.array(
-                [params.kalman_measurement] * 2 + [params.kalman_measurement / diag] * 2
+        rows = {k: int(v) for k, v in (part_rows or {}).items() if int(v) > 0}
+        first_polygons = {
+            k: np.asarray(v, np.float64).reshape(-1, 2)
+            for k, v in polygons.items()
+            if k not in rows
+        }
+        if not first_polygons:
+            raise NodeError(
+                f"polygons: every part is outlined on a later frame; outline at least one part "
+                f"on frame {self.start}, the first tracked frame"
             )
-            kalman = PoseKalman(jerk, meas)
-            kalman.reset(np.array([centre[0], centre[1], 0.0, 0.0]))
-            A0 = np.array([[1.0, 0, 0], [0, 1.0, 0]])
-            self.parts[name] = PartState(name, poly, centre, ref_points, kalman, A0, A0.copy())
-            self.parts[name].prev_points = pts
-        self.transforms = {k: [np.array([[1.0, 0, 0], [0, 1.0, 0]])] for k in self.names}
-        self.inliers = {k: [len(self.parts[k].ref_points)] for k in self.names}
-        self.confidence = {k: [1.0] for k in self.names}
-        self.lost = {k: [False] for k in self.names}
+        # parts outlined on a later row: started there (``_start_late``), lost before
+        self.pending = {
+            k: (rows[k], np.asarray(polygons[k], np.float64).reshape(-1, 2)) for k in rows
+        }
+        self.reference_row = dict.fromkeys(self.names, 0) | {
+            k: r for k, (r, _) in self.pending.items()
+        }
+        self.carried_by: dict[str, str | None] = {}
+        self._check_outlines(first_polygons, self.start)
+        self.prior = np.zeros((n, n), np.int64)
+        self._add_prior(first, first_polygons)
+        self.parts: dict[str, PartState] = {}
+        A0 = np.array([[1.0, 0, 0], [0, 1.0, 0]])
+        for name, poly in first_polygons.items():
+            cover = {o: q for o, q in first_polygons.items() if o != name}
+            self.parts[name] = self._new_state(name, poly, A0, self.ref_gray, first, cover)
+        self.transforms = {k: [A0.copy()] for k in self.names}
+        self.inliers = {
+            k: [len(self.parts[k].ref_points) if k in self.parts else 0] for k in self.names
+        }
+        self.confidence = {k: [1.0 if k in self.parts else 0.0] for k in self.names}
+        self.lost = {k: [k not in self.parts] for k in self.names}
+
+    def _new_state(
+        self,
+        name: str,
+        poly: np.ndarray,
+        A: np.ndarray,
+        ref_image: np.ndarray,
+        colour_frame: np.ndarray,
+        cover: dict[str, np.ndarray],
+    ) -> PartState:
+        """A part's tracking state from its frame-0 polygon, its current pose A (frame 0 -> now)
+        and its appearance in frame-0 coordinates (grey, and BGR for the colour model)."""
+        params = self.params
+        frame = self.start + self.reference_row[name]
+        box = bbox(poly, 0, self.size)
+        mask = raster([poly], box)
+        pts = harris_corners(ref_image, mask, box, params)
+        ref_points = reference_points(ref_image, mask, box, params, pts)
+        if len(ref_points) < params.min_corners:
+            raise NodeError(
+                f"part {name!r}, frame {frame}: only {len(ref_points)} corners or "
+                f"textured points inside the outline (need at least {params.min_corners}); "
+                "the outline covers no texture to track (a flat or blank region?) - check the "
+                "outline, or lower min_corners / min_corner_strength"
+            )
+        centre = poly.mean(0)
+        diag = float(np.hypot(*(poly.max(0) - poly.min(0)))) / 2 or 1.0
+        jerk = np.array([params.kalman_jerk] * 2 + [params.kalman_jerk / diag] * 2)
+        meas = np.array([params.kalman_measurement] * 2 + [params.kalman_measurement / diag] * 2)
+        kalman = PoseKalman(jerk, meas)
+        kalman.reset(similarity_params(A, centre))
+        state = PartState(name, poly, centre, ref_points, kalman, A.copy(), A.copy())
+        state.ref_image, state.cover = ref_image, cover
+        state.prev_points = apply(A, pts.astype(np.float64)).astype(np.float32)
         if params.silhouette != "off":
-            for state in self.parts.values():
-                self._colour_model(state, first)
+            self._colour_model(state, colour_frame)
+        return state
+
+    def _add_prior(self, frame: np.ndarray, polygons: dict[str, np.ndarray]) -> None:
+        """Frame-0 style depth guesses among ``polygons`` (all on ``frame``), for pairs not guessed
+        yet."""
+        names = list(polygons)
+        guess = first_frame_depth(frame, polygons, names)
+        for i, a in enumerate(names):
+            for j, b in enumerate(names):
+                ia, ib = self.names.index(a), self.names.index(b)
+                if guess[i, j] and not (self.prior[ia, ib] or self.prior[ib, ia]):
+                    self.prior[ia, ib] = 1
+
+    def _start_late(
+        self, frame: np.ndarray, gray: np.ndarray, current: dict[str, np.ndarray]
+    ) -> None:
+        """Start the parts outlined on this row. Their frame-0 polygon is a stand-in: the outline
+        carried back to frame 0 by the part that overlaps this row's late outlines most (its
+        carrier), so a joint between the two is one frame-0 point; without a carrier, the outline
+        itself. Their appearance is this row's pixels brought into those coordinates."""
+        import cv2
+
+        here = {k: poly for k, (row, poly) in self.pending.items() if row == self.frame}
+        if not here:
+            return
+        for k in here:
+            del self.pending[k]
+        self._check_outlines(here, self.start + self.frame, current)
+        union = raster(list(here.values()), (0, 0, *self.size)) > 0
+        overlap = {
+            o: int((raster([q], (0, 0, *self.size)) > 0)[union].sum()) for o, q in current.items()
+        }
+        carrier = max(overlap, key=overlap.get) if overlap and max(overlap.values()) > 0 else None
+        C = self.parts[carrier].A.copy() if carrier else np.array([[1.0, 0, 0], [0, 1.0, 0]])
+        w, h = self.size
+        back = cv2.WARP_INVERSE_MAP | cv2.INTER_LINEAR
+        ref_image = cv2.warpAffine(gray, C, (w, h), flags=back)
+        colour_frame = cv2.warpAffine(frame, C, (w, h), flags=back)
+        C_inv = invert(C)
+        seen = {o: apply(C_inv, q) for o, q in current.items()}
+        self._add_prior(frame, {**current, **here})
+        for name, outline in here.items():
+            poly = apply(C_inv, outline)
+            cover = seen | {o: apply(C_inv, q) for o, q in here.items() if o != name}
+            state = self._new_state(name, poly, C, ref_image, colour_frame, cover)
+            self.parts[name] = state
+            self.carried_by[name] = carrier
+            # rows before its outline: lost, carried with its carrier (the stand-in's motion)
+            for row in range(self.frame):
+                self.transforms[name][row] = (
+                    self.transforms[carrier][row].copy() if carrier else C.copy()
+                )
+            self.transforms[name][-1] = C.copy()
+            self.inliers[name][-1] = len(state.ref_points)
+            self.confidence[name][-1] = 1.0
+            self.lost[name][-1] = False
+            state.events.append(
+                f"part {name!r}: outlined on frame {self.start + self.frame}, lost before it; "
+                + (
+                    f"its frame-0 stand-in moves with {carrier!r}"
+                    if carrier
+                    else "no part under it"
+                )
+            )
 
     # --- frame 0 checks and masks ----------------------------------------------------------------
-    def _check_outlines(self, polygons: dict[str, np.ndarray]) -> None:
+    def _check_outlines(
+        self,
+        polygons: dict[str, np.ndarray],
+        frame: int,
+        placed: dict[str, np.ndarray] | None = None,
+    ) -> None:
+        """Outlines drawn on clip frame ``frame``: each with area and in the frame, no two (nor one
+        and a part ``placed`` there already) the same part."""
         w, h = self.size
         for name, poly in polygons.items():
             poly = np.asarray(poly, float).reshape(-1, 2)
             if len(poly) < 3 or polygon_area(poly) < 16:
                 raise NodeError(
-                    f"part {name!r}, frame {self.start}: the outline has no area "
-                    f"({len(poly)} points)"
+                    f"part {name!r}, frame {frame}: the outline has no area ({len(poly)} points)"
                 )
             inside_frame = (poly[:, 0] >= -0.5) & (poly[:, 0] <= w - 0.5) & (poly[:, 1] >= -0.5)
             inside_frame &= poly[:, 1] <= h - 0.5
             if not inside_frame.any():
                 raise NodeError(
-                    f"part {name!r}, frame {self.start}: the outline lies outside the {w}x{h} frame"
+                    f"part {name!r}, frame {frame}: the outline lies outside the {w}x{h} frame"
                 )
-        for i, a in enumerate(self.names):
-            for b in self.names[i + 1 :]:
+        names = list(polygons)
+        everything = {**(placed or {}), **polygons}
+        for a in names:
+            for b in everything:
+                if b == a or (b in polygons and names.index(b) < names.index(a)):
+                    continue
                 iou = polygon_iou(
-                    np.asarray(polygons[a], float), np.asarray(polygons[b], float), self.size
+                    np.asarray(polygons[a], float), np.asarray(everything[b], float), self.size
                 )
                 if iou > self.params.same_part_iou:
+                    first, second = (b, a) if b not in polygons else (a, b)
                     raise NodeError(
-                        f"parts {a!r} and {b!r}, frame {self.start}: the two outlines are the "
+                        f"parts {first!r} and {second!r}, frame {frame}: the two outlines are the "
                         f"same part (overlap IoU {iou:.2f} > same_part_iou "
                         f"{self.params.same_part_iou}); remove one of them"
                     )
@@ -801,7 +917,13 @@ class Tracker:
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
         current: dict[str, np.ndarray] = {}  # polygons of parts done this frame (nearer first)
         for name in self.order():
-            state = self.parts[name]
+            state = self.parts.get(name)
+            if state is None:  # outlined on a later frame: not started yet
+                self.transforms[name].append(np.array([[1.0, 0, 0], [0, 1.0, 0]]))
+                self.inliers[name].append(0)
+                self.confidence[name].append(0.0)
+                self.lost[name].append(True)
+                continue
             nearer = [
                 current[o] for o in current if self.in_front(o, name) and not self.parts[o].lost
             ]
@@ -855,6 +977,7 @@ class Tracker:
                 state.prev_points = fit.points
                 if fit.points is None or len(fit.points) < 30:
                     state.prev_points = self._corners_now(gray, current[name], nearer)
+        self._start_late(frame, gray, current)
         self._vote_depth(gray, current)
         self.prev_gray = gray
 
@@ -1128,7 +1251,9 @@ class Tracker:
         for o in self.names:
             if o == state.name or self.in_front(o, state.name) or self.in_front(state.name, o):
                 continue
-            other = self.parts[o]
+            other = self.parts.get(o)
+            if other is None:
+                continue
             poly_o = placed.get(o)
             if poly_o is None:
                 poly_o = apply(other.A, other.polygon)
@@ -1187,11 +1312,7 @@ class Tracker:
         """
         import cv2
 
-        front = tuple(
-            o
-            for o in self.names
-            if o != state.name and (self.in_front(o, state.name) or o in extra_front)
-        )
+        front = tuple(o for o in state.cover if self.in_front(o, state.name) or o in extra_front)
         cached = state.mask_cache.get(front)
         if cached is not None:
             return cached
@@ -1199,11 +1320,11 @@ class Tracker:
         mask = raster([state.polygon], box0)
         points = state.ref_points
         if front:
-            cover = raster([self.parts[o].polygon for o in front], box0)
+            cover = raster([state.cover[o] for o in front], box0)
             mask[cover > 0] = 0
             eroded = cv2.erode(mask, np.ones((5, 5), np.uint8))
-            corners = harris_corners(self.ref_gray, eroded, box0, self.params)
-            points = reference_points(self.ref_gray, eroded, box0, self.params, corners)
+            corners = harris_corners(state.ref_image, eroded, box0, self.params)
+            points = reference_points(state.ref_image, eroded, box0, self.params, corners)
         state.mask_cache[front] = (mask, box0, points)
         return mask, box0, points
 
@@ -1222,7 +1343,7 @@ class Tracker:
         x0, y0, x1, y1 = box
         A_box = A.copy()
         A_box[:, 2] -= [x0, y0]
-        image, A_img = self.ref_gray, A_box
+        image, A_img = (self.ref_gray if state is None else state.ref_image), A_box
         if state is not None and state.key_image is not None:
             # key frame k: its pixels sit at A_k(x0); warp them by A_t A_k^-1
             image, A_img = state.key_image, compose(A_box, invert(state.key_A))
@@ -1346,7 +1467,7 @@ class Tracker:
             scale = 1.0 if min(tw, th) < 24 else 0.5 if min(tw, th) < 48 else 0.25
             A_t = A.copy()
             A_t[:, 2] -= lo
-            templ = cv2.warpAffine(self.ref_gray, A_t, (tw, th))
+            templ = cv2.warpAffine(state.ref_image, A_t, (tw, th))
             A_m = A_t.copy()
             A_m[:, 2] += A[:, :2] @ np.array(box0[:2], np.float64)
             tmask = cv2.warpAffine(ref_mask, A_m, (tw, th), flags=cv2.INTER_NEAREST)
@@ -1376,11 +1497,13 @@ class Tracker:
         (``overlap_errors``, ``front_by_error``); overlaps with fewer than ``min_overlap``
         informative pixels are pooled (``pooled_votes``)."""
         # only parts found with a clean fit vote: a mis-tracked part would vote for nonsense
-        names = [n for n in self.names if not self.parts[n].lost and self.confidence[n][-1] >= 0.5]
+        names = [n for n in current if not self.parts[n].lost and self.confidence[n][-1] >= 0.5]
+        names.sort(key=self.names.index)
         for ia, a in enumerate(names):
             for b in names[ia + 1 :]:
+                pa, pb = self.parts[a], self.parts[b]
                 found = overlap_errors(
-                    gray, self.ref_gray, current[a], current[b], self.parts[a].A, self.parts[b].A
+                    gray, pa.ref_image, pb.ref_image, current[a], current[b], pa.A, pb.A
                 )
                 if found is None:
                     continue
@@ -1413,6 +1536,12 @@ class Tracker:
         return out
 
     def result(self, fps: float, start_frame: int) -> PartTracks:
+        if self.pending:
+            name, (row, _) = next(iter(self.pending.items()))
+            raise NodeError(
+                f"part {name!r}: outlined on frame {self.start + row}, but the clip ends at "
+                f"frame {self.start + self.frame}"
+            )
         events = [e for s in self.parts.values() for e in s.events]
         for s in self.parts.values():
             if s.silhouette_frames:
@@ -1438,7 +1567,8 @@ class Tracker:
             fps=float(fps),
             size=self.size,
             start_frame=int(start_frame),
-            meta={"events": events},
+            meta={"events": events, "carried_by": dict(self.carried_by)},
+            reference_frame={k: r for k, r in self.reference_row.items() if r},
         )
 
 
@@ -1490,8 +1620,10 @@ def track_parts(
     start_frame: int = 0,
     progress=None,
     total: int | None = None,
+    part_rows: dict[str, int] | None = None,
 ) -> PartTracks:
-    """Track every part through an iterable of BGR frames (the first carries the outlines)."""
+    """Track every part through an iterable of BGR frames. The first carries the outlines, except
+    for parts in ``part_rows`` (name -> row k > 0 of ``frames``), outlined on row k."""
     import cv2
 
     if params.threads:
@@ -1502,7 +1634,7 @@ def track_parts(
         raise NodeError("video: the clip has no frames to track")
     if not polygons:
         raise NodeError("polygons: no part outlines given")
-    tracker = Tracker(polygons, first, params, start_frame)
+    tracker = Tracker(polygons, first, params, start_frame, part_rows)
     count = 1
     for frame in it:
         tracker.step(frame)
@@ -1518,7 +1650,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=5,
+    version=6,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},
@@ -1540,6 +1672,13 @@ def run_track_parts(ctx, params: TrackParams, video, polygons: Contours) -> dict
             f"polygons: drawn on a {polygons.size[0]}x{polygons.size[1]} frame, the clip is "
             f"{video.width}x{video.height}"
         )
+    rows = {n: polygons.frame_of(n) - start for n in polygons.parts}
+    for name, row in rows.items():
+        if not 0 <= start + row < video.frame_count:
+            raise NodeError(
+                f"polygons: part {name!r} is outlined on frame {start + row}, the clip has "
+                f"frames 0..{video.frame_count - 1}"
+            )
     tracks = track_parts(
         video.frames(start),
         polygons.parts,
@@ -1548,6 +1687,7 @@ def run_track_parts(ctx, params: TrackParams, video, polygons: Contours) -> dict
         start_frame=start,
         progress=ctx.progress,
         total=video.frame_count - start,
+        part_rows={n: r for n, r in rows.items() if r > 0},
     )
     for message in tracks.meta["events"]:
         ctx.log(message)

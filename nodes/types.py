@@ -24,11 +24,18 @@ from nodes.video import load_video, save_video
 
 @dataclass
 class Contours:
-    """Outlines of parts on one frame: name -> (K, 2) polygon, image coordinates."""
+    """Outlines of parts: name -> (K, 2) polygon, image coordinates of the clip frame it was drawn
+    on: ``frame`` for every part, unless ``part_frames`` names a later frame for it (a part hidden
+    on ``frame`` outlined where it shows)."""
 
     parts: dict[str, np.ndarray]
     frame: int = 0
     size: tuple[int, int] | None = None  # (width, height) of the frame they were drawn on
+    part_frames: dict[str, int] = field(default_factory=dict)
+
+    def frame_of(self, name: str) -> int:
+        """The clip frame part ``name`` was outlined on."""
+        return int(self.part_frames.get(name, self.frame))
 
 
 @dataclass
@@ -56,6 +63,10 @@ class PartTracks:
     mapping first-frame image coordinates to frame t (polygon_t = A @ [x, y, 1]). inliers (T,) int,
     confidence (T,) float in [0, 1], lost (T,) bool. occlusion[i, j] = number of frames where part
     names[i] was seen in front of names[j] where they overlap. size = (width, height).
+    reference_frame: part -> the row whose pixels are the part's appearance (its outline's frame;
+    parts not named: row 0). A part outlined on a later row k is lost on rows before k, and its
+    first-frame polygon is a stand-in: its row-k pose carried back to row 0 by the part it was
+    seen on at row k (``meta["carried_by"]``), so joints between them are one first-frame point.
     """
 
     names: list[str]
@@ -69,6 +80,11 @@ class PartTracks:
     size: tuple[int, int]
     start_frame: int = 0
     meta: dict = field(default_factory=dict)
+    reference_frame: dict[str, int] = field(default_factory=dict)
+
+    def appearance_row(self, name: str) -> int:
+        """The row whose pixels are part ``name``'s appearance (A there maps its outline)."""
+        return int(self.reference_frame.get(name, 0))
 
     def polygons(self, name: str) -> np.ndarray:
         """(T, K, 2) tracked polygon of a part in image coordinates."""

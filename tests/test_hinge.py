@@ -245,7 +245,9 @@ def test_bvh_walker_far_arm_hidden_on_frame_0_is_explained(bvh_walker) -> None:
     *_, report = bvh_walker
     assert "upper_arm_L" not in report["hinged"]
     text = "\n".join(report["messages"])
-    assert "part 'upper_arm_L': not hinged (only 0 of its pixels show on the first frame" in text
+    assert (
+        "part 'upper_arm_L': not hinged (only 0 of its pixels show on frame 0, where it is" in text
+    )
 
 
 def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:

@@ -242,6 +242,25 @@ def test_our_json(tmp_path: Path, ctx) -> None:
     assert load_contours(closed, frame=7).frame == 7
 
 
+def test_our_json_part_outlined_on_a_later_frame(tmp_path: Path) -> None:
+    """``part_frames``: a part hidden on the outlines' frame is outlined on a later one; a file
+    frame override shifts it with the rest; bad entries name the file and the part."""
+    data = {"frame": 3, "parts": {"base": SQUARE, "arm": TRIANGLE}, "part_frames": {"arm": 9}}
+    contours = load_contours(write_json(tmp_path / "c.json", data))
+    assert contours.part_frames == {"arm": 9}
+    assert (contours.frame_of("base"), contours.frame_of("arm")) == (3, 9)
+    assert load_contours(tmp_path / "c.json", frame=5).frame_of("arm") == 11
+    for part_frames, message in (
+        ({"leg": 9}, r"c\.json: part_frames names 'leg', which has no outline"),
+        ({"arm": 2}, r"c\.json: part_frames\['arm'\] must be a frame number >= 'frame' \(3\)"),
+        ({"arm": "9"}, r"part_frames\['arm'\] must be a frame number"),
+        ([9], r"'part_frames' must map part names to frames"),
+    ):
+        write_json(tmp_path / "c.json", {**data, "part_frames": part_frames})
+        with pytest.raises(NodeError, match=message):
+            load_contours(tmp_path / "c.json")
+
+
 def test_labelme_json(tmp_path: Path) -> None:
     data = {
         "version": "5.2.1",

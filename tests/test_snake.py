@@ -265,3 +265,22 @@ def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
         if shown[n] >= MIN_VISIBLE and ious[n] < IOU_BOUND
     }
     assert not below, f"below {IOU_BOUND}: {below}"
+
+
+def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> None:
+    """A part outlined on a later frame (``part_frames``) is shrink-wrapped on that frame, the
+    others on the outlines' frame, each against its own frame's truth (IoU bound as above)."""
+    params = synth.SynthParams(
+        figure="lamp", frames=12, noise_sigma=3.0, outline_frames={"link2": 9}
+    )
+    video, contours, truth = synth.synthesize(params, tmp_path)
+    assert contours.part_frames == {"link2": 9}
+    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
+    assert polygons.part_frames == {"link2": 9} and list(polygons.parts) == list(contours.parts)
+    for name, polygon in polygons.parts.items():
+        frame = contours.frame_of(name)
+        iou = polygon_iou(polygon, truth.world_polygons[name][frame], video.size)
+        assert iou >= IOU_BOUND, (name, frame, iou)
+        # the part moved between the frames: fitted on frame 0 it would not match frame 9
+        if name == "link2":
+            assert polygon_iou(polygon, truth.world_polygons[name][0], video.size) < 0.8

@@ -39,7 +39,8 @@ def errors(tracks, truth_polygons: dict[str, np.ndarray], use: str = "found"):
                 for t in range(len(tp))
             ]
         )
-        aerr = np.rad2deg(ang - true)
+        row = tracks.appearance_row(name)  # the row the part's outline holds (A there is exact)
+        aerr = np.rad2deg((ang - ang[row]) - (true - true[row]))
         keep = ~tracks.lost[name] if use == "found" else np.ones(len(verr), bool)
         out[name] = (verr[keep], aerr[keep])
     return out
@@ -206,6 +207,51 @@ def test_synth_bvh_walker(shared_data, tmp_path):
             if i < j and occ[i, j] + occ[j, i] >= 5:
                 front = a if occ[i, j] > occ[j, i] else b
                 assert depth[front] == min(depth[a], depth[b]), (a, b, occ[i, j], occ[j, i])
+
+
+@pytest.mark.slow
+def test_bvh_far_forearm_outlined_where_it_shows(shared_data, tmp_path):
+    """The far forearm shows 109 of 532 px on frame 0 and ~400 on frame 8 (truth). Outlined on
+    frame 8 (``part_rows``), it is lost before it, its first-frame stand-in carried by the part
+    under it (the torso), and found from frame 8 within the walker bounds until it passes behind
+    the torso (measured: frames 8-15, 0.83 deg / 0.64 px RMS); the other parts keep theirs."""
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    params = SynthParams(
+        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
+    )
+    video, _rough, truth = synthesize(params, tmp_path)
+    row = 8
+    polygons = {n: p[row if n == "forearm_L" else 0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(video.frames(), polygons, TrackParams(), part_rows={"forearm_L": row})
+    assert tracks.appearance_row("forearm_L") == row and tracks.appearance_row("torso") == 0
+    assert tracks.meta["carried_by"] == {"forearm_L": "torso"}
+    lost = tracks.lost["forearm_L"]
+    assert lost[:row].all() and not lost[row : row + 8].any()
+    np.testing.assert_allclose(
+        tracks.transforms["forearm_L"][:row], tracks.transforms["torso"][:row]
+    )
+    np.testing.assert_allclose(tracks.polygons("forearm_L")[row], polygons["forearm_L"], atol=1e-9)
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    err = errors(tracks, truth.world_polygons, use="found")
+    for name in ["forearm_L", "torso"] + [n for n in tracks.names if n.endswith("_R")]:
+        verr, aerr = err[name]
+        assert rms(aerr) <= angle_bound, (name, rms(aerr))
+        assert rms(verr) <= vertex_bound, (name, rms(verr))
+    assert any("'forearm_L': outlined on frame 8" in e for e in tracks.meta["events"])
+
+
+def test_part_outlined_later_errors(tmp_path):
+    """Every part on a later frame, or a later outline that repeats a tracked part: the message
+    names the parts and the frame."""
+    video, contours, _truth = synthesize(SynthParams(figure="lamp", frames=6), tmp_path)
+    frames = list(video.frames())
+    rows = dict.fromkeys(contours.parts, 2)
+    with pytest.raises(NodeError, match="every part is outlined on a later frame"):
+        track_parts(frames, contours.parts, TrackParams(), part_rows=rows)
+    tracks = track_parts(frames, contours.parts, TrackParams())
+    twice = {**contours.parts, "again": tracks.polygons("link1")[3]}
+    with pytest.raises(NodeError, match=r"parts 'link1' and 'again', frame 3: the two outlines"):
+        track_parts(frames, twice, TrackParams(), part_rows={"again": 3})
 
 
 @pytest.mark.slow
