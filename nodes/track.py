@@ -832,7 +832,9 @@ class Tracker:
         ref_image = cv2.warpAffine(gray, C, (w, h), flags=back)
         colour_frame = cv2.warpAffine(frame, C, (w, h), flags=back)
         C_inv = invert(C)
-        seen = {o: apply(C_inv, q) for o, q in current.items()}
+        # what may cover it there: the parts found on this row (a lost part's coasting pose is
+        # no place to mask by)
+        seen = {o: apply(C_inv, q) for o, q in current.items() if not self.parts[o].lost}
         self._add_prior(frame, {**current, **here})
         for name, outline in here.items():
             poly = apply(C_inv, outline)
@@ -1168,9 +1170,12 @@ class Tracker:
         """
         p = self.params
         if state.lost:
-            # coast: no acceleration, decaying velocity, so the prediction never runs away
+            # coast: no acceleration, decaying velocity, so the prediction never runs away; and
+            # no change of scale (a rigid part's; the last fits before a loss, on few points, are
+            # the likeliest to have "measured" one: the bvh far forearm's grew 4.5x in 5 frames)
             state.kalman.x[:, 2] = 0.0
             state.kalman.x[:, 1] *= 0.8
+            state.kalman.x[3, 1] = 0.0
         A_pred = similarity_from_params(state.kalman.predict(), state.centre)
         if state.lost:
             candidates = [A_pred, state.last_good] + self._search(state, gray, A_pred)

@@ -289,15 +289,11 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 14 Dec (track.parts v5, track.hinged v2, synth v4), parts over 1.5 deg / "
-    "2.5 px RMS on their found frames after track.hinged (frames, deg, px): seed 2 foot_L (45, "
-    "2.7, 0.9: hinged frames 4-7 deg off; seed 3, not run here: 50, 1.58, 0.7)",
-)
 def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
-    every part within the walker bounds wherever it is reported found."""
+    every part within the walker bounds wherever it is reported found. Measured (track.parts v6):
+    the far foot, worst, 1.10 / 1.14 deg on seeds 1 / 2 (seed 2 was 2.7 deg before track.parts
+    stopped coasting scale changes); seed 3, not run here: 1.53 deg over 49 frames, just over."""
     missed = {}
     for seed in (1, 2):
         video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path / str(seed), seed)

@@ -257,12 +257,11 @@ def test_part_outlined_later_errors(tmp_path):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 14 Dec (track.parts v5, synth v4), parts over 1.5 deg / 2.5 px RMS on their "
-    "found frames (frames, deg, px): seed 0 thigh_L (2, 1.67, 1.58), shin_L (58, 1.69, 1.92); "
-    "seed 1 foot_L (4, 54.1, 18.2), forearm_L (18, 17.4, 17.4); seed 2 thigh_L (24, 3.0, 5.1), "
-    "foot_L (17, 2.7, 1.1), upper_arm_L (19, 17.1, 13.8): few points of a mostly hidden part "
-    "pin a similarity poorly, false recoveries, and a far arm with no pixel of its own following "
-    "the torso's texture",
+    reason="measured 14 Dec (track.parts v6, synth v4), parts over 1.5 deg / 2.5 px RMS on their "
+    "found frames (frames, deg, px): seed 0 thigh_L (2, 1.67, 1.58); seed 1 foot_L (4, 54.1, "
+    "18.2), forearm_L (36, 17.1, 17.1); seed 2 thigh_L (24, 3.0, 5.1), foot_L (17, 2.67, 1.07), "
+    "upper_arm_L (19, 15.4, 9.7): few points of a mostly hidden part pin a similarity poorly, "
+    "false recoveries, and a far arm with no pixel of its own following the torso's texture",
 )
 def test_bvh_far_side_where_found_by_track_parts(shared_data, tmp_path):
     """The issue's walker bounds on every frame track.parts reports a part found, far side
