@@ -309,13 +309,14 @@ def build_doll(
             pivot = joint0[n] - joint0[p]
         parts.append(Part(n, p, ref[n] - joint0[n], pivot, depth[n]))
 
-    # world angles since the first frame, unwrapped; lost frames interpolated
+    # world angles since the reference pose (the rest polygon's; a part outlined on a later frame
+    # has a first-frame stand-in, and its first found frame is not at angle 0), unwrapped; lost
+    # frames interpolated
     phi = {}
     for n in names:
         a = np.zeros(T)
-        a[valid[n]] = transform_angles(tracks.transforms[n][valid[n]])
+        a[valid[n]] = np.unwrap(transform_angles(tracks.transforms[n][valid[n]]))
         phi[n] = fill_lost(a[:, None], valid[n])[:, 0]
-        phi[n] = phi[n] - phi[n][np.argmax(valid[n])]
     from_arc = world_edge is not None and world_edge.get("source") == "arc"
     if from_arc:
         # the root's own rotation is not the swing (a spinning or smooth bob): its world angle is
@@ -398,7 +399,7 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 # --- node wrappers -------------------------------------------------------------------------------
 @node(
     "doll.build",
-    version=2,
+    version=3,
     params=DollParams,
     inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"doll": "Doll", "pose": "PoseTrajectory"},

@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from engine.registry import NodeError, node
+from nodes.hinge_chain import Chain, solve_chain
 from nodes.pivots import (
     WORLD,
     _adjacent,
@@ -90,6 +91,13 @@ class HingeParams(BaseModel):
         4.0, gt=0, description="... and a median separation within this (px)"
     )
     blur_sigma: float = Field(1.0, ge=0, description="Gaussian blur of the grey frames (px)")
+    chain_gain: float = Field(
+        0.2,
+        ge=0,
+        le=1,
+        description="a chain (a too-hidden part between a known one and one that shows) replaces "
+        "the shown part's own hinge only when it lowers that part's cost by this fraction",
+    )
     refine_joint_px: float = Field(
         1.5,
         ge=0,
@@ -685,6 +693,251 @@ def depth_votes(
     return votes
 
 
+# --- chains: a part too hidden to match between a known one and one that shows -----------------
+def chain_candidates(
+    todo: set[str],
+    done: set[str],
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    edges: list[dict],
+    params: HingeParams,
+    tried: set[tuple[str, str, str]],
+    samples_of,
+):
+    """Chains (nodes/hinge_chain.py) not tried yet: a not-yet-hinged part with fewer than
+    ``min_points`` samples of its own, touching a done part (the shoulder: its joint candidates
+    with it, not from the part's own tracked motion) and a not-yet-hinged part that shows (the
+    elbow: the centre of the two outlines' overlap), the joints at least half the hidden part's
+    bounding-box diagonal apart."""
+    ref = {n: np.asarray(tracks.reference[n], float) for n in tracks.names}
+    for p in sorted(todo):
+        if len(samples_of(p)[0]) >= params.min_points:
+            continue
+        for n in sorted(done):
+            if not _adjacent(ref[p], ref[n], params.margin_px):
+                continue
+            for c in sorted(todo - {p}):
+                if (n, p, c) in tried or not _adjacent(ref[p], ref[c], params.margin_px):
+                    continue
+                tried.add((n, p, c))
+                if len(samples_of(c)[0]) < params.min_points:
+                    continue
+                elbow = overlap_centre(ref[p], ref[c], params.margin_px)
+                if elbow is None:
+                    continue
+                length = float(np.linalg.norm(ref[p].max(0) - ref[p].min(0)))
+                # what track.parts found for p is not its motion (it has nothing of its own to
+                # match): no joint from it, only the parent's other joints or the overlap
+                unknown = {**known, p: np.zeros_like(known[p])}
+                others = [e for e in edges if p not in (e["a"], e["b"])]
+                for j in joint_candidates(p, n, tracks, unknown, transforms, others, params):
+                    # a link spans its two joints (not a stub at its parent's joint)
+                    if np.linalg.norm(elbow - j.joint) >= length / 2:
+                        yield Chain(p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap")
+
+
+def prepared_frames(
+    video_frames,
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    transforms: dict[str, np.ndarray],
+    chain: Chain,
+    params: HingeParams,
+):
+    """Per frame of the tracks' clip: None where the chain's parent is not known, else (blurred
+    float32 grey, bool image where a known part that may be in front of the child lies)."""
+    import cv2
+
+    names = list(tracks.names)
+    nearer = possibly_nearer(names, tracks.occlusion)[chain.child]
+    T = len(tracks)
+    for t, frame in enumerate(video_frames(tracks.start_frame, tracks.start_frame + T)):
+        if t >= T:
+            break
+        if not known[chain.parent][t]:
+            yield None
+            continue
+        grey = grey_of(frame).astype(np.float32)
+        if params.blur_sigma > 0:
+            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
+        polys = {
+            names.index(n): apply_transforms(transforms[n][t : t + 1], tracks.reference[n])[0]
+            for n in names
+            if known[n][t] and n not in (chain.hidden, chain.child)
+        }
+        yield grey, (coverage_bits(polys, tracks.size) & nearer) != 0
+
+
+@dataclass
+class Refit:
+    """What hinge_parts changes as it goes (the arrays are updated in place)."""
+
+    T: int
+    transforms: dict[str, np.ndarray]
+    known: dict[str, np.ndarray]
+    lost: dict[str, np.ndarray]
+    confidence: dict[str, np.ndarray]
+    hinged_frames: dict[str, np.ndarray]
+    report: dict
+    edges: list[dict]
+    todo: set[str]
+    done: set[str]
+
+
+def apply_hinge(refit: Refit, best: Candidate, params: HingeParams) -> None:
+    """Take a chosen hinge: its found, re-fitted and demoted frames; its joint as an edge."""
+    p, T = best.part, refit.T
+    transforms, known, lost = refit.transforms, refit.known, refit.lost
+    fits = np.isfinite(best.path_cost) & known[best.parent]
+    fits &= best.path_cost <= params.part_cost * params.hidden_cost
+    fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
+    take = lost[p] & fits
+    corrected = (best.extra["overrule"] | best.extra["jumped"]) & fits
+    # a jump the images cannot confirm either way is not believed: flagged lost
+    demoted = best.extra["jumped"] & ~fits & known[best.parent]
+    scale = transform_scales(transforms[best.parent])
+    A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
+    guess = (lost[p] & known[best.parent]) | corrected | demoted
+    transforms[p][guess] = A_h[guess]
+    lost[p] |= demoted
+    known[p] &= ~demoted
+    known[p] |= take
+    lost[p] &= ~take
+    hinge_conf = 0.5 * np.clip(1 - best.path_cost / params.truncate, 0, 1)
+    refit.confidence[p][take | corrected] = hinge_conf[take | corrected]
+    refit.hinged_frames[p] = take | corrected
+    refit.report["hinged"][p] = {
+        "parent": best.parent,
+        "joint": [float(best.joint[0]), float(best.joint[1])],
+        "source": best.source,
+        "frames": int(take.sum()),
+        "corrected": int(corrected.sum()),
+        "demoted": int(demoted.sum()),
+        "still_lost": int(lost[p].sum()),
+        "cost": float(best.score),
+        "candidates": best.extra["candidates"],
+    }
+    refit.report["messages"].append(
+        f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
+        f"{best.joint[1]:.1f}) px ({best.source}): found on {int(take.sum())} more "
+        f"frames, still lost on {int(lost[p].sum())} of {T}; {int(corrected.sum())} "
+        f"tracked frames re-fitted (the images fit the hinge better than track.parts' "
+        f"pose), {int(demoted.sum())} flagged lost (track.parts' pose jumps off the "
+        f"hinge's path and the images do not decide)"
+    )
+    refit.edges = _with_hinge_edge(refit.edges, best, int(take.sum()), T)
+    refit.todo.discard(p)
+    refit.done.add(p)
+
+
+def best_chains(
+    pending: list[Chain],
+    chosen: dict[str, Candidate],
+    video_frames,
+    tracks: PartTracks,
+    refit: Refit,
+    samples_of,
+    params: HingeParams,
+) -> list[Chain]:
+    """Solve the pending chains; keep those within ``part_cost`` that lower their child's cost
+    by ``chain_gain`` from its own chosen hinge (if any), the best first, each part in one
+    chain."""
+    kept = []
+    for chain in pending:
+        solve_chain(
+            lambda chain=chain: prepared_frames(
+                video_frames, tracks, refit.known, refit.transforms, chain, params
+            ),
+            chain,
+            refit.transforms[chain.parent],
+            samples_of(chain.child),
+            transform_angles(refit.transforms[chain.child]),
+            refit.known[chain.child],
+            params,
+        )
+        rival = chosen.get(chain.child)
+        # two angles fit any pixels at least as well as one: the chain must earn its extra one,
+        # on the frames the child's own hinge was scored on
+        ok = chain.score <= params.part_cost * params.hidden_cost
+        versus = ""
+        if rival is not None:
+            same = np.isfinite(rival.path_cost) & np.isfinite(chain.path_cost)
+            alone, there = np.inf, np.inf
+            if same.any():
+                alone = float(np.median(rival.path_cost[same]))
+                there = float(np.median(chain.path_cost[same]))
+            ok &= there <= (1 - params.chain_gain) * alone
+            versus = (
+                f"; on the {int(same.sum())} frames both measure, {chain.child!r} alone on "
+                f"{rival.parent!r} costs {alone:.2f}, the chain {there:.2f} (chain_gain "
+                f"{params.chain_gain:g})"
+            )
+        refit.report["messages"].append(
+            f"chain {chain.parent!r} - {chain.hidden!r} - {chain.child!r} ({chain.source}; "
+            f"shoulder ({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) px): cost "
+            f"{chain.score:.2f} grey levels on {chain.extra['measured']} frames, "
+            f"{int(chain.found.sum())} found{versus}: {'taken' if ok else 'not taken'}"
+        )
+        if ok:
+            kept.append(chain)
+    out, used = [], set()
+    for chain in sorted(kept, key=lambda c: c.score):
+        if not {chain.hidden, chain.child} & used:
+            out.append(chain)
+            used |= {chain.hidden, chain.child}
+    return out
+
+
+def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingeParams) -> None:
+    """Take a chain: the hidden link's frames all from the chain (but its outline's row), the
+    child's lost frames where the chain finds it; the two joints as edges."""
+    T, known, lost = refit.T, refit.known, refit.lost
+    A_hidden, A_child = chain.transforms(refit.transforms[chain.parent])
+    for part, A, on, at in (
+        (chain.hidden, A_hidden, chain.parent, chain.shoulder),
+        (chain.child, A_child, chain.hidden, chain.elbow),
+    ):
+        if part == chain.hidden:
+            # too hidden to match: what track.parts found for it is not evidence; only its
+            # outline's row stays as tracked
+            keep = np.arange(T) == tracks.appearance_row(part)
+            known[part] = keep | chain.found
+            refit.transforms[part][~keep] = A[~keep]
+            take = chain.found & ~keep
+        else:
+            take = lost[part] & chain.found
+            refit.transforms[part][lost[part]] = A[lost[part]]
+            known[part] |= take
+        lost[part] = ~known[part]
+        cost = np.nan_to_num(chain.path_cost, nan=params.truncate)
+        refit.confidence[part][take] = 0.5 * np.clip(1 - cost[take] / params.truncate, 0, 1)
+        refit.hinged_frames[part] = take
+        refit.report["hinged"][part] = {
+            "parent": on,
+            "joint": [float(at[0]), float(at[1])],
+            "source": chain.source,
+            "frames": int(take.sum()),
+            "corrected": 0,
+            "demoted": 0,
+            "still_lost": int(lost[part].sum()),
+            "cost": float(chain.score),
+            "candidates": {},
+        }
+        refit.edges = _with_hinge_edge(
+            refit.edges, Candidate(part, on, at, chain.source), int(take.sum()), T
+        )
+        refit.todo.discard(part)
+        refit.done.add(part)
+    refit.report["messages"].append(
+        f"parts {chain.hidden!r} and {chain.child!r}: hinged as a chain on {chain.parent!r} "
+        f"({chain.source}; shoulder ({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) px, "
+        f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} has too few "
+        f"pixels of its own to match, {chain.child!r}'s pixels pin both angles; found on "
+        f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels)"
+    )
+
+
 # --- the re-fit ---------------------------------------------------------------------------------
 def hinge_parts(
     video_frames, tracks: PartTracks, pivots: PivotGraph, params: HingeParams
@@ -703,6 +956,15 @@ def hinge_parts(
     points: dict[str, int] = {}
     hinged_frames: dict[str, np.ndarray] = {}
     greys = appearance_greys(video_frames, tracks)
+    nearer = possibly_nearer(names, tracks.occlusion)
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def samples_of(part: str) -> tuple[np.ndarray, np.ndarray]:
+        if part not in samples:
+            samples[part] = part_samples(part, tracks, known, transforms, greys, nearer, params)
+        return samples[part]
+
+    tried: set[tuple[str, str, str]] = set()
 
     # a part that rides on one it lies inside (its outline holds only that part's texture: a far
     # arm behind the torso) was not tracked itself; its frames but its appearance row count as lost
@@ -718,12 +980,15 @@ def hinge_parts(
         first = max(names, key=lambda n: known[n].sum())
         done.add(first)
         todo.discard(first)
+    refit = Refit(T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done)
     while todo:
         candidates = []
         for p in sorted(todo):
             for q in sorted(done):
                 if _adjacent(ref[p], ref[q], params.margin_px):
-                    candidates += joint_candidates(p, q, tracks, known, transforms, edges, params)
+                    candidates += joint_candidates(
+                        p, q, tracks, known, transforms, refit.edges, params
+                    )
         if not candidates:
             break
         evaluate_candidates(
@@ -754,50 +1019,27 @@ def hinge_parts(
             chosen[p] = best
         if chosen and params.refine_joint_px > 0:
             chosen = refine_joints(video_frames, chosen, tracks, known, transforms, params, greys)
-        for p, best in chosen.items():
-            fits = np.isfinite(best.path_cost) & known[best.parent]
-            fits &= best.path_cost <= params.part_cost * params.hidden_cost
-            fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
-            take = lost[p] & fits
-            corrected = (best.extra["overrule"] | best.extra["jumped"]) & fits
-            # a jump the images cannot confirm either way is not believed: flagged lost
-            demoted = best.extra["jumped"] & ~fits & known[best.parent]
-            scale = transform_scales(transforms[best.parent])
-            A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
-            guess = (lost[p] & known[best.parent]) | corrected | demoted
-            transforms[p][guess] = A_h[guess]
-            lost[p] = lost[p] | demoted
-            known[p] = known[p] & ~demoted
-            known[p] = known[p] | take
-            lost[p] = lost[p] & ~take
-            hinge_conf = 0.5 * np.clip(1 - best.path_cost / params.truncate, 0, 1)
-            confidence[p][take | corrected] = hinge_conf[take | corrected]
-            hinged_frames[p] = take | corrected
-            report["hinged"][p] = {
-                "parent": best.parent,
-                "joint": [float(best.joint[0]), float(best.joint[1])],
-                "source": best.source,
-                "frames": int(take.sum()),
-                "corrected": int(corrected.sum()),
-                "demoted": int(demoted.sum()),
-                "still_lost": int(lost[p].sum()),
-                "cost": float(best.score),
-                "candidates": best.extra["candidates"],
-            }
-            report["messages"].append(
-                f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
-                f"{best.joint[1]:.1f}) px ({best.source}): found on {int(take.sum())} more "
-                f"frames, still lost on {int(lost[p].sum())} of {T}; {int(corrected.sum())} "
-                f"tracked frames re-fitted (the images fit the hinge better than track.parts' "
-                f"pose), {int(demoted.sum())} flagged lost (track.parts' pose jumps off the "
-                f"hinge's path and the images do not decide)"
+        pending = list(
+            chain_candidates(
+                todo, done, tracks, known, transforms, refit.edges, params, tried, samples_of
             )
-            edges = _with_hinge_edge(edges, best, int(take.sum()), T)
-            todo.discard(p)
-            done.add(p)
+        )
+        # a chain's child waits for the chain: it is judged against the parts hinged this round
+        # (a far forearm passing behind a far thigh that was lost until now)
+        children = {c.child for c in pending}
+        for p in [p for p in chosen if p not in children]:
+            apply_hinge(refit, chosen.pop(p), params)
+            progressed = True
+        for chain in best_chains(pending, chosen, video_frames, tracks, refit, samples_of, params):
+            chosen.pop(chain.child, None)
+            apply_chain(refit, chain, tracks, params)
+            progressed = True
+        for best in chosen.values():
+            apply_hinge(refit, best, params)
             progressed = True
         if not progressed:
             break
+    edges = refit.edges
     # a part with nothing of its own to match: what track.parts found for it after its appearance
     # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
     unseen = {
@@ -807,6 +1049,15 @@ def hinge_parts(
     }
     for p, frames in unseen.items():
         lost[p] |= frames
+    # ... and so are the joints pivot.detect found from that motion
+    for e in edges:
+        if e["accepted"] and e.get("source") != "hinge" and {e["a"], e["b"]} & set(unseen):
+            e["accepted"] = False
+            e["why"] = (
+                f"no pivot: found from frames track.hinged counts as lost "
+                f"({', '.join(sorted({e['a'], e['b']} & set(unseen)))} has too few pixels of "
+                f"its own); was: {e['why']}"
+            )
     for p in sorted(todo):
         if p in unseen:
             why = (

@@ -303,3 +303,131 @@ def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
         )
         missed.update({(seed, k): v for k, v in over_bounds(hinged, truth).items()})
     assert not missed, missed
+
+
+# --- chains: the far arm outlined where it shows ---------------------------------------------------
+def test_smooth_path_2d_follows_a_moving_minimum() -> None:
+    """Two angles moving 1-2 steps a frame, with a decoy minimum further than max_step away on
+    one frame: the path follows the smooth pair."""
+    from nodes.hinge_chain import smooth_path_2d
+
+    T, G = 12, 40
+    u_true = (5 + np.arange(T)) % G
+    f_true = (30 - 2 * np.arange(T)) % G
+    cost = np.ones((T, G, G))
+    cost[np.arange(T), u_true, f_true] = 0.0
+    cost[6, (u_true[6] + 12) % G, f_true[6]] = -0.5  # unreachable in one step
+    u, f = smooth_path_2d(cost, 3, 0.01)
+    assert (u == u_true).all() and (f == f_true).all()
+
+
+def test_distinct_minimum_2d_rejects_a_diagonal_valley() -> None:
+    """A bowl is a distinct minimum; a valley along u = -f (the hidden link turning one way, the
+    visible one the other) is not, though it is a minimum along each angle alone."""
+    from nodes.hinge_chain import distinct_minimum_2d
+
+    d = np.arange(-20, 20)
+    du, df = np.meshgrid(d, d, indexing="ij")
+    bowl = (du**2 + df**2).astype(float)[None]
+    valley = (5.0 * (du + df) ** 2 + 0.001 * (du - df) ** 2)[None]
+    centre = np.array([20])
+    assert distinct_minimum_2d(bowl, centre, centre, 3, 2.0)[0]
+    assert not distinct_minimum_2d(valley, centre, centre, 3, 2.0)[0]
+    assert valley[0, 20, 17] > valley[0, 20, 20] + 2 and valley[0, 17, 20] > valley[0, 20, 20] + 2
+
+
+def test_without_short_runs() -> None:
+    from nodes.hinge_chain import without_short_runs
+
+    mask = np.array([1, 0, 1, 1, 1, 0, 0, 1, 1, 0, 1, 1, 1, 1], bool)
+    kept = without_short_runs(mask, 3)
+    assert kept.tolist() == [0, 0, 1, 1, 1, 0, 0, 0, 0, 0, 1, 1, 1, 1]
+
+
+def bvh_far_arm_chain(shared_data, tmp_path, seed: int, row: int = 8):
+    """The mocap walker with its far upper arm and forearm outlined (true polygons) on ``row``
+    where the forearm shows (~400 of 532 px; the upper arm at most a 5 px strip), the rest on
+    frame 0: track.parts -> pivot.detect -> track.hinged -> doll.build."""
+    from nodes.doll import DollParams, build_doll
+
+    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+    params = SynthParams(
+        figure="bvh",
+        width=640,
+        height=480,
+        frames=60,
+        noise_sigma=3.0,
+        bvh_path=str(bvh),
+        seed=seed,
+    )
+    video, _rough, truth = synthesize(params, tmp_path)
+    late = ("upper_arm_L", "forearm_L")
+    polygons = {n: p[row if n in late else 0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(
+        video.frames(), polygons, TrackParams(), part_rows=dict.fromkeys(late, row)
+    )
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, hinged_graph, report = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
+    )
+    doll, pose, doll_report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    return truth, hinged, report, doll, pose, doll_report
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 2])
+def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, seed) -> None:
+    """With the far arm outlined on frame 8, the far upper arm (too hidden to match) and the far
+    forearm are hinged as a chain on the torso: the forearm's pixels pin both angles. Every part
+    within the walker bounds where found (measured, seeds 0 / 2: upper arm 22 / 23 frames, 0.45 /
+    0.86 deg, 0.56 / 0.68 px; forearm 22 / 24, 0.95 / 1.25 deg, 0.63 / 0.74 px), and the doll
+    holds all 11 parts with their true parents, joints within the issue's bound but the far
+    shoulder's."""
+    from doll_truth import child_length
+
+    from nodes.kinematics import world_pivots
+
+    truth, hinged, report, doll, pose, doll_report = bvh_far_arm_chain(shared_data, tmp_path, seed)
+    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain on" in "\n".join(
+        report["messages"]
+    )
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
+        assert rms(aerr) <= angle_bound, (name, len(aerr), rms(aerr))
+        assert rms(verr) <= vertex_bound, (name, len(verr), rms(verr))
+    for name in ("upper_arm_L", "forearm_L"):
+        assert (~hinged.lost[name]).sum() >= 20, name
+    assert doll_report["dropped"] == []
+    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
+    est = world_pivots(doll, pose)
+    for p in doll.parts:
+        if p.parent is not None:
+            # over the frames the child is found on (the far arm is lost on ~60% of them, where
+            # doll.build interpolates its pose: the elbow is 13-15 px off there, median)
+            found = ~hinged.lost[p.name]
+            gap = np.linalg.norm(est[p.name] - truth.world_pivots[p.name], axis=1)
+            err = float(np.median(gap[found]))
+            # the far shoulder is taken at the near one's pivot: in the mocap's projection the two
+            # are 4.9 / 5.1 px apart (seeds 0 / 2), over the issue's 2 px (docs/hinge.md)
+            bound = 6.0 if p.name == "upper_arm_L" else max(2.0, 0.02 * child_length(truth, p.name))
+            assert err <= bound, (p.name, err)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 14 Dec (track.hinged v3): seed 1, the chain is taken (the true parents) but "
+    "upper_arm_L (30 frames) is 2.34 deg / 2.14 px RMS and forearm_L (31) 4.55 deg / 3.20 px: "
+    "5-10 deg off on frames 24-28, where the far shoulder, taken at the near one's pivot, is "
+    "3.6 px from the true far shoulder (with the true joints: 1.10 and 1.82 deg, the forearm's "
+    "remaining error a false recovery of track.parts' at frame 37, 12.8 px); the images do not "
+    "pin the shoulder (docs/hinge.md)",
+)
+def test_bvh_far_arm_chain_seed_1(shared_data, tmp_path) -> None:
+    truth, hinged, *_ = bvh_far_arm_chain(shared_data, tmp_path, 1)
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    missed = {}
+    for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
+        if rms(aerr) > angle_bound or rms(verr) > vertex_bound:
+            missed[name] = (len(aerr), rms(aerr), rms(verr))
+    assert not missed, missed

@@ -1,0 +1,307 @@
+"""Two links hung in a chain: a part too hidden to match (a far upper arm behind the torso) between
+a known part (the torso) and a part that shows (the far forearm).
+
+The hidden link has one unknown per frame, its angle, and so has the visible one; the visible
+one's pixels pin both, since where it hangs (the elbow) depends on the hidden link's angle. Pure
+functions on numpy arrays; coordinates are image px of the tracks' first frame (x right, y down),
+angles are world angles since the first frame (rad), as in nodes/hinge.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def two_link_costs(
+    grey: np.ndarray,
+    hidden: np.ndarray,
+    points: np.ndarray,
+    values: np.ndarray,
+    shoulder_t: np.ndarray,
+    arm: np.ndarray,
+    scale: float,
+    grid_u: np.ndarray,
+    grid_f: np.ndarray,
+    truncate: float,
+    hidden_cost: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean cost, visible fraction and mean cost of the visible points, each (U, F), of the
+    visible link's reference points with the hidden link at angle grid_u[i] and the visible one
+    at grid_f[j].
+
+    ``points``: (K, 2) the visible link's reference points relative to the second joint (elbow),
+    first-frame px; ``values`` their grey levels. ``shoulder_t``: (2,) where the known part holds
+    the first joint at this frame; ``arm``: (2,) elbow - shoulder on the first frame (px).
+    ``hidden``: bool image, points there (or off the frame) cost ``hidden_cost``.
+    """
+    from nodes.hinge import angle_costs
+
+    U, F = len(grid_u), len(grid_f)
+    cost = np.empty((U, F), np.float64)
+    visible = np.empty((U, F), np.float64)
+    seen = np.empty((U, F), np.float64)
+    cu, su = np.cos(grid_u) * scale, np.sin(grid_u) * scale
+    elbows = shoulder_t[None, :] + np.stack(
+        [cu * arm[0] - su * arm[1], su * arm[0] + cu * arm[1]], 1
+    )
+    for i in range(U):
+        cost[i], visible[i], seen[i] = angle_costs(
+            grey, hidden, points, values, elbows[i], scale, grid_f, truncate, hidden_cost
+        )
+    return cost, visible, seen
+
+
+def _band_min(D: np.ndarray, axis: int, max_step: int, penalty: float):
+    """min over s in [-max_step, max_step] of D shifted by s along ``axis`` (circular) +
+    penalty |s|; returns (minimum, the s taken)."""
+    best = np.full(D.shape, np.inf)
+    arg = np.zeros(D.shape, np.int16)
+    for s in range(-max_step, max_step + 1):
+        option = np.roll(D, s, axis=axis) + penalty * abs(s)  # option[a] = D[a - s]
+        better = option < best
+        best = np.where(better, option, best)
+        arg = np.where(better, s, arg)
+    return best, arg
+
+
+def smooth_path_2d(
+    cost: np.ndarray, max_step: int, penalty: float, anchor: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Index paths (T,), (T,) into two circular angle grids minimising sum_t cost[t, u_t, f_t] +
+    penalty (|u_t - u_{t-1}| + |f_t - f_{t-1}|), each step at most ``max_step`` (Viterbi; the
+    band is separable, so two 1-D passes a frame). NaN costs carry no information."""
+    T, U, F = cost.shape
+    c = np.where(np.isfinite(cost), cost, 0.0)
+    if anchor is not None:
+        c = c + anchor
+    D = c[0].copy()
+    step_u = np.zeros((T, U, F), np.int16)
+    step_f = np.zeros((T, U, F), np.int16)
+    for t in range(1, T):
+        M, step_u[t] = _band_min(D, 0, max_step, penalty)
+        D, step_f[t] = _band_min(M, 1, max_step, penalty)
+        D = D + c[t]
+    u = np.zeros(T, np.int64)
+    f = np.zeros(T, np.int64)
+    u[-1], f[-1] = np.unravel_index(int(np.argmin(D)), D.shape)
+    for t in range(T - 1, 0, -1):
+        f_prev = (f[t] - step_f[t, u[t], f[t]]) % F
+        u[t - 1] = (u[t] - step_u[t, u[t], f_prev]) % U
+        f[t - 1] = f_prev
+    return u, f
+
+
+def refine_2d(
+    cost: np.ndarray, u: np.ndarray, f: np.ndarray, grid_u: np.ndarray, grid_f: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-step angles (T,), (T,) at the path by a parabola along each grid through the
+    neighbouring costs."""
+    T, U, F = cost.shape
+    out_u = grid_u[u].astype(np.float64)
+    out_f = grid_f[f].astype(np.float64)
+    for t in range(T):
+        for out, line, i, step in (
+            (out_u, cost[t, :, f[t]], u[t], grid_u[1] - grid_u[0]),
+            (out_f, cost[t, u[t], :], f[t], grid_f[1] - grid_f[0]),
+        ):
+            n = len(line)
+            c0, c1, c2 = line[(i - 1) % n], line[i], line[(i + 1) % n]
+            den = c0 - 2 * c1 + c2
+            if np.isfinite(den) and den > 1e-9:
+                out[t] += step * float(np.clip(0.5 * (c0 - c2) / den, -0.5, 0.5))
+    return out_u, out_f
+
+
+def link_transforms(
+    shoulder: np.ndarray, shoulder_t: np.ndarray, angles: np.ndarray, scale: np.ndarray
+) -> np.ndarray:
+    """(T, 2, 3) similarities: rotate by angles[t] (and scale) about the first-frame point
+    ``shoulder``, carried to shoulder_t[t] (T, 2)."""
+    ca, sa = np.cos(angles) * scale, np.sin(angles) * scale
+    L = np.stack([np.stack([ca, -sa], -1), np.stack([sa, ca], -1)], 1)
+    t = shoulder_t - np.einsum("tij,j->ti", L, shoulder)
+    return np.concatenate([L, t[:, :, None]], 2)
+
+
+# --- the driver used by track.hinged ---------------------------------------------------------------
+@dataclass
+class Chain:
+    """``hidden`` (too hidden to match) hung on the known ``parent`` at ``shoulder``, ``child``
+    (which shows) hung on ``hidden`` at ``elbow``; first-frame px."""
+
+    hidden: str
+    parent: str
+    child: str
+    shoulder: np.ndarray
+    elbow: np.ndarray
+    source: str
+    angles_u: np.ndarray | None = None  # (T,) world angle of ``hidden`` since the first frame
+    angles_f: np.ndarray | None = None  # (T,) of ``child``
+    path_cost: np.ndarray | None = None  # (T,) the child's visible cost there, NaN unmeasured
+    found: np.ndarray | None = None  # (T,) frames both are found on
+    score: float = np.inf
+    extra: dict = field(default_factory=dict)
+
+    def transforms(self, A_parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 2, 3) of ``hidden`` and of ``child`` from the parent's transforms."""
+        scale = np.sqrt(np.abs(np.linalg.det(A_parent[:, :, :2])))
+        shoulder_t = A_parent[:, :, :2] @ self.shoulder + A_parent[:, :, 2]
+        A_u = link_transforms(self.shoulder, shoulder_t, self.angles_u, scale)
+        elbow_t = A_u[:, :, :2] @ self.elbow + A_u[:, :, 2]
+        return A_u, link_transforms(self.elbow, elbow_t, self.angles_f, scale)
+
+
+MIN_RUN = 3  # found frames come in runs at least this long: an island is more likely a look-alike
+
+
+def without_short_runs(mask: np.ndarray, min_run: int) -> np.ndarray:
+    """``mask`` (T,) bool with its runs of True shorter than ``min_run`` cleared."""
+    out = mask.copy()
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2], strict=True):
+        if stop - start < min_run:
+            out[start:stop] = False
+    return out
+
+
+def distinct_minimum_2d(
+    cost: np.ndarray, u: np.ndarray, f: np.ndarray, near: int, contrast: float
+) -> np.ndarray:
+    """(T,) bool: cost[t, u_t, f_t] is at least ``contrast`` below the least cost on the square
+    ring ``near`` to 3 x ``near`` grid steps away (both angles; circular). In a diagonal valley
+    (the hidden link turning one way, the visible one the other, the visible pixels in place)
+    a minimum along each angle alone is not one in both."""
+    T, U, F = cost.shape
+    d = np.arange(-3 * near, 3 * near + 1)
+    ring = np.maximum(np.abs(d)[:, None], np.abs(d)[None, :]) >= near
+    rows = np.arange(T)[:, None, None]
+    window = cost[rows, (u[:, None, None] + d[None, :, None]) % U, (f[:, None, None] + d) % F]
+    around = np.where(ring[None] & np.isfinite(window), window, np.inf).min(axis=(1, 2))
+    here = cost[np.arange(T), u, f]
+    with np.errstate(invalid="ignore"):
+        return np.nan_to_num(around - here, nan=-1.0, posinf=-1.0) >= contrast
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    """Offset in steps (-0.5..0.5) of a parabola's vertex through three costs (0 if not convex)."""
+    den = a - 2 * b + c
+    if np.isfinite(den) and den > 1e-9:
+        return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+    return 0.0
+
+
+def _frame_costs(chain: Chain, frame, A_parent_t: np.ndarray, samples, grid_u, grid_f, params):
+    """two_link_costs on one prepared frame (grey, hidden image) for the chain's joints."""
+    grey, hidden = frame
+    pts, vals = samples
+    scale = float(np.sqrt(abs(np.linalg.det(A_parent_t[:, :2]))))
+    shoulder_t = A_parent_t[:, :2] @ chain.shoulder + A_parent_t[:, 2]
+    return two_link_costs(
+        grey,
+        hidden,
+        pts - chain.elbow,
+        vals,
+        shoulder_t,
+        chain.elbow - chain.shoulder,
+        scale,
+        grid_u,
+        grid_f,
+        params.truncate,
+        params.hidden_cost,
+    )
+
+
+def coarse_pass(prepared, chain: Chain, A_parent: np.ndarray, samples, grid: np.ndarray, params):
+    """Cost, visible cost and visible fraction tables (T, G, G) over the grid of both angles."""
+    T, G = len(A_parent), len(grid)
+    cost = np.full((T, G, G), np.nan, np.float32)
+    seen = np.full((T, G, G), np.nan, np.float32)
+    visible = np.zeros((T, G, G), np.float32)
+    for t, frame in enumerate(prepared()):
+        if frame is not None:
+            cost[t], visible[t], seen[t] = _frame_costs(
+                chain, frame, A_parent[t], samples, grid, grid, params
+            )
+    return cost, seen, visible
+
+
+def local_pass(
+    prepared, chain: Chain, A_parent: np.ndarray, samples, window: np.ndarray, frames, params
+) -> np.ndarray:
+    """Visible costs (T, W, W) about the chain's current angles (offsets ``window``, rad) on
+    ``frames``; NaN elsewhere."""
+    T, W = len(A_parent), len(window)
+    out = np.full((T, W, W), np.nan)
+    for t, frame in enumerate(prepared()):
+        if frame is not None and frames[t]:
+            _, _, out[t] = _frame_costs(
+                chain,
+                frame,
+                A_parent[t],
+                samples,
+                chain.angles_u[t] + window,
+                chain.angles_f[t] + window,
+                params,
+            )
+    return out
+
+
+def solve_chain(
+    prepared,
+    chain: Chain,
+    A_parent: np.ndarray,
+    samples: tuple[np.ndarray, np.ndarray],
+    anchor_angles: np.ndarray,
+    anchored: np.ndarray,
+    params,
+) -> None:
+    """The chain's angle paths, found frames and score.
+
+    ``prepared()`` yields per frame (blurred float grey, bool image of what may cover the child)
+    or None where the parent is not known. A coarse pass (grid 3 x ``angle_step_deg``) and a
+    two-dimensional Viterbi path (the child anchored at ``anchor_angles`` on ``anchored`` frames,
+    as track.hinged anchors a tracked part); the angles refined on a window of +-3
+    ``angle_step_deg``. The joints are not moved: on the bvh walker the images score a 3 x 3 grid
+    of shoulders as a slope towards short upper arms, not a bowl (docs/hinge.md). A frame is
+    found where the child is measured (``min_visible``, ``min_points``), its visible cost is
+    within ``part_cost`` x ``hidden_cost``, the minimum is distinct in both angles
+    (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""
+    T = len(A_parent)
+    coarse = np.radians(3 * params.angle_step_deg)
+    grid = np.arange(-np.pi, np.pi, coarse)
+    cost, seen, visible = coarse_pass(prepared, chain, A_parent, samples, grid, params)
+    anchor = None
+    if anchored.any():
+        d = np.abs((grid[None, :] - anchor_angles[anchored, None] + np.pi) % (2 * np.pi) - np.pi)
+        anchor = np.zeros_like(cost)
+        anchor[anchored] = (np.minimum(np.degrees(d), 10.0) * 0.5)[:, None, :]
+    u, f = smooth_path_2d(
+        cost,
+        max(1, int(round(params.max_step_deg / np.degrees(coarse)))),
+        params.smoothness * np.degrees(coarse),
+        anchor,
+    )
+    chain.angles_u, chain.angles_f = refine_2d(cost, u, f, grid, grid)
+    enough = (visible >= params.min_visible) & (visible * len(samples[0]) >= params.min_points)
+    measured = enough[np.arange(T), u, f]
+    window = np.radians(params.angle_step_deg) * np.arange(-3, 4)
+    table = local_pass(prepared, chain, A_parent, samples, window, measured, params)
+    for t in np.flatnonzero(np.isfinite(table).any(axis=(1, 2))):
+        i, j = np.unravel_index(int(np.nanargmin(table[t])), table[t].shape)
+        p = np.pad(table[t], 1, constant_values=np.nan)
+        du = _vertex(p[i, j + 1], p[i + 1, j + 1], p[i + 2, j + 1])
+        df = _vertex(p[i + 1, j], p[i + 1, j + 1], p[i + 1, j + 2])
+        chain.angles_u[t] += window[i] + du * (window[1] - window[0])
+        chain.angles_f[t] += window[j] + df * (window[1] - window[0])
+    best = np.where(np.isfinite(table), table, np.inf).min(axis=(1, 2))
+    chain.path_cost = np.where(np.isfinite(best) & measured, best, np.nan)
+    ok = np.isfinite(chain.path_cost)
+    chain.score = float(np.median(chain.path_cost[ok])) if ok.any() else np.inf
+    near = max(1, int(round(params.contrast_deg / np.degrees(coarse))))
+    distinct = distinct_minimum_2d(cost, u, f, near, params.contrast)
+    found = ok & (chain.path_cost <= params.part_cost * params.hidden_cost) & distinct
+    chain.found = without_short_runs(found, MIN_RUN)
+    chain.extra["measured"] = int(ok.sum())
+    chain.extra["islands"] = int((found & ~chain.found).sum())
