@@ -7,8 +7,7 @@ boundary is its rough outline moved in along the outline's normals by a loosenes
 robustly; where a nearer part hides the boundary (depth order of overlapping parts from colour,
 ``depth_order``) d is bridged from the visible stretches on both sides, relaxing towards the
 median looseness seen on all outlines over long gaps (``hidden_length``), so the polygon is the
-whole part. With ``motion_frames`` > 0 (default 0: off; measured, docs/snake.md "Motion") the
-parts' motion over the next frames (nodes/snake_motion.py) checks the final measurements.
+whole part.
 
 ``method: balloon`` (ALGORITHMS.md "snake.fit"): the rough outline is resampled densely and relaxed
 as a closed Kass-Witkin-Terzopoulos snake, semi-implicitly,
@@ -31,7 +30,6 @@ outlines' frame of the clip.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
@@ -312,18 +310,6 @@ class SnakeParams(BaseModel):
         "looseness seen on all outlines (None: linear)",
         json_schema_extra={"unit": "px"},
     )
-    motion_frames: int = Field(
-        0,
-        ge=0,
-        le=10,
-        description="snake: the frames after the outlines' frame whose motion checks the "
-        "boundary measurements (nodes/snake_motion.py): a gradient peak lying where the part's "
-        "motion says another part's or the background's pixels are is replaced by the peak "
-        "where the motion changes (or dropped); 0 (default) or a one-frame clip: off. Measured "
-        "on the bvh walker (3 frames): mean IoU of the parts >= 50% visible +0.003, parts below "
-        "0.90 13 -> 14 of 40 (seeds 0-4), docs/snake.md 'Motion'",
-        json_schema_extra={"unit": "frames"},
-    )
     min_area_fraction: float = Field(
         0.04,
         ge=0.0,
@@ -557,10 +543,6 @@ ROBUST_TOLERANCE = 1.5  # px: a measured looseness this far from the running med
 OCCLUSION_REACH = 1.0  # px: a boundary found this close to a nearer part is that part's edge
 COLOUR_RELATIVE = 0.2  # colour re-measure: least edge, x the profile's maximum
 RARE_LEVEL = 0.5  # a colour below this x the uniform density around the outline is not background
-MOTION_DECISIVE = 5.0  # grey levels: a motion step this clear checks the boundary measurement
-MOTION_CONTRADICTS = 2.5  # px: a measured boundary this far from the motion step is replaced
-MOTION_REACH = 1.0  # px: ... by a gradient peak this close to the step (else dropped)
-MOTION_BIAS = 1.2  # px: the step lies this far outside the edge (the blurred edge moves with it)
 
 
 def smooth_normals(points: np.ndarray, orientation: float, half: int = 3) -> np.ndarray:
@@ -772,34 +754,6 @@ class _Outline:
         )
         return self.points + self.estimate[:, None] * self.normals
 
-    def check_by_motion(self, step: np.ndarray, score: np.ndarray) -> bool:
-        """Motion tie-break (nodes/snake_motion.py): where the motion step along a normal is
-        decisive (``score`` >= MOTION_DECISIVE grey levels) and the measured boundary lies more
-        than MOTION_CONTRADICTS px from it (``step`` + this outline's bias: the step lies outside
-        the edge by the median offset of the points where the two agree within 2 px, default
-        MOTION_BIAS), the gradient peak within MOTION_REACH px of the step is taken instead, or
-        the point is dropped (bridged as hidden). Returns whether anything changed."""
-        decisive = self.valid & (score >= MOTION_DECISIVE)
-        agree = decisive & (np.abs(self.d - step - MOTION_BIAS) < 2.0)
-        bias = float(np.median((self.d - step)[agree])) if agree.sum() >= 10 else MOTION_BIAS
-        target = step + bias
-        wrong = decisive & (np.abs(self.d - target) > MOTION_CONTRADICTS)
-        if not wrong.any():
-            return False
-        rows = np.flatnonzero(wrong)
-        profile = self.profile[rows]
-        peaks = profile_peaks(profile, COLOUR_RELATIVE)
-        columns = np.arange(len(self.offsets))
-        subpixel = np.stack(
-            [subpixel_offset(profile, np.full(len(rows), j), self.offsets) for j in columns], 1
-        )
-        distance = np.where(peaks, np.abs(subpixel - target[rows, None]), np.inf)
-        best = distance.argmin(axis=1)
-        near = distance[np.arange(len(rows)), best] <= MOTION_REACH
-        self.d[rows[near]] = subpixel[np.arange(len(rows)), best][near]
-        self.valid[rows[~near]] = False
-        return True
-
     def remeasure_by_colour(self, likeness: np.ndarray, rare: np.ndarray) -> None:
         """The first edge (>= COLOUR_RELATIVE x the profile's peak) with others' colours outside
         (likeness < 0.5 over 2 px) and inside this part's colours (likeness >= 0.5) or colours
@@ -827,11 +781,7 @@ def looseness_prior(state: dict[str, _Outline], params: SnakeParams) -> float:
 
 
 def fit_outlines_jointly(
-    image: np.ndarray,
-    outlines: dict[str, np.ndarray],
-    params: SnakeParams,
-    passes: int = 3,
-    later: Sequence[np.ndarray] = (),
+    image: np.ndarray, outlines: dict[str, np.ndarray], params: SnakeParams, passes: int = 3
 ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Method "snake": every part's polygon (image coords) from all the outlines together.
 
@@ -840,11 +790,8 @@ def fit_outlines_jointly(
     pairs (``depth_order``), re-measure (first two passes, ``colour`` on) on the first edge into
     the part's own colours (histogram of the pixels only it covers against what lies around its
     outline), and drop the points whose boundary lies on (within OCCLUSION_REACH of) a nearer
-    part: those stretches are hidden and interpolated. ``later``: the frames after ``image``
-    (BGR uint8, same size); with ``params.motion_frames`` of them, the final measurements are
-    checked by the parts' motion (``_Outline.check_by_motion``; none: as before). Returns the
-    polygons and, per part, the fraction of outline points whose boundary edge was seen
-    (strength >= edge_threshold / 3).
+    part: those stretches are hidden and interpolated. Returns the polygons and, per part, the
+    fraction of outline points whose boundary edge was seen (strength >= edge_threshold / 3).
     """
     import cv2
 
@@ -889,32 +836,13 @@ def fit_outlines_jointly(
                     s.valid &= distance[other][row, col] > OCCLUSION_REACH
         prior = looseness_prior(state, params)
         polygons = {n: s.polygon(params, prior) for n, s in state.items()}
-    later = list(later)[: params.motion_frames]
-    if later:
-        from nodes.snake_motion import motion_measurements
-
-        measured = motion_measurements(
-            [image, *later], polygons, outlines, front, state[next(iter(state))].offsets
-        )
-        changed = [
-            s.check_by_motion(measured[n]["step"], measured[n]["score"]) for n, s in state.items()
-        ]
-        if any(changed):
-            prior = looseness_prior(state, params)
-            polygons = {n: s.polygon(params, prior) for n, s in state.items()}
     return polygons, seen
 
 
 def fit_contours(
-    image: np.ndarray,
-    contours: Contours,
-    params: SnakeParams,
-    later: Sequence[np.ndarray] = (),
+    image: np.ndarray, contours: Contours, params: SnakeParams
 ) -> dict[str, np.ndarray]:
     """Fit every part's outline on ``image``; part name -> polygon (image coords).
-
-    ``later``: the frames after ``image`` (method snake: their motion checks the boundary
-    measurements, ``fit_outlines_jointly``; ``later_frames`` reads them from a clip).
 
     Overlaps: a first pass fits every part alone. Then a part Q whose first fit lies mostly (>= 70%
     of its area) inside part P's outline, and is smaller than P's, is taken to be drawn over P (a
@@ -925,7 +853,7 @@ def fit_contours(
     import cv2
 
     if params.method == "snake":
-        return _fit_jointly_checked(image, contours, params, later)
+        return _fit_jointly_checked(image, contours, params)
     h, w = image.shape[:2]
     first = {}
     for name, outline in contours.parts.items():
@@ -967,21 +895,10 @@ def _tolerance(params: SnakeParams) -> float:
 MIN_SEEN = 0.2  # method snake: a part whose outline sees its boundary on fewer points has none
 
 
-def later_frames(video, frame: int, params: SnakeParams) -> list[np.ndarray]:
-    """The ``params.motion_frames`` frames of ``video`` after ``frame`` (fewer at the clip's end;
-    none for method balloon or grabcut)."""
-    if params.method != "snake" or params.motion_frames <= 0:
-        return []
-    return list(video.frames(frame + 1, min(frame + 1 + params.motion_frames, video.frame_count)))
-
-
 def _fit_jointly_checked(
-    image: np.ndarray,
-    contours: Contours,
-    params: SnakeParams,
-    later: Sequence[np.ndarray] = (),
+    image: np.ndarray, contours: Contours, params: SnakeParams
 ) -> dict[str, np.ndarray]:
-    polygons, seen = fit_outlines_jointly(image, dict(contours.parts), params, later=later)
+    polygons, seen = fit_outlines_jointly(image, dict(contours.parts), params)
     out = {}
     for name, polygon in polygons.items():
         outline_area = abs(polygon_area(contours.parts[name]))
@@ -1046,12 +963,7 @@ def run_snake_fit(ctx, params: SnakeParams, video, contours: Contours):
     polygons: dict[str, np.ndarray] = {}
     # parts outlined on a later frame are fitted on that frame, with the others outlined there
     for frame, parts in sorted(by_frame.items()):
-        fitted = fit_contours(
-            video.frame(frame),
-            Contours(parts=parts, frame=frame),
-            params,
-            later_frames(video, frame, params),
-        )
+        fitted = fit_contours(video.frame(frame), Contours(parts=parts, frame=frame), params)
         polygons.update(fitted)
     polygons = {name: polygons[name] for name in contours.parts}
     for name, polygon in polygons.items():

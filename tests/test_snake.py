@@ -17,7 +17,6 @@ from nodes.snake import (
     fit_contours,
     fit_part,
     internal_row,
-    later_frames,
     polygon_iou,
     rasterise,
     remove_loops,
@@ -206,8 +205,7 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
             seed=seed,
         )
         video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(f"bvh{seed}"))
-        snake = SnakeParams()
-        polygons = fit_contours(video.frame(0), contours, snake, later_frames(video, 0, snake))
+        polygons = fit_contours(video.frame(0), contours, SnakeParams())
         world = {n: truth.world_polygons[n][0] for n in polygons}
         masks = {n: rasterise(p, video.size) for n, p in world.items()}
         depth = {p.name: p.depth for p in truth.doll.parts}
@@ -254,8 +252,7 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
     strict=True,
     reason="forearm_R (0.866 / 0.912 / 0.897), upper_arm_R (0.849 / 0.941 / 0.845), foot_L "
     "(0.854 / 0.900 / 0.875): thin limbs over the textured torso, the far foot under the near "
-    "shin; the motion check (motion_frames 3, off by default) measured 0.894 / 0.880 / 0.897, "
-    "0.865 / 0.923 / 0.906, 0.861 / 0.900 / 0.869; docs/snake.md 'The mocap walker', 'Motion'",
+    "shin; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
@@ -287,100 +284,3 @@ def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> 
         # the part moved between the frames: fitted on frame 0 it would not match frame 9
         if name == "link2":
             assert polygon_iou(polygon, truth.world_polygons[name][0], video.size) < 0.8
-
-
-# --- the motion cue (nodes/snake_motion.py; measured on the bvh walker, not used by snake.fit) ---
-def moving_bar_clip(frames: int = 4, seed: int = 0):
-    """A textured bar sliding and turning over a textured wall (noise sigma 2): (frames, bar
-    polygon on frame 0, the bar's true motions frame 0 -> k as 2x3 arrays)."""
-    rng = np.random.default_rng(seed)
-    h, w = 160, 200
-
-    def texture(base: tuple[int, int, int], count: int, box: tuple[int, int, int, int]):
-        img = np.zeros((h, w, 3), np.float32)
-        img[:] = base
-        for _ in range(count):
-            centre = (int(rng.uniform(box[0], box[2])), int(rng.uniform(box[1], box[3])))
-            cv2.circle(img, centre, int(rng.uniform(2, 5)), rng.uniform(20, 240, 3).tolist(), -1)
-        return img
-
-    wall = texture((150, 150, 150), 300, (0, 0, w, h))
-    paint = texture((40, 90, 200), 60, (65, 65, 135, 91))
-    bar = np.array([[70, 70], [130, 70], [130, 86], [70, 86]], float)
-    motions, out = [], []
-    for k in range(frames):
-        angle, shift = 0.02 * k, np.array([3.0, 1.5]) * k
-        c, s = np.cos(angle), np.sin(angle)
-        affine = np.array([[c, -s, 0.0], [s, c, 0.0]])
-        affine[:, 2] = bar.mean(0) + shift - affine[:, :2] @ bar.mean(0)
-        moved = cv2.warpAffine(paint, affine, (w, h), flags=cv2.INTER_LINEAR)
-        mask = rasterise(bar @ affine[:, :2].T + affine[:, 2], (w, h))
-        frame = np.where(mask[..., None], moved, wall) + rng.normal(0, 2, (h, w, 3))
-        out.append(np.clip(frame, 0, 255).astype(np.uint8))
-        motions.append(affine)
-    return out, bar, motions[1:]
-
-
-def test_part_motions_recover_a_moving_bar() -> None:
-    from nodes.snake_motion import BACKGROUND, part_motions
-
-    frames, bar, truth = moving_bar_clip()
-    mask = rasterise(bar, (200, 160))
-    core = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
-    background = ~(cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0)
-    motions, residuals = part_motions(frames, {"bar": core, BACKGROUND: background})
-    for k, affine in enumerate(truth):
-        moved = bar @ motions["bar"][k][:, :2].T + motions["bar"][k][:, 2]
-        error = np.abs(moved - (bar @ affine[:, :2].T + affine[:, 2])).max()
-        assert error < 0.3, f"frame {k + 1}: bar corners {error:.2f} px off"
-        still = motions[BACKGROUND][k]
-        np.testing.assert_allclose(still, [[1, 0, 0], [0, 1, 0]], atol=0.05)
-        assert residuals["bar"][k] < 8.0
-
-
-def test_motion_step_finds_the_moving_bar_boundary() -> None:
-    """Along an outline drawn 8 px outside the bar, the step from the wall's motion to the bar's
-    is decisive on part of the outline (measured 39%: inside the bar the wall's motion cannot be
-    tested where the bar still covers the pixel on the later frames) and lies ~1.2 px outside
-    the true boundary (the blurred edge moves with the nearer part; on the bvh walker the median
-    is -1.9..+0.4 px per part)."""
-    from nodes.snake_motion import motion_measurements
-
-    frames, bar, _ = moving_bar_clip()
-    outline = offset_outline(bar, 8.0, 0.0, seed=0)
-    offsets = np.arange(2.0, 20.0 + 0.125, 0.25)
-    measured = motion_measurements(frames, {"bar": bar}, {"bar": outline}, {}, offsets)["bar"]
-    decisive = measured["score"] >= 10
-    assert decisive.mean() > 0.3
-    truth = bench_ray_distance(measured["points"], measured["normals"], bar)
-    error = (measured["step"] - truth)[decisive & np.isfinite(truth)]
-    assert -2.0 < np.median(error) < 0.5, np.median(error)
-
-
-def bench_ray_distance(points: np.ndarray, normals: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Distance (px) along each normal to the polygon's boundary (bench/snake_seeds.py's)."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "bench" / "snake_seeds.py"
-    spec = importlib.util.spec_from_file_location("snake_seeds", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module.ray_distance(points, normals, polygon)
-
-
-def test_motion_check_is_off_by_default_and_without_later_frames() -> None:
-    """snake.fit's motion check (``motion_frames``) changes nothing when off (the default) or
-    when the clip has no later frame. On the moving bar (16 px tall, over a wall as blotchy as
-    its paint: the snake fits it at IoU 0.67-0.71 from frame 0 alone) the check measured
-    0.720 / 0.714 / 0.685 against 0.671 / 0.706 / 0.692 for three outlines; here: not worse."""
-    frames, bar, _ = moving_bar_clip()
-    outline = offset_outline(bar, 9.0, 1.0, seed=3)
-    contours = Contours(parts={"bar": outline}, frame=0, size=(200, 160))
-    today = fit_contours(frames[0], contours, SnakeParams())["bar"]
-    off = fit_contours(frames[0], contours, SnakeParams(), frames[1:])["bar"]
-    alone = fit_contours(frames[0], contours, SnakeParams(motion_frames=3))["bar"]
-    np.testing.assert_array_equal(today, off)
-    np.testing.assert_array_equal(today, alone)
-    on = fit_contours(frames[0], contours, SnakeParams(motion_frames=3), frames[1:])["bar"]
-    iou_today, iou_on = (polygon_iou(p, bar, (200, 160)) for p in (today, on))
-    assert iou_on >= iou_today - 0.01, (iou_today, iou_on)
