@@ -1,5 +1,7 @@
 """docs/hinge_bvh.png: the mocap walker's far leg, track.parts alone (top) and after track.hinged
-(bottom), every 8th frame. Red: truth; green: found; magenta: flagged lost.
+(bottom), every 8th frame; docs/hinge_chain_bvh.png: its far arm outlined on frame 8, after
+track.hinged (the upper arm and forearm hinged as a chain). Red: truth; green: found; magenta:
+flagged lost (the hinge's guess).
 
     .venv/bin/python docs/hinge_figures.py
 
@@ -29,11 +31,13 @@ FAR_LEG = ("thigh_L", "shin_L", "foot_L")
 FRAMES = range(8, 60, 8)
 
 
-def row(frames: list[np.ndarray], tracks, truth, title: str) -> np.ndarray:
+def row(
+    frames: list[np.ndarray], tracks, truth, title: str, parts=FAR_LEG, rows=FRAMES, height=640
+) -> np.ndarray:
     tiles = []
-    for t in FRAMES:
+    for t in rows:
         img = cv2.resize(frames[t], None, fx=2, fy=2, interpolation=cv2.INTER_CUBIC)
-        for name in FAR_LEG:
+        for name in parts:
             poly = apply_transforms(
                 tracks.transforms[name][t : t + 1], np.asarray(tracks.reference[name], float)
             )[0]
@@ -43,15 +47,36 @@ def row(frames: list[np.ndarray], tracks, truth, title: str) -> np.ndarray:
             ):
                 pts = np.round(p * 2 * 4).astype(np.int32)
                 cv2.polylines(img, [pts], True, colour, 2, cv2.LINE_AA, 2)
-        legs = np.concatenate([truth.world_polygons[n][t] for n in FAR_LEG]) * 2
-        cx = int(legs[:, 0].mean())
-        y0 = max(0, int(legs[:, 1].max()) + 40 - 640)  # from the feet up
-        tile = np.ascontiguousarray(img[y0 : y0 + 640, max(0, cx - 200) : cx + 200])
+        shown = np.concatenate([truth.world_polygons[n][t] for n in parts]) * 2
+        cx = int(shown[:, 0].mean())
+        y0 = max(0, int(shown[:, 1].max()) + 40 - height)  # from the lowest part up
+        tile = np.ascontiguousarray(img[y0 : y0 + height, max(0, cx - 200) : cx + 200])
         cv2.putText(tile, str(t), (8, 34), cv2.FONT_HERSHEY_SIMPLEX, 1.2, (40, 230, 230), 3)
-        tiles.append(np.pad(tile, ((0, 640 - tile.shape[0]), (0, 400 - tile.shape[1]), (0, 0))))
+        tiles.append(np.pad(tile, ((0, height - tile.shape[0]), (0, 400 - tile.shape[1]), (0, 0))))
     strip = np.full((44, 400 * len(tiles), 3), 255, np.uint8)
     cv2.putText(strip, title, (8, 32), cv2.FONT_HERSHEY_SIMPLEX, 1.0, (0, 0, 0), 2, cv2.LINE_AA)
     return np.concatenate([strip, np.concatenate(tiles, 1)], 0)
+
+
+def far_arm_chain(frames: list[np.ndarray], truth, fps: float) -> None:
+    """The far arm outlined (true polygons) on frame 8, the rest on frame 0."""
+    late = ("upper_arm_L", "forearm_L")
+    polygons = {n: p[8 if n in late else 0] for n, p in truth.world_polygons.items()}
+    tracks = track_parts(
+        iter(frames), polygons, TrackParams(), fps=fps, part_rows=dict.fromkeys(late, 8)
+    )
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, _, _ = hinge_parts(lambda a, b: iter(frames[a:b]), tracks, graph, HingeParams())
+    print("far arm found after track.hinged", {n: int((~hinged.lost[n]).sum()) for n in late})
+    sheet = np.concatenate(
+        [
+            row(frames, hinged, truth, "far arm outlined on 8: + track.hinged", late, r, 400)
+            for r in ((4, 8, 12, 20), (26, 40, 44, 47))
+        ],
+        0,
+    )
+    cv2.imwrite(str(DOCS / "hinge_chain_bvh.png"), cv2.resize(sheet, None, fx=0.5, fy=0.5))
+    print(f"wrote {DOCS / 'hinge_chain_bvh.png'}")
 
 
 def main() -> None:
@@ -73,6 +98,7 @@ def main() -> None:
     )
     cv2.imwrite(str(DOCS / "hinge_bvh.png"), cv2.resize(sheet, None, fx=0.5, fy=0.5))
     print(f"wrote {DOCS / 'hinge_bvh.png'}")
+    far_arm_chain(frames, truth, video.fps)
 
 
 if __name__ == "__main__":

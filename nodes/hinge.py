@@ -301,7 +301,9 @@ def joint_candidates(
             continue
         j = np.asarray(e["pivot_in"][parent], float)
         if signed_distance(ref[None], j[None])[0] <= params.margin_px:
-            out.append(Candidate(part, parent, j, f"shared with {other!r}"))
+            out.append(
+                Candidate(part, parent, j, f"shared with {other!r}", extra={"shared": other})
+            )
     overlap = overlap_centre(ref, np.asarray(tracks.reference[parent], float), params.margin_px)
     if overlap is not None and not out:
         out.append(Candidate(part, parent, overlap, "outline overlap"))
@@ -734,7 +736,11 @@ def chain_candidates(
                 for j in joint_candidates(p, n, tracks, unknown, transforms, others, params):
                     # a link spans its two joints (not a stub at its parent's joint)
                     if np.linalg.norm(elbow - j.joint) >= length / 2:
-                        yield Chain(p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap")
+                        chain = Chain(
+                            p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap"
+                        )
+                        chain.extra["shared"] = j.extra.get("shared")
+                        yield chain
 
 
 def prepared_frames(
@@ -859,7 +865,7 @@ def best_chains(
         rival = chosen.get(chain.child)
         # two angles fit any pixels at least as well as one: the chain must earn its extra one,
         # on the frames the child's own hinge was scored on
-        ok = chain.score <= params.part_cost * params.hidden_cost
+        ok = chain.score <= params.part_cost * params.hidden_cost and chain.found.any()
         versus = ""
         if rival is not None:
             same = np.isfinite(rival.path_cost) & np.isfinite(chain.path_cost)
@@ -924,8 +930,12 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             "cost": float(chain.score),
             "candidates": {},
         }
+        shared = chain.extra.get("shared") if part == chain.hidden else None
         refit.edges = _with_hinge_edge(
-            refit.edges, Candidate(part, on, at, chain.source), int(take.sum()), T
+            refit.edges,
+            Candidate(part, on, at, chain.source, extra={"shared": shared}),
+            int(take.sum()),
+            T,
         )
         refit.todo.discard(part)
         refit.done.add(part)
@@ -1116,17 +1126,26 @@ def hinge_parts(
 
 def _with_hinge_edge(edges: list[dict], c: Candidate, frames: int, T: int) -> list[dict]:
     """Edges with the (parent, part) edge replaced by the hinge's joint (the hinged frames hold
-    the part at it, so the doll must use it too)."""
+    the part at it, so the doll must use it too). A joint the parent shares with another part
+    (the hip of both thighs) is that part's too: an edge to it at the same point, so doll.build
+    can hang the part where the two meet (``hang_shared_joints``)."""
+    shared = c.extra.get("shared")
+    for parent in [c.parent] + ([shared] if shared and shared != c.part else []):
+        edges = _with_edge(edges, c, parent, frames, T)
+    return edges
+
+
+def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int) -> list[dict]:
     j = [float(c.joint[0]), float(c.joint[1])]
-    keep = [e for e in edges if {e["a"], e["b"]} != {c.part, c.parent}]
+    keep = [e for e in edges if {e["a"], e["b"]} != {c.part, parent}]
     keep.append(
         {
-            "a": c.parent,
+            "a": parent,
             "b": c.part,
             "method": "hinge",
             "source": "hinge",
             "pivot": j,
-            "pivot_in": {c.parent: j, c.part: j},
+            "pivot_in": {parent: j, c.part: j},
             "frames_used": frames,
             "frames_total": T,
             "accepted": True,

@@ -263,8 +263,8 @@ def solve_chain(
     or None where the parent is not known. A coarse pass (grid 3 x ``angle_step_deg``) and a
     two-dimensional Viterbi path (the child anchored at ``anchor_angles`` on ``anchored`` frames,
     as track.hinged anchors a tracked part); the angles refined on a window of +-3
-    ``angle_step_deg``. The joints are not moved: on the bvh walker the images score a 3 x 3 grid
-    of shoulders as a slope towards short upper arms, not a bowl (docs/hinge.md). A frame is
+    ``angle_step_deg``. The joints are not moved: on the bvh walker, moving the shoulder to where
+    the images fit best made the upper arm worse (docs/hinge.md "Chains"). A frame is
     found where the child is measured (``min_visible``, ``min_points``), its visible cost is
     within ``part_cost`` x ``hidden_cost``, the minimum is distinct in both angles
     (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""

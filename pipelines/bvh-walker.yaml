@@ -2,15 +2,18 @@
 # seen side-on). The far leg hides behind the near one, so track.parts loses the far thigh on
 # almost every frame; track.hinged finds it again as a rotation about the hip it shares with the
 # near thigh, and the far shin and foot about their knee and ankle (docs/hinge.md). The far arm
-# shows no pixel on the first frame and is not hinged; its snake outline holds torso texture, so
-# pivot.detect treats it as riding on the torso and claims none of its other joints (docs/pivots.md).
+# shows no pixel on the first frame, so it is outlined on frame 8, where the forearm shows
+# (outline_frames; a contours file says part_frames). The far upper arm is still too hidden to
+# match, and track.hinged hinges it and the forearm as a chain on the torso: the forearm's pixels
+# pin both angles (docs/hinge.md "Chains").
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-walker
 nodes:
   clip:
     type: synth.figure
     params: {figure: bvh, frames: 60, noise_sigma: 3,
-             bvh_path: ../../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh}
+             bvh_path: ../../shared/data/mocap_bandai/dataset-1_walk_normal_001.bvh,
+             outline_frames: {upper_arm_L: 8, forearm_L: 8}}
   fit:      {type: snake.fit, inputs: {video: clip.video, contours: clip.contours}}
   track:    {type: track.parts, inputs: {video: clip.video, polygons: fit}}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}

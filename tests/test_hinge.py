@@ -259,33 +259,46 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
 
 @pytest.mark.slow
 def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_path) -> None:
-    """The chain of pipelines/bvh-walker.yaml (rough outlines -> snake.fit -> track.parts ->
-    pivot.detect -> track.hinged -> doll.build): every part in the doll hangs from its true parent.
-    The far upper arm's outline covers only torso texture (it is behind the torso on frame 0), so
-    it moves with the torso; pivot.detect refuses its joints with other parts (measured before:
-    the doll hung it from the near upper arm, its shoulder joint found again). Only the far arm
-    may be left out."""
+    """The chain of pipelines/bvh-walker.yaml (rough outlines, the far arm's on frame 8 where the
+    forearm shows -> snake.fit -> track.parts -> pivot.detect -> track.hinged -> doll.build): all
+    11 parts in the doll, each from its true parent. The far upper arm is too hidden to match and
+    is hinged as a chain with the far forearm. Without the far arm's later outlines (all on frame
+    0) it is dropped: its outline there covers only torso texture, so it moved with the torso,
+    and pivot.detect refuses a rider's joints (measured before: hung from the near upper arm)."""
     from nodes.doll import DollParams, build_doll
-    from nodes.snake import SnakeParams, fit_contours
+    from nodes.snake import SnakeParams, run_snake_fit
+
+    class Ctx:
+        def log(self, message: str) -> None:
+            pass
+
+        def progress(self, *args) -> None:
+            pass
 
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
     params = SynthParams(
-        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
+        figure="bvh",
+        width=640,
+        height=480,
+        frames=60,
+        noise_sigma=3.0,
+        bvh_path=str(bvh),
+        outline_frames={"upper_arm_L": 8, "forearm_L": 8},
     )
     video, rough, truth = synthesize(params, tmp_path)
-    polygons = fit_contours(video.frame(0), rough, SnakeParams())
-    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+    fitted = run_snake_fit(Ctx(), SnakeParams(), video=video, contours=rough)["polygons"]
+    rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
+    tracks = track_parts(video.frames(), fitted.parts, TrackParams(), part_rows=rows)
     graph = detect_pivots(tracks, PivotParams())
-    hinged, hinged_graph, _ = hinge_parts(
+    hinged, hinged_graph, hinge_report = hinge_parts(
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
     )
     doll, _pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
-    true_parent = {p.name: p.parent for p in truth.doll.parts}
-    assert {p.name: p.parent for p in doll.parts} == {
-        p.name: true_parent[p.name] for p in doll.parts
-    }
-    assert set(report["dropped"]) <= {"upper_arm_L", "forearm_L"}, report["dropped"]
-    assert len(doll.parts) >= 9
+    assert report["dropped"] == []
+    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
+    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain" in "\n".join(
+        hinge_report["messages"]
+    )
 
 
 @pytest.mark.slow
