@@ -16,10 +16,17 @@ from nodes.hinge import (
     smooth_path,
 )
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
-from nodes.synth import SynthParams, synthesize
+from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
-from tests.test_track import SYNTH_BOUNDS, bvh_walker_tracks, errors, over_bounds, rms
+from tests.test_track import (
+    SYNTH_BOUNDS,
+    bvh_walker_params,
+    bvh_walker_tracks,
+    errors,
+    over_bounds,
+    rms,
+)
 
 
 def test_hinge_transforms_rotate_about_the_carried_joint() -> None:
@@ -275,16 +282,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
         def progress(self, *args) -> None:
             pass
 
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    params = SynthParams(
-        figure="bvh",
-        width=640,
-        height=480,
-        frames=60,
-        noise_sigma=3.0,
-        bvh_path=str(bvh),
-        outline_frames={"upper_arm_L": 8, "forearm_L": 8},
-    )
+    params = bvh_walker_params(shared_data, outline_frames={"upper_arm_L": 8, "forearm_L": 8})
     video, rough, truth = synthesize(params, tmp_path)
     fitted = run_snake_fit(Ctx(), SnakeParams(), video=video, contours=rough)["polygons"]
     rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
@@ -363,17 +361,7 @@ def bvh_far_arm_chain(shared_data, tmp_path, seed: int, row: int = 8):
     frame 0: track.parts -> pivot.detect -> track.hinged -> doll.build."""
     from nodes.doll import DollParams, build_doll
 
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    params = SynthParams(
-        figure="bvh",
-        width=640,
-        height=480,
-        frames=60,
-        noise_sigma=3.0,
-        bvh_path=str(bvh),
-        seed=seed,
-    )
-    video, _rough, truth = synthesize(params, tmp_path)
+    video, _rough, truth = synthesize(bvh_walker_params(shared_data, seed), tmp_path)
     late = ("upper_arm_L", "forearm_L")
     polygons = {n: p[row if n in late else 0] for n, p in truth.world_polygons.items()}
     tracks = track_parts(

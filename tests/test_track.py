@@ -159,10 +159,10 @@ def test_synth_walker_accuracy_where_found(synth_tracks):
         assert found >= (0.99 if not name.endswith("_far") else 0.6), (name, found)
 
 
-def bvh_walker_tracks(shared_data, tmp_path, seed: int = 0):
-    """track.parts on the mocap walker (60 frames, 640x480, noise 3), fed the true polygons."""
+def bvh_walker_params(shared_data, seed: int = 0, **extra) -> SynthParams:
+    """synth.figure's mocap walker as the bvh tests render it: 60 frames, 640x480, noise 3."""
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    params = SynthParams(
+    return SynthParams(
         figure="bvh",
         width=640,
         height=480,
@@ -170,8 +170,13 @@ def bvh_walker_tracks(shared_data, tmp_path, seed: int = 0):
         noise_sigma=3.0,
         bvh_path=str(bvh),
         seed=seed,
+        **extra,
     )
-    video, _rough, truth = synthesize(params, tmp_path)
+
+
+def bvh_walker_tracks(shared_data, tmp_path, seed: int = 0):
+    """track.parts on the mocap walker (60 frames, 640x480, noise 3), fed the true polygons."""
+    video, _rough, truth = synthesize(bvh_walker_params(shared_data, seed), tmp_path)
     polygons = {n: p[0] for n, p in truth.world_polygons.items()}
     return video, truth, track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
 
@@ -215,11 +220,7 @@ def test_bvh_far_forearm_outlined_where_it_shows(shared_data, tmp_path):
     frame 8 (``part_rows``), it is lost before it, its first-frame stand-in carried by the part
     under it (the torso), and found from frame 8 within the walker bounds until it passes behind
     the torso (measured: frames 8-15, 0.83 deg / 0.64 px RMS); the other parts keep theirs."""
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    params = SynthParams(
-        figure="bvh", width=640, height=480, frames=60, noise_sigma=3.0, bvh_path=str(bvh)
-    )
-    video, _rough, truth = synthesize(params, tmp_path)
+    video, _rough, truth = synthesize(bvh_walker_params(shared_data), tmp_path)
     row = 8
     polygons = {n: p[row if n == "forearm_L" else 0] for n, p in truth.world_polygons.items()}
     tracks = track_parts(video.frames(), polygons, TrackParams(), part_rows={"forearm_L": row})
