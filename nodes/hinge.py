@@ -1034,8 +1034,8 @@ def hinge_parts(
                 todo, done, tracks, known, transforms, refit.edges, params, tried, samples_of
             )
         )
-        # a chain's child waits for the chain: it is judged against the parts hinged this round
-        # (a far forearm passing behind a far thigh that was lost until now)
+        # a chain's child waits for the chain, which is judged with this round's other hinges
+        # in place (they may cover the child)
         children = {c.child for c in pending}
         for p in [p for p in chosen if p not in children]:
             apply_hinge(refit, chosen.pop(p), params)
