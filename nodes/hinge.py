@@ -34,7 +34,7 @@ from nodes.pivots import (
     tracked_frames,
     transform_angles,
 )
-from nodes.track import front_by_error, overlap_errors
+from nodes.track import MIN_VOTE_MARGIN, front_by_error, overlap_errors
 from nodes.types import PartTracks, PivotGraph
 
 
@@ -1110,7 +1110,13 @@ def hinge_parts(
             params.min_points,
             greys,
         )
-        out.occlusion = np.asarray(tracks.occlusion) + votes
+        # where track.parts' own evidence (both parts found, or the first frame) decides an
+        # order, votes on hinged poses do not overturn it: the real walk's far thigh, hinged on
+        # poses that are doubtful, "voted" itself in front of the near thigh on 33 frames
+        occlusion = np.asarray(tracks.occlusion)
+        decided = np.abs(occlusion - occlusion.T) >= MIN_VOTE_MARGIN
+        votes = np.where(decided, 0, votes)
+        out.occlusion = occlusion + votes
         report["depth_votes"] = votes.tolist()
         for i, j in zip(*np.nonzero(votes), strict=True):
             if votes[i, j] > votes[j, i]:
@@ -1160,7 +1166,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=3,
+    version=4,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
