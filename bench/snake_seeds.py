@@ -31,7 +31,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from nodes.snake import SnakeParams, fit_contours, polygon_iou, rasterise  # noqa: E402
+from nodes.snake import SnakeParams, fit_contours, polygon_iou, visible_fractions  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.types import Contours  # noqa: E402
 
@@ -98,19 +98,6 @@ def load_bvh_case(seed: int, bvh: Path = BVH_PATH) -> dict:
             seed=seed,
         )
     )
-
-
-def visibility(truth: dict[str, np.ndarray], depth: dict[str, int], size: tuple[int, int]):
-    """Per part: the fraction of its truth polygon's pixels that no nearer part's polygon covers."""
-    masks = {n: rasterise(p, size) for n, p in truth.items()}
-    out = {}
-    for n, mask in masks.items():
-        shown = mask.copy()
-        for other, m in masks.items():
-            if depth[other] < depth[n]:
-                shown &= ~m
-        out[n] = float(shown.sum() / max(mask.sum(), 1))
-    return out
 
 
 def run_case(case: dict, params: SnakeParams) -> tuple[dict[str, float], float]:
@@ -195,7 +182,7 @@ def main() -> None:
         for seed in args.bvh_seeds:
             case = load_bvh_case(seed)
             ious, elapsed = run_case(case, params)
-            shown = visibility(case["truth"], case["depth"], case["frame"].shape[1::-1])
+            shown = visible_fractions(case["truth"], case["depth"], case["frame"].shape[1::-1])
             counted = {n: v for n, v in ious.items() if shown[n] >= MIN_VISIBLE}
             worst = min(counted, key=counted.get)
             bvh_rows.append(

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
+
 
 def two_link_costs(
     grey: np.ndarray,
@@ -36,8 +38,6 @@ def two_link_costs(
     the first joint at this frame; ``arm``: (2,) elbow - shoulder on the first frame (px).
     ``hidden``: bool image, points there (or off the frame) cost ``hidden_cost``.
     """
-    from nodes.hinge import angle_costs
-
     U, F = len(grid_u), len(grid_f)
     cost = np.empty((U, F), np.float64)
     visible = np.empty((U, F), np.float64)
@@ -114,17 +114,6 @@ def refine_2d(
     return out_u, out_f
 
 
-def link_transforms(
-    shoulder: np.ndarray, shoulder_t: np.ndarray, angles: np.ndarray, scale: np.ndarray
-) -> np.ndarray:
-    """(T, 2, 3) similarities: rotate by angles[t] (and scale) about the first-frame point
-    ``shoulder``, carried to shoulder_t[t] (T, 2)."""
-    ca, sa = np.cos(angles) * scale, np.sin(angles) * scale
-    L = np.stack([np.stack([ca, -sa], -1), np.stack([sa, ca], -1)], 1)
-    t = shoulder_t - np.einsum("tij,j->ti", L, shoulder)
-    return np.concatenate([L, t[:, :, None]], 2)
-
-
 # --- the driver used by track.hinged ---------------------------------------------------------------
 @dataclass
 class Chain:
@@ -146,11 +135,9 @@ class Chain:
 
     def transforms(self, A_parent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(T, 2, 3) of ``hidden`` and of ``child`` from the parent's transforms."""
-        scale = np.sqrt(np.abs(np.linalg.det(A_parent[:, :, :2])))
-        shoulder_t = A_parent[:, :, :2] @ self.shoulder + A_parent[:, :, 2]
-        A_u = link_transforms(self.shoulder, shoulder_t, self.angles_u, scale)
-        elbow_t = A_u[:, :, :2] @ self.elbow + A_u[:, :, 2]
-        return A_u, link_transforms(self.elbow, elbow_t, self.angles_f, scale)
+        scale = transform_scales(A_parent)
+        A_u = hinge_transforms(self.shoulder, A_parent, self.angles_u, scale)
+        return A_u, hinge_transforms(self.elbow, A_u, self.angles_f, scale)
 
 
 MIN_RUN = 3  # found frames come in runs at least this long: an island is more likely a look-alike
@@ -196,7 +183,7 @@ def _frame_costs(chain: Chain, frame, A_parent_t: np.ndarray, samples, grid_u, g
     """two_link_costs on one prepared frame (grey, hidden image) for the chain's joints."""
     grey, hidden = frame
     pts, vals = samples
-    scale = float(np.sqrt(abs(np.linalg.det(A_parent_t[:, :2]))))
+    scale = float(transform_scales(A_parent_t[None])[0])
     shoulder_t = A_parent_t[:, :2] @ chain.shoulder + A_parent_t[:, 2]
     return two_link_costs(
         grey,
@@ -304,4 +291,3 @@ def solve_chain(
     found = ok & (chain.path_cost <= params.part_cost * params.hidden_cost) & distinct
     chain.found = without_short_runs(found, MIN_RUN)
     chain.extra["measured"] = int(ok.sum())
-    chain.extra["islands"] = int((found & ~chain.found).sum())

@@ -67,6 +67,22 @@ def rasterise(polygon: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return mask.astype(bool)
 
 
+def visible_fractions(
+    polygons: dict[str, np.ndarray], depth: dict[str, int], size: tuple[int, int]
+) -> dict[str, float]:
+    """Per part: the fraction of its polygon's pixels (``rasterise``) that no nearer part's
+    polygon covers (``depth``: 0 = nearest)."""
+    masks = {n: rasterise(p, size) for n, p in polygons.items()}
+    out = {}
+    for n, mask in masks.items():
+        shown = mask.copy()
+        for other, m in masks.items():
+            if depth[other] < depth[n]:
+                shown &= ~m
+        out[n] = float(shown.sum() / max(mask.sum(), 1))
+    return out
+
+
 def polygon_iou(a: np.ndarray, b: np.ndarray, size: tuple[int, int]) -> float:
     """Intersection over union of two polygons, rasterised on a (width, height) frame."""
     ma, mb = rasterise(a, size), rasterise(b, size)

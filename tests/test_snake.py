@@ -23,6 +23,7 @@ from nodes.snake import (
     resample_closed,
     run_snake_fit,
     solve_circulant,
+    visible_fractions,
 )
 from nodes.types import Contours
 
@@ -207,15 +208,8 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
         video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(f"bvh{seed}"))
         polygons = fit_contours(video.frame(0), contours, SnakeParams())
         world = {n: truth.world_polygons[n][0] for n in polygons}
-        masks = {n: rasterise(p, video.size) for n, p in world.items()}
         depth = {p.name: p.depth for p in truth.doll.parts}
-        shown = {}
-        for n, mask in masks.items():
-            visible = mask.copy()
-            for other, m in masks.items():
-                if depth[other] < depth[n]:
-                    visible &= ~m
-            shown[n] = float(visible.sum() / max(mask.sum(), 1))
+        shown = visible_fractions(world, depth, video.size)
         ious = {n: polygon_iou(p, world[n], video.size) for n, p in polygons.items()}
         out[seed] = (ious, shown)
     return out
