@@ -276,13 +276,17 @@ def test_bvh_far_side_where_found_by_track_parts(shared_data, tmp_path):
 
 @pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp", "walker"])
 def test_synth_depth_votes_match_truth(synth_tracks, figure):
+    """Every order the votes decide (5 or more votes, one side ahead: doll.build orders a pair by
+    any lead) is the true one. A tie decides nothing (the walker's torso / thigh_far pair is 3-3
+    with OpenCV 5.1; doll.build breaks it by the parts' votes with all others)."""
     tracks, truth = synth_tracks(figure)
     depth = {p.name: p.depth for p in truth.doll.parts}
     occ = tracks.occlusion
     decided = 0
     for i, a in enumerate(tracks.names):
         for j, b in enumerate(tracks.names):
-            if i < j and occ[i, j] + occ[j, i] >= 5:
+            lead = abs(int(occ[i, j]) - int(occ[j, i]))
+            if i < j and occ[i, j] + occ[j, i] >= 5 and lead >= 1:
                 decided += 1
                 front = a if occ[i, j] > occ[j, i] else b
                 assert depth[front] == min(depth[a], depth[b]), (figure, a, b, occ[i, j], occ[j, i])
