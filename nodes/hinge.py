@@ -75,6 +75,13 @@ class HingeParams(BaseModel):
         description="a hinge is taken when the median cost of its visible points over measured "
         "frames is at most this fraction of hidden_cost (and a frame when its own is)",
     )
+    footage_cost: float = Field(
+        1.75,
+        ge=0,
+        description="... or, if more, this multiple of what the footage's parts cost at their "
+        "own tracked poses (median over the parts' tracked frames; real cloth folds and the "
+        "light changes, synth barely does), at most hidden_cost",
+    )
     contrast: float = Field(
         2.0,
         ge=0,
@@ -434,6 +441,69 @@ def evaluate_candidates(
         c.extra["points"] = len(refs[c.part][0])
 
 
+def tracked_pose_costs(
+    frames,
+    tracks: PartTracks,
+    known: dict[str, np.ndarray],
+    samples: dict[str, tuple[np.ndarray, np.ndarray]],
+    params: HingeParams,
+) -> dict[str, np.ndarray]:
+    """Per part, the visible cost (grey levels) of its reference samples at its own tracked pose,
+    on each ``known`` frame where enough of them show (``min_visible``, ``min_points``): what a
+    right pose costs on this footage. ``frames`` iterates the tracks' clip."""
+    import cv2
+
+    names = list(tracks.names)
+    nearer = possibly_nearer(names, tracks.occlusion)
+    out: dict[str, list[float]] = {n: [] for n in names}
+    for t, frame in enumerate(frames):
+        if t >= len(tracks):
+            break
+        grey = grey_of(frame).astype(np.float32)
+        if params.blur_sigma > 0:
+            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
+        polys = {
+            names.index(n): apply_transforms(
+                tracks.transforms[n][t : t + 1], np.asarray(tracks.reference[n], float)
+            )[0]
+            for n in names
+            if known[n][t]
+        }
+        bits = coverage_bits(polys, tracks.size)
+        for n in names:
+            pts, vals = samples[n]
+            if not known[n][t] or len(pts) < params.min_points:
+                continue
+            A = tracks.transforms[n][t]
+            _, visible, seen = angle_costs(
+                grey,
+                (bits & nearer[n]) != 0,
+                pts,
+                vals,
+                A[:, 2],
+                float(transform_scales(A[None])[0]),
+                np.array([np.arctan2(A[1, 0], A[0, 0])]),
+                params.truncate,
+                params.hidden_cost,
+            )
+            if visible[0] >= params.min_visible and visible[0] * len(pts) >= params.min_points:
+                out[n].append(float(seen[0]))
+    return {n: np.array(v) for n, v in out.items()}
+
+
+def cost_limit(costs: dict[str, np.ndarray], params: HingeParams) -> tuple[float, float]:
+    """(limit, footage) grey levels: a hinge (and a hinged frame) is taken when its visible cost
+    is at most ``limit``: ``part_cost`` x ``hidden_cost``, or ``footage_cost`` x ``footage`` if
+    more (``footage``: the median of ``tracked_pose_costs`` over every part's frames; NaN if
+    none), at most ``hidden_cost``."""
+    pooled = [v for v in costs.values() if len(v)]
+    footage = float(np.median(np.concatenate(pooled))) if pooled else float("nan")
+    limit = params.part_cost * params.hidden_cost
+    if np.isfinite(footage):
+        limit = max(limit, min(params.footage_cost * footage, params.hidden_cost))
+    return limit, footage
+
+
 def overruled_frames(
     seen_cost: np.ndarray,
     measured: np.ndarray,
@@ -729,6 +799,7 @@ class Refit:
     edges: list[dict]
     todo: set[str]
     done: set[str]
+    limit: float  # grey levels: the visible cost a hinge (and a hinged frame) may have
 
 
 def apply_hinge(refit: Refit, best: Candidate, params: HingeParams) -> None:
@@ -736,7 +807,7 @@ def apply_hinge(refit: Refit, best: Candidate, params: HingeParams) -> None:
     p, T = best.part, refit.T
     transforms, known, lost = refit.transforms, refit.known, refit.lost
     fits = np.isfinite(best.path_cost) & known[best.parent]
-    fits &= best.path_cost <= params.part_cost * params.hidden_cost
+    fits &= best.path_cost <= refit.limit
     fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
     take = lost[p] & fits
     corrected = (best.extra["overrule"] | best.extra["jumped"]) & fits
@@ -786,7 +857,7 @@ def best_chains(
     samples_of,
     params: HingeParams,
 ) -> list[Chain]:
-    """Solve the pending chains; keep those within ``part_cost`` that lower their child's cost
+    """Solve the pending chains; keep those within ``refit.limit`` that lower their child's cost
     by ``chain_gain`` from its own chosen hinge (if any), the best first, each part in one
     chain."""
     kept = []
@@ -801,11 +872,12 @@ def best_chains(
             transform_angles(refit.transforms[chain.child]),
             refit.known[chain.child],
             params,
+            refit.limit,
         )
         rival = chosen.get(chain.child)
         # two angles fit any pixels at least as well as one: the chain must earn its extra one,
         # on the frames the child's own hinge was scored on
-        ok = chain.score <= params.part_cost * params.hidden_cost and chain.found.any()
+        ok = chain.score <= refit.limit and chain.found.any()
         versus = ""
         if rival is not None:
             same = np.isfinite(rival.path_cost) & np.isfinite(chain.path_cost)
@@ -930,7 +1002,25 @@ def hinge_parts(
         first = max(names, key=lambda n: known[n].sum())
         done.add(first)
         todo.discard(first)
-    refit = Refit(T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done)
+    costs = tracked_pose_costs(
+        video_frames(tracks.start_frame, tracks.start_frame + T),
+        tracks,
+        known,
+        # not samples_of's cache: a chain samples its child after this round's hinges
+        {n: part_samples(n, tracks, known, transforms, greys, nearer, params) for n in names},
+        params,
+    )
+    limit, footage = cost_limit(costs, params)
+    report["cost_limit"] = {"limit": limit, "footage": footage}
+    report["messages"].append(
+        f"cost limit {limit:.1f} grey levels: the parts cost {footage:.1f} (median) at their "
+        f"tracked poses, x footage_cost {params.footage_cost:g} = "
+        f"{params.footage_cost * footage:.1f}; part_cost x hidden_cost = "
+        f"{params.part_cost * params.hidden_cost:.1f}"
+    )
+    refit = Refit(
+        T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done, limit
+    )
     while todo:
         candidates = []
         for p in sorted(todo):
@@ -962,7 +1052,7 @@ def hinge_parts(
             if not mine:
                 continue
             best = min(mine, key=lambda c: c.score)
-            if best.score > params.part_cost * params.hidden_cost:
+            if best.score > limit:
                 report["rejected"][p] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
                 continue
             best.extra["candidates"] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
@@ -1021,7 +1111,7 @@ def hinge_parts(
             best = min(report["rejected"][p].items(), key=lambda kv: kv[1])
             why = (
                 f"no hinge fits the images: best {best[0]} costs {best[1]:.1f} grey levels "
-                f"(part_cost x hidden_cost = {params.part_cost * params.hidden_cost:.1f})"
+                f"(the cost limit, {limit:.1f})"
             )
         else:
             why = "none of the parts it touches is tracked or hinged where it is lost"
@@ -1106,7 +1196,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=4,
+    version=5,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

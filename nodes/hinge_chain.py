@@ -243,6 +243,7 @@ def solve_chain(
     anchor_angles: np.ndarray,
     anchored: np.ndarray,
     params,
+    limit: float,
 ) -> None:
     """The chain's angle paths, found frames and score.
 
@@ -253,7 +254,7 @@ def solve_chain(
     ``angle_step_deg``. The joints are not moved: on the bvh walker, moving the shoulder to where
     the images fit best made the upper arm worse (docs/hinge.md "Chains"). A frame is
     found where the child is measured (``min_visible``, ``min_points``), its visible cost is
-    within ``part_cost`` x ``hidden_cost``, the minimum is distinct in both angles
+    within ``limit`` (grey levels), the minimum is distinct in both angles
     (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""
     T = len(A_parent)
     coarse = np.radians(3 * params.angle_step_deg)
@@ -288,6 +289,6 @@ def solve_chain(
     chain.score = float(np.median(chain.path_cost[ok])) if ok.any() else np.inf
     near = max(1, int(round(params.contrast_deg / np.degrees(coarse))))
     distinct = distinct_minimum_2d(cost, u, f, near, params.contrast)
-    found = ok & (chain.path_cost <= params.part_cost * params.hidden_cost) & distinct
+    found = ok & (chain.path_cost <= limit) & distinct
     chain.found = without_short_runs(found, MIN_RUN)
     chain.extra["measured"] = int(ok.sum())

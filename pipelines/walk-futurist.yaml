@@ -20,10 +20,9 @@ nodes:
   # thigh and shin meet across the knee: a wider inside test
   pivots:   {type: pivot.detect, inputs: {tracks: track}, params: {margin_px: 12}}
   # the far leg behind the near one, as rotations about the hip and knee; real cloth costs more
-  # than synth at the true pose (median 8.7 grey levels), so the limit is 13 (docs/hinge.md,
-  # tests/test_real_footage.py WALK_HINGE): far thigh and shin join, the far foot does not
-  hinged:   {type: track.hinged, inputs: {video: clip, tracks: track, pivots: pivots},
-             params: {part_cost: 0.65}}
+  # than synth at the tracked poses (median 7.8 grey levels), and the cost limit follows it (13.7,
+  # docs/hinge.md step 5): far thigh and shin join, the far foot does not
+  hinged:   {type: track.hinged, inputs: {video: clip, tracks: track, pivots: pivots}}
   doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
              params: {root: shin_near, unjoined: drop}}
   phases:   {type: gait.phases, inputs: {pose: doll.pose, doll: doll.doll}}

@@ -347,6 +347,66 @@ def test_distinct_minimum_2d_rejects_a_diagonal_valley() -> None:
     assert valley[0, 20, 17] > valley[0, 20, 20] + 2 and valley[0, 17, 20] > valley[0, 20, 20] + 2
 
 
+def test_tracked_pose_costs_measure_the_fit_of_tracked_poses(tmp_path) -> None:
+    """At the true poses a part's frame-0 pixels cost about the noise (sigma 3, h264, blurred),
+    at poses 4 px off their texture's contrast: the beater of a rendered metronome."""
+    from nodes.hinge import appearance_greys, part_samples, possibly_nearer, tracked_pose_costs
+    from nodes.types import PartTracks
+    from tests.track_clips import metronome_parts, render_clip
+
+    video, contours, true = render_clip(tmp_path / "m.mp4", metronome_parts(), 12)
+    names = list(contours.parts)
+    T = video.frame_count
+
+    def tracks_with(transforms):
+        return PartTracks(
+            names=names,
+            reference=dict(contours.parts),
+            transforms=transforms,
+            inliers={n: np.full(T, 50) for n in names},
+            confidence={n: np.ones(T) for n in names},
+            lost={n: np.zeros(T, bool) for n in names},
+            occlusion=np.array([[0, 0], [5, 0]]),  # the beater in front of the base
+            fps=video.fps,
+            size=video.size,
+        )
+
+    params = HingeParams()
+    off = {n: A.copy() for n, A in true.items()}
+    off["beater"][:, 0, 2] += 4.0
+    medians = []
+    for transforms in (true, off):
+        tracks = tracks_with(transforms)
+        known = {n: np.ones(T, bool) for n in names}
+        greys = appearance_greys(lambda a, b: video.frames(a, b), tracks)
+        nearer = possibly_nearer(names, tracks.occlusion)
+        samples = {
+            n: part_samples(n, tracks, known, transforms, greys, nearer, params) for n in names
+        }
+        costs = tracked_pose_costs(video.frames(), tracks, known, samples, params)
+        assert len(costs["beater"]) == T
+        medians.append(float(np.median(costs["beater"])))
+    assert medians[0] < 3.0, medians  # measured 1.9 and 21.6
+    assert medians[1] > 3 * medians[0], medians
+
+
+def test_cost_limit_follows_the_footage() -> None:
+    """The hinge's cost limit: part_cost x hidden_cost, raised to footage_cost x the median cost
+    of the parts at their tracked poses where the footage changes more (real cloth), never above
+    hidden_cost; with no tracked pose to measure, the fixed limit."""
+    from nodes.hinge import cost_limit
+
+    params = HingeParams()  # 0.35 x 20 = 7; footage_cost 1.75
+    synth = {"torso": np.array([1.5, 1.7, 2.0]), "shin": np.array([1.9]), "hidden": np.zeros(0)}
+    assert cost_limit(synth, params) == (pytest.approx(7.0), pytest.approx(1.8))
+    cloth = {"thigh": np.array([7.0, 8.0, 9.0]), "shin": np.array([8.0, 30.0])}
+    assert cost_limit(cloth, params) == (pytest.approx(14.0), pytest.approx(8.0))
+    assert cost_limit({"torso": np.array([15.0])}, params)[0] == pytest.approx(20.0)
+    limit, footage = cost_limit({"torso": np.zeros(0)}, params)
+    assert limit == pytest.approx(7.0) and np.isnan(footage)
+    assert cost_limit(cloth, HingeParams(footage_cost=0.0))[0] == pytest.approx(7.0)
+
+
 def test_without_short_runs() -> None:
     from nodes.hinge_chain import without_short_runs
 
@@ -392,6 +452,10 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
     assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain on" in "\n".join(
         report["messages"]
     )
+    # synth barely changes: its parts cost ~1.8 grey levels at their tracked poses, so the limit
+    # stays part_cost x hidden_cost (7) and the footage's (1.75 x that) does not apply
+    assert report["cost_limit"]["footage"] < 3.0
+    assert report["cost_limit"]["limit"] == pytest.approx(7.0)
     _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
     for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
         assert rms(aerr) <= angle_bound, (name, len(aerr), rms(aerr))

@@ -338,23 +338,22 @@ def apply_one(A: np.ndarray, point: np.ndarray) -> np.ndarray:
     return A[:, :2] @ point + A[:, 2]
 
 
-# track.hinged on real cloth: the frame-0 pixels of a part at its true pose cost far more than on
-# synth (the near thigh at the poses track.parts finds for it: median 8.7 grey levels, quartiles
-# 7.4-11.3; synth: ~1-2), so the synth-tuned limit part_cost 0.35 (7 grey levels) hinges nothing
-# here. 0.65 puts the limit at 13, 1.5x that median (measured: thigh_far hinged at 9.7, shin_far at
-# 12.2 on thigh_far, foot_far 16.9 on shin_far: not hinged; the near leg re-fitted on the frames
-# where track.parts' pose fits worse, knee and ankle still on the tape). pipelines/walk-futurist.yaml
-WALK_HINGE = dict(part_cost=0.65)
+# track.hinged on real cloth: the frame-0 pixels of a part at the poses track.parts finds for it
+# cost far more than on synth (median over the walk's parts 7.8 grey levels, the near thigh 8.7;
+# synth 1.4-1.9), so the synth-tuned part_cost 0.35 (7 grey levels) alone hinges nothing here.
+# track.hinged v5 raises its limit to footage_cost (1.75) x that median: 13.7 (measured: thigh_far
+# hinged at 9.7, shin_far at 12.2 on thigh_far, foot_far 16.9 on shin_far: not hinged; the near leg
+# re-fitted on the frames where track.parts' pose fits worse, knee and ankle still on the tape).
 
 
 @functools.cache
 def recover_walk_hinged(shared_data: Path):
-    """recover_walk, then track.hinged (WALK_HINGE)."""
+    """recover_walk, then track.hinged with its defaults (as pipelines/walk-futurist.yaml)."""
     from nodes.hinge import HingeParams, hinge_parts
 
     video, polygons, tracks, graph = recover_walk(shared_data)
     hinged, hinged_graph, report = hinge_parts(
-        lambda a, b: video.frames(a, b), tracks, graph, HingeParams(**WALK_HINGE)
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
     )
     return video, hinged, hinged_graph, report
 
@@ -362,12 +361,14 @@ def recover_walk_hinged(shared_data: Path):
 def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
     """With track.hinged the walk's doll, rooted at the torso, holds the far thigh and shin with
     their true parents (before: torso + near leg only), and its near knee and ankle still land on
-    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 98.7%; the
+    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 96.2%; the
     same doll without the hinge, rooted at the torso: 67% and 74%). The far hip is the near one
-    (a side view: the thighs share it)."""
+    (a side view: the thighs share it). All with track.hinged's defaults: its cost limit comes
+    from what the footage's parts cost at their tracked poses (7.8 x 1.75 = 13.7)."""
     from nodes.doll import DollParams, build_doll
 
     video, tracks, graph, report = recover_walk_hinged(shared_data)
+    assert 12.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
     doll, pose, doll_report = build_doll(tracks, graph, DollParams(unjoined="drop"))
     parents = {p.name: p.parent for p in doll.parts}
     assert parents == {
@@ -402,9 +403,9 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured (drawn polygons, track.parts v5, track.hinged v2 with WALK_HINGE): foot_far "
-        "(lost on 21 of 97 frames as tracked) is not hinged: its best hinge, on shin_far at the "
-        "outlines' overlap, costs 16.9 grey levels (limit 13); doll.build drops it. Without "
+        "measured (drawn polygons, track.parts v6, track.hinged v5): foot_far (lost on 21 of 97 "
+        "frames as tracked) is not hinged: its best hinge, on shin_far at the outlines' overlap, "
+        "costs 16.9 grey levels (the limit from the footage, 13.7); doll.build drops it. Without "
         "track.hinged the whole far leg is dropped (docs/hinge.md, 'Real walk')"
     ),
 )
