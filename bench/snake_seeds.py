@@ -31,7 +31,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from nodes.snake import SnakeParams, fit_contours, polygon_iou, visible_fractions  # noqa: E402
+from nodes.geometry import polygon_iou  # noqa: E402
+from nodes.snake import SnakeParams, fit_contours, visible_fractions  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.types import Contours  # noqa: E402
 
@@ -108,7 +109,7 @@ def run_case(case: dict, params: SnakeParams) -> tuple[dict[str, float], float]:
     start = time.perf_counter()
     polygons = fit_contours(frame, contours, params)
     elapsed = time.perf_counter() - start
-    ious = {n: polygon_iou(p, case["truth"][n], (w, h)) for n, p in polygons.items()}
+    ious = {n: polygon_iou(p, case["truth"][n]) for n, p in polygons.items()}
     return ious, elapsed
 
 

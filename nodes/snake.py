@@ -83,13 +83,6 @@ def visible_fractions(
     return out
 
 
-def polygon_iou(a: np.ndarray, b: np.ndarray, size: tuple[int, int]) -> float:
-    """Intersection over union of two polygons, rasterised on a (width, height) frame."""
-    ma, mb = rasterise(a, size), rasterise(b, size)
-    union = np.logical_or(ma, mb).sum()
-    return float(np.logical_and(ma, mb).sum() / union) if union else 0.0
-
-
 def bilinear(field: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Sample an (h, w) or (h, w, c) array at float (x, y) points, clamped to the border."""
     h, w = field.shape[:2]

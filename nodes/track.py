@@ -28,6 +28,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
+from nodes.geometry import polygon_iou
 from nodes.rigid import (
     apply,
     compose,
@@ -303,13 +304,6 @@ def raster(polys: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarra
     for poly in pts:  # one call per polygon: fillPoly fills a list even-odd (overlaps left empty)
         cv2.fillPoly(mask, [poly], 255, lineType=cv2.LINE_8, shift=shift)
     return mask
-
-
-def polygon_iou(a: np.ndarray, b: np.ndarray, size: tuple[int, int]) -> float:
-    box = bbox(np.vstack([a, b]), 1, (10**6, 10**6))
-    ma, mb = raster([a], box) > 0, raster([b], box) > 0
-    union = np.count_nonzero(ma | mb)
-    return np.count_nonzero(ma & mb) / union if union else 0.0
 
 
 def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
@@ -888,9 +882,7 @@ class Tracker:
             for b in everything:
                 if b == a or (b in polygons and names.index(b) < names.index(a)):
                     continue
-                iou = polygon_iou(
-                    np.asarray(polygons[a], float), np.asarray(everything[b], float), self.size
-                )
+                iou = polygon_iou(polygons[a], everything[b])
                 if iou > self.params.same_part_iou:
                     first, second = (b, a) if b not in polygons else (a, b)
                     raise NodeError(

@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nodes.geometry import polygon_iou
 from nodes.io import load_contours, read_video
-from nodes.snake import SnakeParams, fit_contours, polygon_iou
+from nodes.snake import SnakeParams, fit_contours
 
 DATA = Path(__file__).parent / "data"
 # smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation while tracking and
@@ -87,7 +88,6 @@ def test_snake_wraps_the_real_bauble(shared_data: Path) -> None:
     """The fitted outline against the bauble's body, its edge taken at half the body's red contrast
     (a blurred edge's true position; a stricter threshold puts the truth ~1 px inside, which costs
     this 25 px bob ~3% IoU)."""
-    import cv2
 
     video, _ = read_video(shared_data / "pendulum_bauble" / "pendulum_bauble.mp4", stop=1)
     contours = load_contours(DATA / "pendulum_bauble.contours.json", size=video.size)
@@ -96,12 +96,23 @@ def test_snake_wraps_the_real_bauble(shared_data: Path) -> None:
     b, g, r = (frame[..., i].astype(int) for i in range(3))
     contrast = r - np.maximum(g, b)
     half = 0.5 * float(np.median(contrast[red_mask(frame)]))
-    mask = red_mask(frame, half).astype(np.uint8)
-    found, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    truth = max(found, key=cv2.contourArea).reshape(-1, 2).astype(float)
-    iou = polygon_iou(fitted, truth, video.size)
-    # measured 0.875 (0.850 against the stricter threshold-50 mask); the metal cap is left out
+    iou = polygon_iou(fitted, pixel_outline(red_mask(frame, half)))
+    # measured 0.884 (0.864 against the stricter threshold-50 mask; by rasterised masks, before
+    # 18 Dec, 0.875 and 0.850); the metal cap is left out
     assert iou >= 0.85, f"snake vs red bauble IoU {iou:.3f}"
+
+
+def pixel_outline(mask: np.ndarray) -> np.ndarray:
+    """(K, 2) outline (image px) of the largest connected region of a bool mask, as the union of
+    its pixels' unit squares (pixel (i, j) covers x j-0.5..j+0.5, y i-0.5..i+0.5); holes filled."""
+    import cv2
+    import shapely
+
+    _, labels = cv2.connectedComponents(mask.astype(np.uint8))
+    largest = 1 + int(np.argmax(np.bincount(labels.ravel())[1:]))
+    ys, xs = np.nonzero(labels == largest)
+    squares = shapely.union_all(shapely.box(xs - 0.5, ys - 0.5, xs + 0.5, ys + 0.5))
+    return np.asarray(squares.exterior.coords)[:-1]
 
 
 def world_edge(graph) -> dict:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from engine.registry import NodeError
+from nodes.geometry import polygon_iou
 from nodes.snake import (
     SnakeParams,
     circular_interp,
@@ -17,7 +18,6 @@ from nodes.snake import (
     fit_contours,
     fit_part,
     internal_row,
-    polygon_iou,
     rasterise,
     remove_loops,
     resample_closed,
@@ -71,7 +71,7 @@ def test_drawn_textured_polygon(method: str, offset: float) -> None:
     image, hexagon = textured_scene()
     outline = offset_outline(hexagon, offset, 1.0, seed=int(offset))
     polygon = fit_part(image, outline, SnakeParams(method=method))
-    iou = polygon_iou(polygon, hexagon, (240, 180))
+    iou = polygon_iou(polygon, hexagon)
     assert iou >= IOU_BOUND, f"{method}, outline {offset} px loose: IoU {iou:.3f}"
 
 
@@ -124,9 +124,7 @@ def synth_case(figure: str, texture: str, tmp_path: Path, seed: int = 0):
 def assert_synth_iou(figure: str, texture: str, seed: int, tmp_path: Path, ctx) -> None:
     video, contours, truth = synth_case(figure, texture, tmp_path, seed)
     polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
-    ious = {
-        n: polygon_iou(p, truth.world_polygons[n][0], video.size) for n, p in polygons.parts.items()
-    }
+    ious = {n: polygon_iou(p, truth.world_polygons[n][0]) for n, p in polygons.parts.items()}
     assert set(ious) == set(contours.parts)
     worst = min(ious, key=ious.get)
     assert ious[worst] >= IOU_BOUND, f"{figure}/{texture}/seed {seed}: IoU {ious}"
@@ -210,18 +208,18 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
         world = {n: truth.world_polygons[n][0] for n in polygons}
         depth = {p.name: p.depth for p in truth.doll.parts}
         shown = visible_fractions(world, depth, video.size)
-        ious = {n: polygon_iou(p, world[n], video.size) for n, p in polygons.items()}
+        ious = {n: polygon_iou(p, world[n]) for n, p in polygons.items()}
         out[seed] = (ious, shown)
     return out
 
 
-# measured 14 Dec, snake.fit v3, synth.figure v4 (14 colours: before, the near forearm had the
-# torso's; docs/snake.md "The mocap walker"): IoU on seeds 0 / 1 / 2
-BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R")  # 0.908-0.967
+# measured 18 Dec, snake.fit v4, synth.figure v4, IoU by exact areas (nodes/geometry.py; before,
+# rasterised masks, 0.01-0.03 off on these thin parts; docs/snake.md "The mocap walker"): seeds 0 / 1 / 2
+BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R")  # 0.909-0.967
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.82,  # 0.854 / 0.900 / 0.875, 57% visible (the near shin hides its top)
-    "upper_arm_R": 0.81,  # 0.849 / 0.941 / 0.845: torso blotches taken for its boundary
-    "forearm_R": 0.83,  # 0.866 / 0.912 / 0.897: a thin limb lying on the torso
+    "foot_L": 0.82,  # 0.874 / 0.903 / 0.856, 57% visible (the near shin hides its top)
+    "upper_arm_R": 0.80,  # 0.857 / 0.931 / 0.838: torso blotches taken for its boundary
+    "forearm_R": 0.85,  # 0.883 / 0.929 / 0.900: a thin limb lying on the torso
 }
 
 
@@ -244,13 +242,13 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="forearm_R (0.866 / 0.912 / 0.897), upper_arm_R (0.849 / 0.941 / 0.845), foot_L "
-    "(0.854 / 0.900 / 0.875): thin limbs over the textured torso, the far foot under the near "
+    reason="forearm_R (0.883 / 0.929 / 0.900), upper_arm_R (0.857 / 0.931 / 0.838), foot_L "
+    "(0.874 / 0.903 / 0.856): thin limbs over the textured torso, the far foot under the near "
     "shin; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
-    0.90, seeds 0-2. Not met (3 of 8 parts below on seeds 0 and 2, 0 on seed 1); strict,
+    0.90, seeds 0-2. Not met (3 of 8 parts below on seed 0, 2 on seed 2, 0 on seed 1); strict,
     so it reports when a change meets it."""
     below = {
         (seed, n): round(ious[n], 3)
@@ -273,8 +271,8 @@ def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> 
     assert polygons.part_frames == {"link2": 9} and list(polygons.parts) == list(contours.parts)
     for name, polygon in polygons.parts.items():
         frame = contours.frame_of(name)
-        iou = polygon_iou(polygon, truth.world_polygons[name][frame], video.size)
+        iou = polygon_iou(polygon, truth.world_polygons[name][frame])
         assert iou >= IOU_BOUND, (name, frame, iou)
         # the part moved between the frames: fitted on frame 0 it would not match frame 9
         if name == "link2":
-            assert polygon_iou(polygon, truth.world_polygons[name][0], video.size) < 0.8
+            assert polygon_iou(polygon, truth.world_polygons[name][0]) < 0.8

@@ -1,0 +1,20 @@
+"""Exact geometry of polygons in image px (shapely: the areas of intersections and unions)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _shape(polygon: np.ndarray):
+    import shapely
+
+    shape = shapely.Polygon(np.asarray(polygon, float))
+    return shape if shape.is_valid else shapely.make_valid(shape)
+
+
+def polygon_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two (K, 2) polygons, by exact areas (px^2): a fitted polygon
+    that crosses itself counts the area it encloses (shapely's make_valid)."""
+    pa, pb = _shape(a), _shape(b)
+    union = pa.union(pb).area
+    return float(pa.intersection(pb).area / union) if union > 0 else 0.0
