@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from engine.registry import NodeError, node
-from nodes.hinge_chain import Chain, solve_chain
+from nodes.hinge_chain import Chain, shoulder_at_length, solve_chain
 from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
 from nodes.pivots import (
     WORLD,
@@ -30,6 +30,7 @@ from nodes.pivots import (
     apply_transforms,
     invert_transforms,
     pivot_global,
+    polygon_area,
     riders,
     signed_distance,
     tracked_frames,
@@ -750,7 +751,41 @@ def chain_candidates(
                             p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap"
                         )
                         chain.extra["shared"] = j.extra.get("shared")
+                        shared = j.extra.get("shared")
+                        twin = None
+                        if shared in ref and _alike(ref[shared], ref[p]):
+                            span = float(np.linalg.norm(elbow - j.joint))
+                            twin = twin_length(shared, n, j.joint, others, span)
+                        if twin is not None:
+                            chain.extra["twin_length"] = twin
                         yield chain
+
+
+def _alike(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two outlines of about one size: areas within TWIN_TOLERANCE of the second's."""
+    area_a, area_b = abs(polygon_area(a)), abs(polygon_area(b))
+    return abs(area_a - area_b) <= TWIN_TOLERANCE * area_b
+
+
+def twin_length(
+    twin: str, parent: str, shoulder: np.ndarray, edges: list[dict], guess: float
+) -> tuple[float, str] | None:
+    """(length px, its child) of ``twin``, a part alike in size that shares a chain's shoulder
+    with the parent (the near upper arm for the far one): from the shoulder to the twin's other
+    accepted joint whose distance is nearest ``guess`` (the hidden link's own span, shoulder to
+    elbow), if within TWIN_TOLERANCE of it; None without one."""
+    spans = [
+        (float(np.linalg.norm(np.asarray(e["pivot_in"][twin], float) - shoulder)), other)
+        for e in edges
+        if e["accepted"] and twin in (e["a"], e["b"])
+        for other in [e["b"] if e["a"] == twin else e["a"]]
+        if other not in (parent, WORLD)
+    ]
+    spans = [s for s in spans if abs(s[0] - guess) <= TWIN_TOLERANCE * guess]
+    return min(spans, key=lambda s: abs(s[0] - guess)) if spans else None
+
+
+TWIN_TOLERANCE = 0.25  # a twin's span and area within this fraction of the hidden link's own
 
 
 def prepared_frames(
@@ -874,6 +909,8 @@ def best_chains(
             params,
             refit.limit,
         )
+        if "twin_length" in chain.extra and np.isfinite(chain.score):
+            _place_shoulder_at_twin_length(chain, video_frames, tracks, refit, samples_of, params)
         rival = chosen.get(chain.child)
         # two angles fit any pixels at least as well as one: the chain must earn its extra one,
         # on the frames the child's own hinge was scored on
@@ -905,6 +942,41 @@ def best_chains(
             out.append(chain)
             used |= {chain.hidden, chain.child}
     return out
+
+
+def _place_shoulder_at_twin_length(
+    chain: Chain, video_frames, tracks: PartTracks, refit: Refit, samples_of, params: HingeParams
+) -> None:
+    """Move a solved chain's shoulder to the twin's distance from the elbow, in the direction the
+    images fit best (``shoulder_at_length``), and solve it again there."""
+    length, twin_child = chain.extra["twin_length"]
+
+    def prepared():
+        return prepared_frames(video_frames, tracks, refit.known, refit.transforms, chain, params)
+
+    A_parent = refit.transforms[chain.parent]
+    placed = shoulder_at_length(prepared, chain, A_parent, samples_of(chain.child), params, length)
+    if placed is None:
+        return
+    shoulder, cost, before = placed
+    refit.report["messages"].append(
+        f"chain {chain.parent!r} - {chain.hidden!r} - {chain.child!r}: shoulder moved from "
+        f"({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) to ({shoulder[0]:.1f}, "
+        f"{shoulder[1]:.1f}) px, {length:.1f} px from the elbow as {chain.extra['shared']!r} "
+        f"is from its joint with {twin_child!r} (cost {before:.2f} -> {cost:.2f} grey levels)"
+    )
+    chain.shoulder = shoulder
+    chain.source += f"; shoulder at {chain.extra['shared']!r}'s length"
+    solve_chain(
+        prepared,
+        chain,
+        A_parent,
+        samples_of(chain.child),
+        transform_angles(refit.transforms[chain.child]),
+        refit.known[chain.child],
+        params,
+        refit.limit,
+    )
 
 
 def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingeParams) -> None:
@@ -1196,7 +1268,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=5,
+    version=6,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

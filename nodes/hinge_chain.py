@@ -251,8 +251,8 @@ def solve_chain(
     or None where the parent is not known. A coarse pass (grid 3 x ``angle_step_deg``) and a
     two-dimensional Viterbi path (the child anchored at ``anchor_angles`` on ``anchored`` frames,
     as track.hinged anchors a tracked part); the angles refined on a window of +-3
-    ``angle_step_deg``. The joints are not moved: on the bvh walker, moving the shoulder to where
-    the images fit best made the upper arm worse (docs/hinge.md "Chains"). A frame is
+    ``angle_step_deg``. The joints are not moved here: the images pin the shoulder across the
+    hidden link, not along it (``shoulder_at_length`` moves it with a length given). A frame is
     found where the child is measured (``min_visible``, ``min_points``), its visible cost is
     within ``limit`` (grey levels), the minimum is distinct in both angles
     (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""
@@ -292,3 +292,59 @@ def solve_chain(
     found = ok & (chain.path_cost <= limit) & distinct
     chain.found = without_short_runs(found, MIN_RUN)
     chain.extra["measured"] = int(ok.sum())
+
+
+def shoulder_at_length(
+    prepared, chain: Chain, A_parent: np.ndarray, samples, params, length: float
+) -> tuple[np.ndarray, float, float] | None:
+    """Where on the circle of radius ``length`` (px) about the elbow the shoulder fits the images
+    best: (shoulder, cost there, cost at the circle's point nearest the current shoulder), or
+    None when the chain measured no frame.
+
+    The visible link's pixels pin the shoulder across the hidden link but hardly along it (a
+    hidden elbow slides along the visible link at little cost; docs/hinge.md "Chains"), so the
+    distance comes from elsewhere (a twin's: the near upper arm for the far one) and only the
+    direction is searched: +-SHOULDER_SPAN_DEG about the current one, every 2 deg, then 0.5 deg
+    about the best. The cost is the mean visible cost over the chain's measured frames, each
+    frame's angles re-centred on a +-3 ``angle_step_deg`` window three times."""
+    frames = np.isfinite(chain.path_cost)
+    if not frames.any():
+        return None
+    cache = [f if (f is not None and frames[t]) else None for t, f in enumerate(prepared())]
+    window = np.radians(params.angle_step_deg) * np.arange(-3, 4)
+    base = np.arctan2(*(chain.shoulder - chain.elbow)[::-1])
+
+    def cost_at(phi: float) -> float:
+        trial = Chain(
+            chain.hidden,
+            chain.parent,
+            chain.child,
+            chain.elbow + length * np.array([np.cos(base + phi), np.sin(base + phi)]),
+            chain.elbow,
+            chain.source,
+            chain.angles_u.copy(),
+            chain.angles_f.copy(),
+        )
+        for _ in range(3):
+            table = local_pass(
+                lambda: iter(cache), trial, A_parent, samples, window, frames, params
+            )
+            best = []
+            for t in np.flatnonzero(frames):
+                i, j = np.unravel_index(int(np.nanargmin(table[t])), table[t].shape)
+                trial.angles_u[t] += window[i]
+                trial.angles_f[t] += window[j]
+                best.append(table[t, i, j])
+        return float(np.mean(best))
+
+    coarse = np.radians(np.arange(-SHOULDER_SPAN_DEG, SHOULDER_SPAN_DEG + 1e-9, 2.0))
+    costs = {float(phi): cost_at(phi) for phi in coarse}
+    centre = min(costs, key=costs.get)
+    for phi in centre + np.radians([-1.5, -1.0, -0.5, 0.5, 1.0, 1.5]):
+        costs[float(phi)] = cost_at(phi)
+    best = min(costs, key=costs.get)
+    shoulder = chain.elbow + length * np.array([np.cos(base + best), np.sin(base + best)])
+    return shoulder, costs[best], costs[0.0]
+
+
+SHOULDER_SPAN_DEG = 12.0  # searched either side of the shoulder's direction from the elbow

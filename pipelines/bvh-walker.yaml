@@ -5,7 +5,8 @@
 # shows no pixel on the first frame, so it is outlined on frame 8, where the forearm shows
 # (outline_frames; a contours file says part_frames). The far upper arm is still too hidden to
 # match, and track.hinged hinges it and the forearm as a chain on the torso: the forearm's pixels
-# pin both angles (docs/hinge.md "Chains").
+# pin both angles, and the far shoulder lies the near upper arm's length from the elbow (docs/hinge.md
+# "Chains").
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-walker
 nodes:

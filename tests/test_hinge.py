@@ -390,6 +390,32 @@ def test_tracked_pose_costs_measure_the_fit_of_tracked_poses(tmp_path) -> None:
     assert medians[1] > 3 * medians[0], medians
 
 
+def test_twin_length_from_the_twins_other_joint() -> None:
+    """The hidden link's length from its twin: the twin's accepted joint (not with the parent or
+    the world) whose distance from the shared shoulder is nearest the hidden link's own span, if
+    within 25% of it."""
+    from nodes.hinge import twin_length
+
+    shoulder = np.array([100.0, 100.0])
+
+    def edge(a, b, at, accepted=True):
+        return {"a": a, "b": b, "accepted": accepted, "pivot_in": {a: at, b: at}}
+
+    edges = [
+        edge("torso", "arm_near", shoulder),  # the shared shoulder itself: with the parent
+        edge("arm_near", "forearm_near", [100.0, 147.0]),  # the near elbow, 47 px away
+        edge("arm_near", "hand", [100.0, 180.0]),  # farther: not the nearest to the span
+        edge("arm_near", "world", [100.0, 150.0]),
+        edge("arm_near", "bogus", [100.0, 149.0], accepted=False),
+    ]
+    assert twin_length("arm_near", "torso", shoulder, edges, 50.0) == (
+        pytest.approx(47.0),
+        "forearm_near",
+    )
+    assert twin_length("arm_near", "torso", shoulder, edges, 30.0) is None  # 47 is 57% longer
+    assert twin_length("arm_near", "torso", shoulder, edges[:1], 50.0) is None
+
+
 def test_cost_limit_follows_the_footage() -> None:
     """The hinge's cost limit: part_cost x hidden_cost, raised to footage_cost x the median cost
     of the parts at their tracked poses where the footage changes more (real cloth), never above
@@ -439,19 +465,20 @@ def bvh_far_arm_chain(shared_data, tmp_path, seed: int, row: int = 8):
 @pytest.mark.parametrize("seed", [0, 2])
 def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, seed) -> None:
     """With the far arm outlined on frame 8, the far upper arm (too hidden to match) and the far
-    forearm are hinged as a chain on the torso: the forearm's pixels pin both angles. Every part
-    within the walker bounds where found (measured, seeds 0 / 2: upper arm 22 / 23 frames, 0.45 /
-    0.86 deg, 0.56 / 0.68 px; forearm 22 / 24, 0.95 / 1.25 deg, 0.63 / 0.74 px), and the doll
-    holds all 11 parts with their true parents, joints within the issue's bound but the far
-    shoulder's."""
+    forearm are hinged as a chain on the torso: the forearm's pixels pin both angles, and the
+    shoulder lies the near upper arm's length from the elbow (track.hinged v6). Every part
+    within the walker bounds where found (measured, seeds 0 / 2: upper arm 33 / 34 frames, 0.66 /
+    0.96 deg, 0.47 / 0.64 px; forearm 33 / 34, 1.11 / 1.03 deg, 0.63 / 0.59 px), and the doll
+    holds all 11 parts with their true parents, every joint within the issue's bound (the far
+    shoulder 0.14 / 1.09 px; at the near one's pivot, before v6, 4.9 / 5.1 px)."""
     from doll_truth import child_length
 
     from nodes.kinematics import world_pivots
 
     truth, hinged, report, doll, pose, doll_report = bvh_far_arm_chain(shared_data, tmp_path, seed)
-    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain on" in "\n".join(
-        report["messages"]
-    )
+    text = "\n".join(report["messages"])
+    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain on" in text
+    assert "px from the elbow as 'upper_arm_R' is from its joint with 'forearm_R'" in text
     # synth barely changes: its parts cost ~1.8 grey levels at their tracked poses, so the limit
     # stays part_cost x hidden_cost (7) and the footage's (1.75 x that) does not apply
     assert report["cost_limit"]["footage"] < 3.0
@@ -472,21 +499,20 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
             found = ~hinged.lost[p.name]
             gap = np.linalg.norm(est[p.name] - truth.world_pivots[p.name], axis=1)
             err = float(np.median(gap[found]))
-            # the far shoulder is taken at the near one's pivot: in the mocap's projection the two
-            # are 4.9 / 5.1 px apart (seeds 0 / 2), over the issue's 2 px (docs/hinge.md)
-            bound = 6.0 if p.name == "upper_arm_L" else max(2.0, 0.02 * child_length(truth, p.name))
+            bound = max(2.0, 0.02 * child_length(truth, p.name))
             assert err <= bound, (p.name, err)
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 14 Dec (track.hinged v3): seed 1, the chain is taken (the true parents) but "
-    "upper_arm_L (30 frames) is 2.34 deg / 2.14 px RMS and forearm_L (31) 4.55 deg / 3.20 px: "
-    "5-10 deg off on frames 24-28, where the far shoulder, taken at the near one's pivot, is "
-    "3.6 px from the true far shoulder (with the true joints: 1.10 and 1.82 deg, the forearm's "
-    "remaining error a false recovery of track.parts' at frame 37, 12.8 px); the images do not "
-    "pin the shoulder (docs/hinge.md)",
+    reason="measured 18 Dec (track.hinged v6): seed 1, the chain is taken (the true parents), "
+    "upper_arm_L (34 frames) 1.51 deg / 1.15 px RMS and forearm_L (35) 1.88 deg / 2.37 px; the "
+    "shoulder, placed the near upper arm's length from the elbow, is 2.12 px from the true one "
+    "(the near elbow's pivot is 1.4 px off, so that length is 46.2 px, the far arm's 48.6); with "
+    "the true joints (v3, 14 Dec) 1.10 and 1.82 deg, the forearm's remaining error a false "
+    "recovery of track.parts' at frame 37, 12.8 px (v3: 2.34 and 4.55 deg, the shoulder at the "
+    "near one's pivot)",
 )
 def test_bvh_far_arm_chain_seed_1(shared_data, tmp_path) -> None:
     truth, hinged, *_ = bvh_far_arm_chain(shared_data, tmp_path, 1)
