@@ -944,6 +944,12 @@ def best_chains(
     return out
 
 
+def _joint_gaps(A_a: np.ndarray, A_b: np.ndarray, joint: np.ndarray) -> np.ndarray:
+    """(T,) px between where two parts' transforms carry one first-frame joint (NaN-safe: inf)."""
+    gap = np.linalg.norm(apply_transforms(A_a, joint) - apply_transforms(A_b, joint), axis=-1)
+    return np.where(np.isfinite(gap), gap, np.inf).reshape(-1)
+
+
 def _place_shoulder_at_twin_length(
     chain: Chain, video_frames, tracks: PartTracks, refit: Refit, samples_of, params: HingeParams
 ) -> None:
@@ -997,19 +1003,28 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             take = chain.found & ~keep
         else:
             take = lost[part] & chain.found
-            refit.transforms[part][lost[part]] = A[lost[part]]
-            known[part] |= take
+            # a tracked pose that puts the elbow off the hidden link's end is a false recovery
+            # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
+            # the frame, else flagged lost
+            gaps = _joint_gaps(A_hidden, refit.transforms[part], at)
+            broken = known[part] & (gaps > params.joint_tolerance_px)
+            broken[tracks.appearance_row(part)] = False
+            corrected, demoted = broken & chain.found, broken & ~chain.found
+            refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
+            known[part] = (known[part] & ~demoted) | take
+            chain.extra["corrected"], chain.extra["demoted"] = corrected, demoted
         lost[part] = ~known[part]
+        hinged = take | chain.extra["corrected"] if part == chain.child else take
         cost = np.nan_to_num(chain.path_cost, nan=params.truncate)
-        refit.confidence[part][take] = 0.5 * np.clip(1 - cost[take] / params.truncate, 0, 1)
-        refit.hinged_frames[part] = take
+        refit.confidence[part][hinged] = 0.5 * np.clip(1 - cost[hinged] / params.truncate, 0, 1)
+        refit.hinged_frames[part] = hinged
         refit.report["hinged"][part] = {
             "parent": on,
             "joint": [float(at[0]), float(at[1])],
             "source": chain.source,
             "frames": int(take.sum()),
-            "corrected": 0,
-            "demoted": 0,
+            "corrected": int(chain.extra["corrected"].sum()) if part == chain.child else 0,
+            "demoted": int(chain.extra["demoted"].sum()) if part == chain.child else 0,
             "still_lost": int(lost[part].sum()),
             "cost": float(chain.score),
             "candidates": {},
@@ -1028,7 +1043,10 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
         f"({chain.source}; shoulder ({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) px, "
         f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} has too few "
         f"pixels of its own to match, {chain.child!r}'s pixels pin both angles; found on "
-        f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels)"
+        f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels); of "
+        f"{chain.child!r}'s tracked frames {int(chain.extra['corrected'].sum())} re-fitted and "
+        f"{int(chain.extra['demoted'].sum())} flagged lost (their elbow is more than "
+        f"joint_tolerance_px {params.joint_tolerance_px:g} from the {chain.hidden!r}'s end)"
     )
 
 

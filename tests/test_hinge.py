@@ -503,19 +503,36 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
             assert err <= bound, (p.name, err)
 
 
+@pytest.fixture(scope="module")
+def far_arm_seed_1(shared_data, tmp_path_factory):
+    return bvh_far_arm_chain(shared_data, tmp_path_factory.mktemp("far_arm_1"), 1)
+
+
+@pytest.mark.slow
+def test_bvh_far_arm_chain_flags_a_pose_off_the_elbow(far_arm_seed_1) -> None:
+    """Seed 1: track.parts "found" the far forearm on frame 37 where the chain lost it, 12.8 px
+    off, with the elbow off the hidden upper arm's end: flagged lost (track.hinged v6). The
+    forearm's vertex RMS on its found frames is then 1.00 px (2.37 with that frame)."""
+    truth, hinged, report, *_ = far_arm_seed_1
+    assert hinged.lost["forearm_L"][37]
+    assert report["hinged"]["forearm_L"]["demoted"] >= 1
+    _frames, _angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    verr, _aerr = errors(hinged, truth.world_polygons, use="found")["forearm_L"]
+    assert rms(verr) <= vertex_bound, rms(verr)
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason="measured 18 Dec (track.hinged v6): seed 1, the chain is taken (the true parents), "
-    "upper_arm_L (34 frames) 1.51 deg / 1.15 px RMS and forearm_L (35) 1.88 deg / 2.37 px; the "
-    "shoulder, placed the near upper arm's length from the elbow, is 2.12 px from the true one "
-    "(the near elbow's pivot is 1.4 px off, so that length is 46.2 px, the far arm's 48.6); with "
-    "the true joints (v3, 14 Dec) 1.10 and 1.82 deg, the forearm's remaining error a false "
-    "recovery of track.parts' at frame 37, 12.8 px (v3: 2.34 and 4.55 deg, the shoulder at the "
-    "near one's pivot)",
+    "upper_arm_L (34 frames) 1.51 deg / 1.15 px RMS and forearm_L (34) 1.79 deg / 1.00 px, "
+    "3.8-6.5 deg off on frames 2, 15 and 38 (at the ends of runs, cost 4.4-5.5); the shoulder, "
+    "placed the near upper arm's length from the elbow, is 2.12 px from the true one (the near "
+    "elbow's pivot is 1.4 px off, so that length is 46.2 px, the far arm's 48.6); v3 (the "
+    "shoulder at the near one's pivot): 2.34 and 4.55 deg",
 )
-def test_bvh_far_arm_chain_seed_1(shared_data, tmp_path) -> None:
-    truth, hinged, *_ = bvh_far_arm_chain(shared_data, tmp_path, 1)
+def test_bvh_far_arm_chain_seed_1(far_arm_seed_1) -> None:
+    truth, hinged, *_ = far_arm_seed_1
     _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
     missed = {}
     for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
