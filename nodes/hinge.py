@@ -323,6 +323,32 @@ def grey_of(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
 
 
+def blurred_grey(frame: np.ndarray, params: HingeParams) -> np.ndarray:
+    """A frame as float32 grey, blurred by ``blur_sigma``: what the costs compare."""
+    import cv2
+
+    grey = grey_of(frame).astype(np.float32)
+    return cv2.GaussianBlur(grey, (0, 0), params.blur_sigma) if params.blur_sigma > 0 else grey
+
+
+def covered(
+    tracks: PartTracks,
+    transforms: dict[str, np.ndarray],
+    known: dict[str, np.ndarray],
+    t: int,
+    skip: tuple[str, ...] = (),
+) -> np.ndarray:
+    """``coverage_bits`` of frame t: bit i set where part names[i] (known there, not in ``skip``)
+    lies at its pose."""
+    names = list(tracks.names)
+    polys = {
+        names.index(n): apply_transforms(transforms[n][t : t + 1], tracks.reference[n])[0]
+        for n in names
+        if known[n][t] and n not in skip
+    }
+    return coverage_bits(polys, tracks.size)
+
+
 def appearance_greys(video_frames, tracks: PartTracks) -> dict[int, np.ndarray]:
     """Row -> uint8 grey of every row a part takes its appearance from (row 0 always)."""
     rows = {0} | {tracks.appearance_row(n) for n in tracks.names}
@@ -392,7 +418,6 @@ def evaluate_candidates(
 ) -> None:
     """One pass over the frames: each candidate's (T, A) cost and visibility tables. ``greys``:
     the appearance rows (``appearance_greys``)."""
-    import cv2
 
     T = len(tracks)
     names = list(tracks.names)
@@ -407,15 +432,8 @@ def evaluate_candidates(
         c.visible = np.zeros((T, len(grid)), np.float32)
         c.seen_cost = np.full((T, len(grid)), np.nan, np.float32)
     for t, frame in enumerate(frames):
-        grey = grey_of(frame).astype(np.float32)
-        if params.blur_sigma > 0:
-            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
-        polys = {
-            n: apply_transforms(transforms[n][t : t + 1], np.asarray(tracks.reference[n], float))[0]
-            for n in tracks.names
-            if known[n][t]
-        }
-        bits = coverage_bits({names.index(n): q for n, q in polys.items()}, tracks.size)
+        grey = blurred_grey(frame, params)
+        bits = covered(tracks, transforms, known, t)
         for c in candidates:
             pts, vals = refs[c.part]
             if len(pts) < params.min_points or not known[c.parent][t]:
@@ -452,7 +470,6 @@ def tracked_pose_costs(
     """Per part, the visible cost (grey levels) of its reference samples at its own tracked pose,
     on each ``known`` frame where enough of them show (``min_visible``, ``min_points``): what a
     right pose costs on this footage. ``frames`` iterates the tracks' clip."""
-    import cv2
 
     names = list(tracks.names)
     nearer = possibly_nearer(names, tracks.occlusion)
@@ -460,17 +477,8 @@ def tracked_pose_costs(
     for t, frame in enumerate(frames):
         if t >= len(tracks):
             break
-        grey = grey_of(frame).astype(np.float32)
-        if params.blur_sigma > 0:
-            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
-        polys = {
-            names.index(n): apply_transforms(
-                tracks.transforms[n][t : t + 1], np.asarray(tracks.reference[n], float)
-            )[0]
-            for n in names
-            if known[n][t]
-        }
-        bits = coverage_bits(polys, tracks.size)
+        grey = blurred_grey(frame, params)
+        bits = covered(tracks, tracks.transforms, known, t)
         for n in names:
             pts, vals = samples[n]
             if not known[n][t] or len(pts) < params.min_points:
@@ -750,8 +758,7 @@ def chain_candidates(
                         chain = Chain(
                             p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap"
                         )
-                        chain.extra["shared"] = j.extra.get("shared")
-                        shared = j.extra.get("shared")
+                        shared = chain.extra["shared"] = j.extra.get("shared")
                         twin = None
                         if shared in ref and _alike(ref[shared], ref[p]):
                             span = float(np.linalg.norm(elbow - j.joint))
@@ -798,7 +805,6 @@ def prepared_frames(
 ):
     """Per frame of the tracks' clip: None where the chain's parent is not known, else (blurred
     float32 grey, bool image where a known part that may be in front of the child lies)."""
-    import cv2
 
     names = list(tracks.names)
     nearer = possibly_nearer(names, tracks.occlusion)[chain.child]
@@ -809,15 +815,8 @@ def prepared_frames(
         if not known[chain.parent][t]:
             yield None
             continue
-        grey = grey_of(frame).astype(np.float32)
-        if params.blur_sigma > 0:
-            grey = cv2.GaussianBlur(grey, (0, 0), params.blur_sigma)
-        polys = {
-            names.index(n): apply_transforms(transforms[n][t : t + 1], tracks.reference[n])[0]
-            for n in names
-            if known[n][t] and n not in (chain.hidden, chain.child)
-        }
-        yield grey, (coverage_bits(polys, tracks.size) & nearer) != 0
+        bits = covered(tracks, transforms, known, t, skip=(chain.hidden, chain.child))
+        yield blurred_grey(frame, params), (bits & nearer) != 0
 
 
 @dataclass
