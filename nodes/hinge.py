@@ -993,6 +993,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
         (chain.hidden, A_hidden, chain.parent, chain.shoulder),
         (chain.child, A_child, chain.hidden, chain.elbow),
     ):
+        corrected = demoted = np.zeros(T, bool)
         if part == chain.hidden:
             # too hidden to match: what track.parts found for it is not evidence; only its
             # outline's row stays as tracked
@@ -1011,9 +1012,8 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take
-            chain.extra["corrected"], chain.extra["demoted"] = corrected, demoted
         lost[part] = ~known[part]
-        hinged = take | chain.extra["corrected"] if part == chain.child else take
+        hinged = take | corrected
         cost = np.nan_to_num(chain.path_cost, nan=params.truncate)
         refit.confidence[part][hinged] = 0.5 * np.clip(1 - cost[hinged] / params.truncate, 0, 1)
         refit.hinged_frames[part] = hinged
@@ -1022,8 +1022,8 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             "joint": [float(at[0]), float(at[1])],
             "source": chain.source,
             "frames": int(take.sum()),
-            "corrected": int(chain.extra["corrected"].sum()) if part == chain.child else 0,
-            "demoted": int(chain.extra["demoted"].sum()) if part == chain.child else 0,
+            "corrected": int(corrected.sum()),
+            "demoted": int(demoted.sum()),
             "still_lost": int(lost[part].sum()),
             "cost": float(chain.score),
             "candidates": {},
@@ -1043,8 +1043,8 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
         f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} has too few "
         f"pixels of its own to match, {chain.child!r}'s pixels pin both angles; found on "
         f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels); of "
-        f"{chain.child!r}'s tracked frames {int(chain.extra['corrected'].sum())} re-fitted and "
-        f"{int(chain.extra['demoted'].sum())} flagged lost (their elbow is more than "
+        f"{chain.child!r}'s tracked frames {int(corrected.sum())} re-fitted and "
+        f"{int(demoted.sum())} flagged lost (their elbow is more than "
         f"joint_tolerance_px {params.joint_tolerance_px:g} from the {chain.hidden!r}'s end)"
     )
 

@@ -314,12 +314,15 @@ def shoulder_at_length(
     window = np.radians(params.angle_step_deg) * np.arange(-3, 4)
     base = np.arctan2(*(chain.shoulder - chain.elbow)[::-1])
 
+    def point(phi: float) -> np.ndarray:
+        return chain.elbow + length * np.array([np.cos(base + phi), np.sin(base + phi)])
+
     def cost_at(phi: float) -> float:
         trial = Chain(
             chain.hidden,
             chain.parent,
             chain.child,
-            chain.elbow + length * np.array([np.cos(base + phi), np.sin(base + phi)]),
+            point(phi),
             chain.elbow,
             chain.source,
             chain.angles_u.copy(),
@@ -343,8 +346,7 @@ def shoulder_at_length(
     for phi in centre + np.radians([-1.5, -1.0, -0.5, 0.5, 1.0, 1.5]):
         costs[float(phi)] = cost_at(phi)
     best = min(costs, key=costs.get)
-    shoulder = chain.elbow + length * np.array([np.cos(base + best), np.sin(base + best)])
-    return shoulder, costs[best], costs[0.0]
+    return point(best), costs[best], costs[0.0]
 
 
 SHOULDER_SPAN_DEG = 12.0  # searched either side of the shoulder's direction from the elbow
