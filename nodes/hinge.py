@@ -81,7 +81,8 @@ class HingeParams(BaseModel):
         ge=0,
         description="... or, if more, this multiple of what the footage's parts cost at their "
         "own tracked poses (median over the parts' tracked frames; real cloth folds and the "
-        "light changes, synth barely does), at most hidden_cost",
+        "light changes, synth barely does), at most hidden_cost; a chain's frame is found "
+        "only within this multiple of the chain's own median cost",
     )
     contrast: float = Field(
         2.0,
@@ -1285,7 +1286,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=6,
+    version=7,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

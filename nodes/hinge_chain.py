@@ -254,8 +254,9 @@ def solve_chain(
     ``angle_step_deg``. The joints are not moved here: the images pin the shoulder across the
     hidden link, not along it (``shoulder_at_length`` moves it with a length given). A frame is
     found where the child is measured (``min_visible``, ``min_points``), its visible cost is
-    within ``limit`` (grey levels), the minimum is distinct in both angles
-    (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""
+    within ``limit`` (grey levels) and within ``footage_cost`` x the chain's median, the minimum
+    is distinct in both angles (``distinct_minimum_2d``) and the frame is in a run of at least
+    MIN_RUN such frames."""
     T = len(A_parent)
     coarse = np.radians(3 * params.angle_step_deg)
     grid = np.arange(-np.pi, np.pi, coarse)
@@ -289,7 +290,10 @@ def solve_chain(
     chain.score = float(np.median(chain.path_cost[ok])) if ok.any() else np.inf
     near = max(1, int(round(params.contrast_deg / np.degrees(coarse))))
     distinct = distinct_minimum_2d(cost, u, f, near, params.contrast)
-    found = ok & (chain.path_cost <= limit) & distinct
+    # a frame costing well above the chain's own median fits worse than the chain does elsewhere:
+    # on the bvh far arm those are the frames at the ends of runs, 3-6 deg off (docs/hinge.md)
+    frame_limit = min(limit, params.footage_cost * chain.score)
+    found = ok & (chain.path_cost <= frame_limit) & distinct
     chain.found = without_short_runs(found, MIN_RUN)
     chain.extra["measured"] = int(ok.sum())
 

@@ -467,14 +467,10 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
     """With the far arm outlined on frame 8, the far upper arm (too hidden to match) and the far
     forearm are hinged as a chain on the torso: the forearm's pixels pin both angles, and the
     shoulder lies the near upper arm's length from the elbow (track.hinged v6). Every part
-    within the walker bounds where found (measured, seeds 0 / 2: upper arm 33 / 34 frames, 0.66 /
-    0.96 deg, 0.47 / 0.64 px; forearm 33 / 34, 1.11 / 1.03 deg, 0.63 / 0.59 px), and the doll
+    within the walker bounds where found (measured, seeds 0 / 2: upper arm 31 / 31 frames, 0.50 /
+    0.99 deg, 0.38 / 0.65 px; forearm 32 / 32, 0.95 / 1.01 deg, 0.56 / 0.58 px), and the doll
     holds all 11 parts with their true parents, every joint within the issue's bound (the far
     shoulder 0.14 / 1.09 px; at the near one's pivot, before v6, 4.9 / 5.1 px)."""
-    from doll_truth import child_length
-
-    from nodes.kinematics import world_pivots
-
     truth, hinged, report, doll, pose, doll_report = bvh_far_arm_chain(shared_data, tmp_path, seed)
     text = "\n".join(report["messages"])
     assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain on" in text
@@ -483,6 +479,13 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
     # stays part_cost x hidden_cost (7) and the footage's (1.75 x that) does not apply
     assert report["cost_limit"]["footage"] < 3.0
     assert report["cost_limit"]["limit"] == pytest.approx(7.0)
+    joints = assert_far_arm_doll(truth, hinged, doll, pose, doll_report)
+    assert all(err <= bound for err, bound in joints.values()), joints
+
+
+def assert_far_arm_doll(truth, hinged, doll, pose, doll_report) -> dict[str, tuple[float, float]]:
+    """Every part within the walker bounds where found, the far links found on >= 20 frames,
+    all 11 parts in the doll with their true parents; returns far_joint_errors."""
     _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
     for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
         assert rms(aerr) <= angle_bound, (name, len(aerr), rms(aerr))
@@ -491,16 +494,7 @@ def test_bvh_far_arm_outlined_later_hinged_as_a_chain(shared_data, tmp_path, see
         assert (~hinged.lost[name]).sum() >= 20, name
     assert doll_report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
-    est = world_pivots(doll, pose)
-    for p in doll.parts:
-        if p.parent is not None:
-            # over the frames the child is found on (the far arm is lost on ~60% of them, where
-            # doll.build interpolates its pose: the elbow is 13-15 px off there, median)
-            found = ~hinged.lost[p.name]
-            gap = np.linalg.norm(est[p.name] - truth.world_pivots[p.name], axis=1)
-            err = float(np.median(gap[found]))
-            bound = max(2.0, 0.02 * child_length(truth, p.name))
-            assert err <= bound, (p.name, err)
+    return far_joint_errors(truth, hinged, doll, pose)
 
 
 @pytest.fixture(scope="module")
@@ -521,21 +515,50 @@ def test_bvh_far_arm_chain_flags_a_pose_off_the_elbow(far_arm_seed_1) -> None:
     assert rms(verr) <= vertex_bound, rms(verr)
 
 
+def far_joint_errors(truth, hinged, doll, pose) -> dict[str, tuple[float, float]]:
+    """Per joint of the doll: (median px from the true joint over the child's found frames, the
+    issue's bound: 2 px or 2% of the child's length). Found frames only: the far arm is lost on
+    about half of them, where doll.build interpolates its pose (the elbow 13-15 px off there)."""
+    from doll_truth import child_length
+
+    from nodes.kinematics import world_pivots
+
+    est = world_pivots(doll, pose)
+    out = {}
+    for p in doll.parts:
+        if p.parent is not None:
+            found = ~hinged.lost[p.name]
+            gap = np.linalg.norm(est[p.name] - truth.world_pivots[p.name], axis=1)
+            out[p.name] = (
+                float(np.median(gap[found])),
+                max(2.0, 0.02 * child_length(truth, p.name)),
+            )
+    return out
+
+
+@pytest.mark.slow
+def test_bvh_far_arm_chain_seed_1(far_arm_seed_1) -> None:
+    """Seed 1: the chain's frames costing more than footage_cost x its median (track.hinged v7)
+    are not found: frames 1, 2, 15 and 38 at the ends of runs, 3.5-6.5 deg off. Both far links
+    within the walker bounds (measured: upper arm 30 frames, 1.21 deg, 0.95 px; forearm 30,
+    0.77 deg, 0.55 px; v6: 1.51 and 1.79 deg), the true parents, and every joint but the far
+    shoulder within the issue's bound (test_bvh_far_arm_seed_1_far_shoulder)."""
+    truth, hinged, _report, doll, pose, doll_report = far_arm_seed_1
+    joints = assert_far_arm_doll(truth, hinged, doll, pose, doll_report)
+    shoulder, _bound = joints.pop("upper_arm_L")
+    assert shoulder <= 2.5, shoulder  # measured 2.12: a floor, so it cannot get worse unseen
+    assert all(err <= bound for err, bound in joints.values()), joints
+
+
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 18 Dec (track.hinged v6): seed 1, the chain is taken (the true parents), "
-    "upper_arm_L (34 frames) 1.51 deg / 1.15 px RMS and forearm_L (34) 1.79 deg / 1.00 px, "
-    "3.8-6.5 deg off on frames 2, 15 and 38 (at the ends of runs, cost 4.4-5.5); the shoulder, "
-    "placed the near upper arm's length from the elbow, is 2.12 px from the true one (the near "
-    "elbow's pivot is 1.4 px off, so that length is 46.2 px, the far arm's 48.6); v3 (the "
-    "shoulder at the near one's pivot): 2.34 and 4.55 deg",
+    reason="measured 19 Dec (track.hinged v7): seed 1, the far shoulder, placed the near upper "
+    "arm's length from the elbow, is 2.12 px from the true one (bound 2 px): the near elbow's "
+    "pivot is 1.40 px off, so that length is 46.2 px where the near arm's is 47.8 and the far "
+    "arm's 48.6 (the mocap skeleton's arms differ by 0.8 px)",
 )
-def test_bvh_far_arm_chain_seed_1(far_arm_seed_1) -> None:
-    truth, hinged, *_ = far_arm_seed_1
-    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
-    missed = {}
-    for name, (verr, aerr) in errors(hinged, truth.world_polygons, use="found").items():
-        if rms(aerr) > angle_bound or rms(verr) > vertex_bound:
-            missed[name] = (len(aerr), rms(aerr), rms(verr))
-    assert not missed, missed
+def test_bvh_far_arm_seed_1_far_shoulder(far_arm_seed_1) -> None:
+    truth, hinged, _report, doll, pose, _doll_report = far_arm_seed_1
+    err, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
+    assert err <= bound, err
