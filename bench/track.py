@@ -2,9 +2,10 @@
 
 Clips: synth.figure metronome (2 parts) and walker (9 parts) at 640x480, metronome at 1280x720;
 noise sigma 3, H.264. Goals on a 2-core machine: >= 60 fps metronome, >= 30 fps walker at 640x480.
-Prints a table and writes bench/results/track.json.
+Each case is tracked ``--repeat`` times (3) and the median run reported, with every run's fps:
+on a shared machine one run can be 40% off. Prints a table and writes bench/results/track.json.
 
-    .venv/bin/python bench/track.py [--frames 90]
+    .venv/bin/python bench/track.py [--frames 90] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ CASES = [
 ]
 
 
-def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path) -> dict:
+def bench_case(
+    figure: str, width: int, height: int, frames: int, repeat: int, workdir: Path
+) -> dict:
     params = SynthParams(
         figure=figure,
         width=width,
@@ -47,9 +50,12 @@ def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path)
     for _ in video.frames():
         pass
     decode = time.perf_counter() - t0
-    t0, c0 = time.perf_counter(), time.process_time()
-    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
-    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    runs = []  # (wall s, CPU s) per run: the machine is shared, so one run can be far off
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+        runs.append((time.perf_counter() - t0, time.process_time() - c0))
+    total, cpu = sorted(runs)[len(runs) // 2]
     n = len(tracks)
     lost = {k: int(v.sum()) for k, v in tracks.lost.items() if v.any()}
     return {
@@ -57,7 +63,9 @@ def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path)
         "size": [width, height],
         "parts": len(polygons),
         "frames": n,
+        "runs": repeat,
         "fps_with_decode": n / total,
+        "fps_with_decode_per_run": [round(n / w, 1) for w, _ in runs],
         "fps_tracking_only": n / max(total - decode, 1e-9),
         "fps_decode_only": n / decode,
         "seconds": total,
@@ -70,15 +78,17 @@ def bench_case(figure: str, width: int, height: int, frames: int, workdir: Path)
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--frames", type=int, default=90)
+    parser.add_argument("--repeat", type=int, default=3, help="runs per case; the median is kept")
     args = parser.parse_args()
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for figure, w, h in CASES:
-            r = bench_case(figure, w, h, args.frames, Path(tmp))
+            r = bench_case(figure, w, h, args.frames, args.repeat, Path(tmp))
             results.append(r)
             print(
                 f"{figure:10s} {w}x{h} {r['parts']} parts: "
-                f"{r['fps_with_decode']:6.1f} fps with decode, "
+                f"{r['fps_with_decode']:6.1f} fps with decode (median of "
+                f"{', '.join(f'{v:.1f}' for v in r['fps_with_decode_per_run'])}), "
                 f"{r['fps_tracking_only']:6.1f} tracking only, "
                 f"decode alone {r['fps_decode_only']:6.1f}; "
                 f"CPU {r['cpu_ms_per_frame_with_decode']:.1f} ms/frame "
