@@ -837,7 +837,7 @@ class Refit:
     limit: float  # grey levels: the visible cost a hinge (and a hinged frame) may have
 
 
-def apply_hinge(refit: Refit, best: Candidate, params: HingeParams) -> None:
+def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: HingeParams) -> None:
     """Take a chosen hinge: its found, re-fitted and demoted frames; its joint as an edge."""
     p, T = best.part, refit.T
     transforms, known, lost = refit.transforms, refit.known, refit.lost
@@ -845,15 +845,23 @@ def apply_hinge(refit: Refit, best: Candidate, params: HingeParams) -> None:
     fits &= best.path_cost <= refit.limit
     fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
     take = lost[p] & fits
-    corrected = (best.extra["overrule"] | best.extra["jumped"]) & fits
+    # a tracked pose off the joint (the real walk's far thigh on frames 9-11: its hip 35-39 px
+    # from the torso's, lying on the near leg) jumps as surely as one off the path's angle
+    off_joint = known[p] & (
+        _joint_gaps(transforms[best.parent], transforms[p], best.joint) > params.joint_tolerance_px
+    )
+    off_joint[tracks.appearance_row(p)] = False
+    jumped = best.extra["jumped"] | off_joint
+    corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost
-    demoted = best.extra["jumped"] & ~fits & known[best.parent]
+    demoted = jumped & ~fits & known[best.parent]
     scale = transform_scales(transforms[best.parent])
     A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
     guess = (lost[p] & known[best.parent]) | corrected | demoted
     transforms[p][guess] = A_h[guess]
     lost[p] |= demoted
     known[p] &= ~demoted
+    refit.confidence[p][demoted] = 0.0
     known[p] |= take
     lost[p] &= ~take
     hinge_conf = 0.5 * np.clip(1 - best.path_cost / params.truncate, 0, 1)
@@ -1013,6 +1021,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take
+            refit.confidence[part][demoted] = 0.0
         lost[part] = ~known[part]
         hinged = take | corrected
         cost = np.nan_to_num(chain.path_cost, nan=params.truncate)
@@ -1158,14 +1167,14 @@ def hinge_parts(
         # in place (they may cover the child)
         children = {c.child for c in pending}
         for p in [p for p in chosen if p not in children]:
-            apply_hinge(refit, chosen.pop(p), params)
+            apply_hinge(refit, chosen.pop(p), tracks, params)
             progressed = True
         for chain in best_chains(pending, chosen, video_frames, tracks, refit, samples_of, params):
             chosen.pop(chain.child, None)
             apply_chain(refit, chain, tracks, params)
             progressed = True
         for best in chosen.values():
-            apply_hinge(refit, best, params)
+            apply_hinge(refit, best, tracks, params)
             progressed = True
         if not progressed:
             break
