@@ -847,11 +847,8 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     take = lost[p] & fits
     # a tracked pose off the joint (the real walk's far thigh on frames 9-11: its hip 35-39 px
     # from the torso's, lying on the near leg) jumps as surely as one off the path's angle
-    off_joint = known[p] & (
-        _joint_gaps(transforms[best.parent], transforms[p], best.joint) > params.joint_tolerance_px
-    )
-    off_joint[tracks.appearance_row(p)] = False
-    jumped = best.extra["jumped"] | off_joint
+    off = off_joint(transforms[best.parent], transforms[p], best.joint, known[p], tracks, p, params)
+    jumped = best.extra["jumped"] | off
     corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost
     demoted = jumped & ~fits & known[best.parent]
@@ -952,10 +949,23 @@ def best_chains(
     return out
 
 
-def _joint_gaps(A_a: np.ndarray, A_b: np.ndarray, joint: np.ndarray) -> np.ndarray:
-    """(T,) px between where two parts' transforms carry one first-frame joint (NaN-safe: inf)."""
-    gap = np.linalg.norm(apply_transforms(A_a, joint) - apply_transforms(A_b, joint), axis=-1)
-    return np.where(np.isfinite(gap), gap, np.inf).reshape(-1)
+def off_joint(
+    A_parent: np.ndarray,
+    A_part: np.ndarray,
+    joint: np.ndarray,
+    known: np.ndarray,
+    tracks: PartTracks,
+    part: str,
+    params: HingeParams,
+) -> np.ndarray:
+    """(T,) bool: the part's known frames (but its appearance row) whose pose puts the
+    first-frame ``joint`` more than ``joint_tolerance_px`` from where the parent carries it."""
+    gap = np.linalg.norm(
+        apply_transforms(A_parent, joint) - apply_transforms(A_part, joint), axis=-1
+    ).reshape(-1)
+    out = known & ~(gap <= params.joint_tolerance_px)  # NaN counts as off
+    out[tracks.appearance_row(part)] = False
+    return out
 
 
 def _place_shoulder_at_twin_length(
@@ -1015,9 +1025,9 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # a tracked pose that puts the elbow off the hidden link's end is a false recovery
             # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
             # the frame, else flagged lost
-            gaps = _joint_gaps(A_hidden, refit.transforms[part], at)
-            broken = known[part] & (gaps > params.joint_tolerance_px)
-            broken[tracks.appearance_row(part)] = False
+            broken = off_joint(
+                A_hidden, refit.transforms[part], at, known[part], tracks, part, params
+            )
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take
