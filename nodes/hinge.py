@@ -793,6 +793,7 @@ def twin_length(
     return min(spans, key=lambda s: abs(s[0] - guess)) if spans else None
 
 
+JUMP_FRACTION = 0.25  # of a part's size (bounding-box diagonal): a tracked pose off its joint
 TWIN_TOLERANCE = 0.25  # a twin's span and area within this fraction of the hidden link's own
 
 
@@ -845,9 +846,14 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     fits &= best.path_cost <= refit.limit
     fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
     take = lost[p] & fits
-    # a tracked pose off the joint (the real walk's far thigh on frames 9-11: its hip 35-39 px
-    # from the torso's, lying on the near leg) jumps as surely as one off the path's angle
-    off = off_joint(transforms[best.parent], transforms[p], best.joint, known[p], tracks, p, params)
+    # a tracked pose far off the joint (the real walk's far thigh: its hip 24-39 px from the
+    # torso's, lying on the near leg) jumps as surely as one off the path's angle; not a few px
+    # off (real cloth: the near foot's ankle 4-9 px from where the re-fitted shin carries it)
+    size = float(np.linalg.norm(np.ptp(tracks.reference[p], axis=0)))
+    tolerance = max(params.joint_tolerance_px, JUMP_FRACTION * size)
+    off = off_joint(
+        transforms[best.parent], transforms[p], best.joint, known[p], tracks, p, tolerance
+    )
     jumped = best.extra["jumped"] | off
     corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost
@@ -956,14 +962,14 @@ def off_joint(
     known: np.ndarray,
     tracks: PartTracks,
     part: str,
-    params: HingeParams,
+    tolerance: float,
 ) -> np.ndarray:
     """(T,) bool: the part's known frames (but its appearance row) whose pose puts the
-    first-frame ``joint`` more than ``joint_tolerance_px`` from where the parent carries it."""
+    first-frame ``joint`` more than ``tolerance`` px from where the parent carries it."""
     gap = np.linalg.norm(
         apply_transforms(A_parent, joint) - apply_transforms(A_part, joint), axis=-1
     ).reshape(-1)
-    out = known & ~(gap <= params.joint_tolerance_px)  # NaN counts as off
+    out = known & ~(gap <= tolerance)  # NaN counts as off
     out[tracks.appearance_row(part)] = False
     return out
 
@@ -1026,7 +1032,13 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
             # the frame, else flagged lost
             broken = off_joint(
-                A_hidden, refit.transforms[part], at, known[part], tracks, part, params
+                A_hidden,
+                refit.transforms[part],
+                at,
+                known[part],
+                tracks,
+                part,
+                params.joint_tolerance_px,
             )
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
