@@ -30,7 +30,6 @@ from nodes.pivots import (
     apply_transforms,
     invert_transforms,
     pivot_global,
-    polygon_area,
     riders,
     signed_distance,
     tracked_frames,
@@ -760,28 +759,23 @@ def chain_candidates(
                             p, n, c, j.joint, elbow, f"{j.source}; elbow: outline overlap"
                         )
                         shared = chain.extra["shared"] = j.extra.get("shared")
-                        twin = None
-                        if shared in ref and _alike(ref[shared], ref[p]):
-                            span = float(np.linalg.norm(elbow - j.joint))
-                            twin = twin_length(shared, n, j.joint, others, span)
+                        span = float(np.linalg.norm(elbow - j.joint))
+                        twin = (
+                            twin_length(shared, n, j.joint, others, span) if shared in ref else None
+                        )
                         if twin is not None:
                             chain.extra["twin_length"] = twin
                         yield chain
 
 
-def _alike(a: np.ndarray, b: np.ndarray) -> bool:
-    """Two outlines of about one size: areas within TWIN_TOLERANCE of the second's."""
-    area_a, area_b = abs(polygon_area(a)), abs(polygon_area(b))
-    return abs(area_a - area_b) <= TWIN_TOLERANCE * area_b
-
-
 def twin_length(
     twin: str, parent: str, shoulder: np.ndarray, edges: list[dict], guess: float
 ) -> tuple[float, str] | None:
-    """(length px, its child) of ``twin``, a part alike in size that shares a chain's shoulder
-    with the parent (the near upper arm for the far one): from the shoulder to the twin's other
-    accepted joint whose distance is nearest ``guess`` (the hidden link's own span, shoulder to
-    elbow), if within TWIN_TOLERANCE of it; None without one."""
+    """(length px, its child) of ``twin``, the part that shares a chain's shoulder with the
+    parent (the near upper arm for the far one): from the shoulder to the twin's other accepted
+    joint whose distance is nearest ``guess`` (the hidden link's own span, shoulder to elbow), if
+    within TWIN_TOLERANCE of it; None without one. The hidden link's outline is no guide to its
+    size (the far upper arm's snake fit on a 5 px strip is 41% larger than the near one's)."""
     spans = [
         (float(np.linalg.norm(np.asarray(e["pivot_in"][twin], float) - shoulder)), other)
         for e in edges
@@ -794,7 +788,7 @@ def twin_length(
 
 
 JUMP_FRACTION = 0.25  # of a part's size (bounding-box diagonal): a tracked pose off its joint
-TWIN_TOLERANCE = 0.25  # a twin's span and area within this fraction of the hidden link's own
+TWIN_TOLERANCE = 0.25  # a twin's span within this fraction of the hidden link's own
 
 
 def prepared_frames(

@@ -5,10 +5,8 @@
 # shows no pixel on the first frame, so it is outlined on frame 8, where the forearm shows
 # (outline_frames; a contours file says part_frames). The far upper arm is still too hidden to
 # match, and track.hinged hinges it and the forearm as a chain on the torso: the forearm's pixels
-# pin both angles. Where the two upper arms' polygons are alike in size the far shoulder is put
-# the near upper arm's length from the elbow; here it is not (the far upper arm's snake fit, on a
-# 5 px strip, is 41% larger), so the far shoulder stays at the near one's pivot, 4.1 px from the
-# true one (docs/hinge.md "Chains").
+# pin both angles, and the far shoulder lies the near upper arm's length from the elbow (0.45 px
+# from the true one here; docs/hinge.md "Chains").
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-walker
 nodes:

@@ -291,12 +291,16 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
     hinged, hinged_graph, hinge_report = hinge_parts(
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
     )
-    doll, _pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    doll, pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
-    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain" in "\n".join(
-        hinge_report["messages"]
-    )
+    text = "\n".join(hinge_report["messages"])
+    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain" in text
+    # the far shoulder at the near upper arm's length (measured 0.45 px from the true one; 4.08
+    # while the twin also had to match the far upper arm's outline area, 41% off through the snake)
+    assert "px from the elbow as 'upper_arm_R' is from its joint with 'forearm_R'" in text
+    shoulder, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
+    assert shoulder <= bound, shoulder
 
 
 @pytest.mark.slow
