@@ -845,9 +845,8 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     # off (real cloth: the near foot's ankle 4-9 px from where the re-fitted shin carries it)
     size = float(np.linalg.norm(np.ptp(tracks.reference[p], axis=0)))
     tolerance = max(params.joint_tolerance_px, JUMP_FRACTION * size)
-    off = off_joint(
-        transforms[best.parent], transforms[p], best.joint, known[p], tracks, p, tolerance
-    )
+    row = tracks.appearance_row(p)
+    off = off_joint(transforms[best.parent], transforms[p], best.joint, known[p], row, tolerance)
     jumped = best.extra["jumped"] | off
     corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost
@@ -954,17 +953,16 @@ def off_joint(
     A_part: np.ndarray,
     joint: np.ndarray,
     known: np.ndarray,
-    tracks: PartTracks,
-    part: str,
+    row: int,
     tolerance: float,
 ) -> np.ndarray:
-    """(T,) bool: the part's known frames (but its appearance row) whose pose puts the
+    """(T,) bool: the part's known frames (but ``row``, its appearance row) whose pose puts the
     first-frame ``joint`` more than ``tolerance`` px from where the parent carries it."""
     gap = np.linalg.norm(
         apply_transforms(A_parent, joint) - apply_transforms(A_part, joint), axis=-1
     ).reshape(-1)
     out = known & ~(gap <= tolerance)  # NaN counts as off
-    out[tracks.appearance_row(part)] = False
+    out[row] = False
     return out
 
 
@@ -1025,15 +1023,9 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # a tracked pose that puts the elbow off the hidden link's end is a false recovery
             # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
             # the frame, else flagged lost
-            broken = off_joint(
-                A_hidden,
-                refit.transforms[part],
-                at,
-                known[part],
-                tracks,
-                part,
-                params.joint_tolerance_px,
-            )
+            row = tracks.appearance_row(part)
+            tolerance = params.joint_tolerance_px
+            broken = off_joint(A_hidden, refit.transforms[part], at, known[part], row, tolerance)
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take
