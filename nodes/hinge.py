@@ -787,7 +787,6 @@ def twin_length(
     return min(spans, key=lambda s: abs(s[0] - guess)) if spans else None
 
 
-JUMP_FRACTION = 0.25  # of a part's size (bounding-box diagonal): a tracked pose off its joint
 TWIN_TOLERANCE = 0.25  # a twin's span within this fraction of the hidden link's own
 
 
@@ -840,12 +839,11 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     fits &= best.path_cost <= refit.limit
     fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
     take = lost[p] & fits
-    # a tracked pose far off the joint (the real walk's far thigh: its hip 24-39 px from the
-    # torso's, lying on the near leg) jumps as surely as one off the path's angle; not a few px
-    # off (real cloth: the near foot's ankle 4-9 px from where the re-fitted shin carries it)
-    size = float(np.linalg.norm(np.ptp(tracks.reference[p], axis=0)))
-    tolerance = max(params.joint_tolerance_px, JUMP_FRACTION * size)
+    # a tracked pose off the joint (the real walk's far thigh: its hip 24-39 px from the torso's,
+    # lying on the near leg; its near foot 4-9 px off the re-fitted shin's ankle, where its angle
+    # is no better: docs/hinge.md) jumps as surely as one off the path's angle
     row = tracks.appearance_row(p)
+    tolerance = params.joint_tolerance_px
     off = off_joint(transforms[best.parent], transforms[p], best.joint, known[p], row, tolerance)
     jumped = best.extra["jumped"] | off
     corrected = (best.extra["overrule"] | jumped) & fits

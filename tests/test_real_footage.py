@@ -369,10 +369,33 @@ def recover_walk_hinged(shared_data: Path):
     return video, hinged, hinged_graph, report
 
 
+def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> None:
+    """gait.phases on the walk's doll (as pipelines/walk-futurist.yaml: track.hinged, rooted at
+    the near shin) against the pink ankle marker: the near foot is on the floor where the marker
+    moves less than 2.5 px a frame. Measured: the two agree on 61% of the 77 frames the marker
+    shows (fk alone 57%, quadrature alone 55%); 34% while track.hinged kept the near foot's
+    tracked poses 4-9 px off the re-fitted shin's ankle, whose angles made the quadrature's
+    turning points flicker. A floor under a poor figure: gait.phases is not good on this clip."""
+    from nodes.doll import DollParams, build_doll
+    from nodes.gait import GaitParams, gait_phases
+
+    video, tracks, graph, _report = recover_walk_hinged(shared_data)
+    doll, pose, _ = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
+    states, _records, _info = gait_phases(doll, pose, GaitParams())
+    marker = [marker_centre(frame, "pink") for frame in video.frames()][: len(pose)]
+    centres = np.array([np.full(2, np.nan) if c is None else c for c in marker])
+    speed = np.linalg.norm(np.diff(centres, axis=0), axis=1)
+    seen = np.isfinite(speed)
+    on_floor = speed < 2.5
+    agreement = float((states["foot_near"][:-1][seen] == on_floor[seen]).mean())
+    assert seen.sum() >= 70
+    assert agreement >= 0.55, agreement
+
+
 def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
     """With track.hinged the walk's doll, rooted at the torso, holds the far thigh and shin with
     their true parents (before: torso + near leg only), and its near knee and ankle still land on
-    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 96.2%; the
+    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 98.7%; the
     same doll without the hinge, rooted at the torso: 67% and 74%). The far hip is the near one
     (a side view: the thighs share it). All with track.hinged's defaults: its cost limit comes
     from what the footage's parts cost at their tracked poses (7.8 x 1.75 = 13.7)."""
@@ -381,12 +404,11 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
 
     video, tracks, graph, report = recover_walk_hinged(shared_data)
     assert 12.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
-    # no frame of a hinged part left where its pose breaks the joint by a quarter of the part's
-    # size (track.hinged v7: the far thigh's tracked frames 9-11 put the hip 35-39 px off, lying
-    # on the near leg; the near parts' are 4-16 px off where the hinge re-fitted their parents)
+    # no frame of a hinged part left where its pose breaks the joint (track.hinged v7: the far
+    # thigh's tracked frames 9-11 put the hip 35-39 px off, lying on the near leg)
     for part, hinge in report["hinged"].items():
         joint = np.asarray(hinge["joint"])
-        bound = 0.25 * float(np.linalg.norm(np.ptp(tracks.reference[part], axis=0)))
+        bound = 4.0  # HingeParams.joint_tolerance_px
         kept = ~tracks.lost[part] & ~tracks.lost[hinge["parent"]]
         kept[tracks.appearance_row(part)] = False
         gap = np.linalg.norm(
