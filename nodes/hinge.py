@@ -842,10 +842,14 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     # a tracked pose off the joint (the real walk's far thigh: its hip 24-39 px from the torso's,
     # lying on the near leg; its near foot 4-9 px off the re-fitted shin's ankle, where its angle
     # is no better: docs/hinge.md) jumps as surely as one off the path's angle
-    row = tracks.appearance_row(p)
-    tolerance = params.joint_tolerance_px
-    off = off_joint(transforms[best.parent], transforms[p], best.joint, known[p], row, tolerance)
-    jumped = best.extra["jumped"] | off
+    jumped = best.extra["jumped"] | off_joint(
+        transforms[best.parent],
+        transforms[p],
+        best.joint,
+        known[p],
+        tracks.appearance_row(p),
+        params,
+    )
     corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost
     demoted = jumped & ~fits & known[best.parent]
@@ -952,14 +956,14 @@ def off_joint(
     joint: np.ndarray,
     known: np.ndarray,
     row: int,
-    tolerance: float,
+    params: HingeParams,
 ) -> np.ndarray:
     """(T,) bool: the part's known frames (but ``row``, its appearance row) whose pose puts the
-    first-frame ``joint`` more than ``tolerance`` px from where the parent carries it."""
+    first-frame ``joint`` more than ``joint_tolerance_px`` from where the parent carries it."""
     gap = np.linalg.norm(
         apply_transforms(A_parent, joint) - apply_transforms(A_part, joint), axis=-1
     ).reshape(-1)
-    out = known & ~(gap <= tolerance)  # NaN counts as off
+    out = known & ~(gap <= params.joint_tolerance_px)  # NaN counts as off
     out[row] = False
     return out
 
@@ -1022,8 +1026,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
             # the frame, else flagged lost
             row = tracks.appearance_row(part)
-            tolerance = params.joint_tolerance_px
-            broken = off_joint(A_hidden, refit.transforms[part], at, known[part], row, tolerance)
+            broken = off_joint(A_hidden, refit.transforms[part], at, known[part], row, params)
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take

@@ -236,6 +236,19 @@ def marker_centre(frame: np.ndarray, kind: str, min_area: int = 12) -> np.ndarra
     return centres[k] if stats[k, cv2.CC_STAT_AREA] >= min_area else None
 
 
+@functools.cache
+def walk_markers(shared_data: Path) -> dict[str, np.ndarray]:
+    """Per tape colour ("yellow" at the near knee, "pink" at the near ankle): its centre (T, 2)
+    px on each frame of recover_walk's clip, NaN where it is not seen. Decoded once."""
+    video = recover_walk(shared_data)[0]
+    seen = {"yellow": [], "pink": []}
+    for frame in video.frames():
+        for kind in seen:
+            c = marker_centre(frame, kind)
+            seen[kind].append(np.full(2, np.nan) if c is None else c)
+    return {kind: np.asarray(v) for kind, v in seen.items()}
+
+
 def doll_joint(doll, pose, a: str, b: str) -> np.ndarray:
     """World position (T, 2) px of the joint between doll parts a and b (either is the child)."""
     from nodes.kinematics import world_pivots
@@ -263,7 +276,7 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
     """Markers visible in frames 48-124; the doll is the near leg's group (see the next test)."""
     from nodes.doll import DollParams, build_doll
 
-    video, _, tracks, graph = recover_walk(shared_data)
+    _video, _, tracks, graph = recover_walk(shared_data)
     # the near leg's joints are found at all: the tape is on the near leg
     for a, b in (("thigh_near", "shin_near"), ("shin_near", "foot_near")):
         edge = next(e for e in graph.edges if {e["a"], e["b"]} == {a, b})
@@ -271,13 +284,9 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
     doll, pose, report = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
     knee = doll_joint(doll, pose, "thigh_near", "shin_near")
     ankle = doll_joint(doll, pose, "shin_near", "foot_near")
-    seen = {"yellow": [], "pink": []}
-    for frame in video.frames():
-        for kind in seen:
-            c = marker_centre(frame, kind)
-            seen[kind].append(np.full(2, np.nan) if c is None else c)
+    seen = walk_markers(shared_data)
     for name, joint, kind in (("knee", knee, "yellow"), ("ankle", ankle, "pink")):
-        marker = np.asarray(seen[kind])
+        marker = seen[kind]
         visible = np.isfinite(marker[:, 0])
         assert visible.sum() >= 60, f"{kind} tape seen in only {visible.sum()} frames"
         d = np.linalg.norm(joint[visible] - marker[visible], axis=1)
@@ -379,11 +388,10 @@ def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> No
     from nodes.doll import DollParams, build_doll
     from nodes.gait import GaitParams, gait_phases
 
-    video, tracks, graph, _report = recover_walk_hinged(shared_data)
+    _video, tracks, graph, _report = recover_walk_hinged(shared_data)
     doll, pose, _ = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
     states, _records, _info = gait_phases(doll, pose, GaitParams())
-    marker = [marker_centre(frame, "pink") for frame in video.frames()][: len(pose)]
-    centres = np.array([np.full(2, np.nan) if c is None else c for c in marker])
+    centres = walk_markers(shared_data)["pink"][: len(pose)]
     speed = np.linalg.norm(np.diff(centres, axis=0), axis=1)
     seen = np.isfinite(speed)
     on_floor = speed < 2.5
@@ -402,7 +410,7 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
     from nodes.doll import DollParams, build_doll
     from nodes.pivots import apply_transforms
 
-    video, tracks, graph, report = recover_walk_hinged(shared_data)
+    _video, tracks, graph, report = recover_walk_hinged(shared_data)
     assert 12.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
     # no frame of a hinged part left where its pose breaks the joint (track.hinged v7: the far
     # thigh's tracked frames 9-11 put the hip 35-39 px off, lying on the near leg)
@@ -433,16 +441,12 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
         doll, pose, "torso", "thigh_near"
     )
     assert np.abs(hips).max() < 1.0
-    seen = {"yellow": [], "pink": []}
-    for frame in video.frames():
-        for kind in seen:
-            c = marker_centre(frame, kind)
-            seen[kind].append(np.full(2, np.nan) if c is None else c)
+    seen = walk_markers(shared_data)
     for name, (a, b), kind in (
         ("knee", ("thigh_near", "shin_near"), "yellow"),
         ("ankle", ("shin_near", "foot_near"), "pink"),
     ):
-        marker = np.asarray(seen[kind])
+        marker = seen[kind]
         visible = np.isfinite(marker[:, 0])
         d = np.linalg.norm(doll_joint(doll, pose, a, b)[visible] - marker[visible], axis=1)
         assert (d <= 12).mean() >= 0.9, (name, float((d <= 12).mean()), float(np.median(d)))
