@@ -3,7 +3,8 @@
 Clips: synth.figure metronome (2 parts) and walker (9 parts) at 640x480, metronome at 1280x720;
 noise sigma 3, H.264. Goals on a 2-core machine: >= 60 fps metronome, >= 30 fps walker at 640x480.
 Each case is tracked ``--repeat`` times (3) and the median run reported, with every run's fps:
-on a shared machine one run can be 40% off. Prints a table and writes bench/results/track.json.
+on a shared machine one run can be 40% off (the share of CPU time stolen by the host during
+each run is reported, from /proc/stat). Prints a table and writes bench/results/track.json.
 
     .venv/bin/python bench/track.py [--frames 90] [--repeat 3]
 """
@@ -33,6 +34,15 @@ CASES = [
 ]
 
 
+def cpu_jiffies() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs from /proc/stat; (0, 0) where there is none."""
+    try:
+        fields = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
 def bench_case(
     figure: str, width: int, height: int, frames: int, repeat: int, workdir: Path
 ) -> dict:
@@ -50,12 +60,14 @@ def bench_case(
     for _ in video.frames():
         pass
     decode = time.perf_counter() - t0
-    runs = []  # (wall s, CPU s) per run: the machine is shared, so one run can be far off
+    runs = []  # (wall s, CPU s, steal fraction) per run: the host is shared, one run can be off
     for _ in range(repeat):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, (s0, j0) = time.perf_counter(), time.process_time(), cpu_jiffies()
         tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
-        runs.append((time.perf_counter() - t0, time.process_time() - c0))
-    total, cpu = sorted(runs)[len(runs) // 2]
+        s1, j1 = cpu_jiffies()
+        steal = (s1 - s0) / (j1 - j0) if j1 > j0 else 0.0
+        runs.append((time.perf_counter() - t0, time.process_time() - c0, steal))
+    total, cpu, _steal = sorted(runs)[len(runs) // 2]
     n = len(tracks)
     lost = {k: int(v.sum()) for k, v in tracks.lost.items() if v.any()}
     return {
@@ -65,7 +77,9 @@ def bench_case(
         "frames": n,
         "runs": repeat,
         "fps_with_decode": n / total,
-        "fps_with_decode_per_run": [round(n / w, 1) for w, _ in runs],
+        "fps_with_decode_per_run": [round(n / w, 1) for w, _, _ in runs],
+        # CPU time the hypervisor gave to other guests during each run, of all CPUs' time
+        "steal_fraction_per_run": [round(s, 3) for _, _, s in runs],
         "fps_tracking_only": n / max(total - decode, 1e-9),
         "fps_decode_only": n / decode,
         "seconds": total,
@@ -92,7 +106,8 @@ def main() -> None:
                 f"{r['fps_tracking_only']:6.1f} tracking only, "
                 f"decode alone {r['fps_decode_only']:6.1f}; "
                 f"CPU {r['cpu_ms_per_frame_with_decode']:.1f} ms/frame "
-                f"(load {r['load_average_1min']:.1f})"
+                f"(load {r['load_average_1min']:.1f}, stolen "
+                f"{', '.join(f'{v:.0%}' for v in r['steal_fraction_per_run'])})"
             )
     goals = {"metronome_640x480": 60.0, "walker_640x480": 30.0}
     out = {

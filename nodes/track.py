@@ -21,6 +21,7 @@ kept, as grey images.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -269,10 +270,10 @@ class TrackParams(BaseModel):
         json_schema_extra={"unit": "px"},
     )
     threads: int = Field(
-        2,
+        1,
         ge=0,
         le=64,
-        description="OpenCV threads (0: OpenCV's default)",
+        description="OpenCV threads while tracking (0: OpenCV's default); restored afterwards",
         json_schema_extra={"unit": "1"},
     )
 
@@ -286,10 +287,12 @@ def polygon_area(poly: np.ndarray) -> float:
 def bbox(points: np.ndarray, margin: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
     """Integer box (x0, y0, x1, y1), end exclusive, around points grown by margin, clipped."""
     w, h = size
-    x0 = int(np.clip(np.floor(points[:, 0].min() - margin), 0, w))
-    y0 = int(np.clip(np.floor(points[:, 1].min() - margin), 0, h))
-    x1 = int(np.clip(np.ceil(points[:, 0].max() + margin) + 1, 0, w))
-    y1 = int(np.clip(np.ceil(points[:, 1].max() + margin) + 1, 0, h))
+    lo, hi = points.min(0), points.max(0)
+    # plain Python on the four scalars: np.clip per scalar cost more than the whole box
+    x0 = min(max(math.floor(lo[0] - margin), 0), w)
+    y0 = min(max(math.floor(lo[1] - margin), 0), h)
+    x1 = min(max(math.ceil(hi[0] + margin) + 1, 0), w)
+    y1 = min(max(math.ceil(hi[1] + margin) + 1, 0), h)
     return x0, y0, x1, y1
 
 
@@ -1623,21 +1626,27 @@ def track_parts(
     for parts in ``part_rows`` (name -> row k > 0 of ``frames``), outlined on row k."""
     import cv2
 
+    threads = cv2.getNumThreads()
     if params.threads:
+        # the crops are small: a second OpenCV thread gains no wall time and spins idle (19 Dec,
+        # walker: the same 3.3 s either way, 5.5 s of CPU with 2 threads, 3.4 s with 1)
         cv2.setNumThreads(params.threads)
-    it = prefetch(frames)
-    first = next(it, None)
-    if first is None:
-        raise NodeError("video: the clip has no frames to track")
-    if not polygons:
-        raise NodeError("polygons: no part outlines given")
-    tracker = Tracker(polygons, first, params, start_frame, part_rows)
-    count = 1
-    for frame in it:
-        tracker.step(frame)
-        count += 1
-        if progress is not None and count % 10 == 0:
-            progress(count, total, "tracking")
+    try:
+        it = prefetch(frames)
+        first = next(it, None)
+        if first is None:
+            raise NodeError("video: the clip has no frames to track")
+        if not polygons:
+            raise NodeError("polygons: no part outlines given")
+        tracker = Tracker(polygons, first, params, start_frame, part_rows)
+        count = 1
+        for frame in it:
+            tracker.step(frame)
+            count += 1
+            if progress is not None and count % 10 == 0:
+                progress(count, total, "tracking")
+    finally:
+        cv2.setNumThreads(threads)
     if count < 2:
         raise NodeError(
             f"video: the clip has {count} frame from frame {start_frame}; tracking needs at least 2"
