@@ -30,6 +30,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
+from nodes.geometry import polygon_area
 from nodes.kinematics import Doll, PoseTrajectory, world_transforms
 
 
@@ -83,20 +84,41 @@ class GaitParams(BaseModel):
     )
 
 
-def chain_to(doll: Doll, part: str) -> list[str]:
-    """Parts from the root's child down to ``part`` (inclusive), root excluded."""
-    chain = []
-    while doll.part(part).parent is not None:
-        chain.append(part)
-        part = doll.part(part).parent
-    return chain[::-1]
+def limb_path(doll: Doll, foot: str) -> list[str]:
+    """Parts from the trunk (the doll's largest part by area) to ``foot``, both included, along
+    the doll's joints whatever its root: a doll rooted at a shin holds the thigh as the shin's
+    child and the torso as the thigh's."""
+    trunk = max(doll.parts, key=lambda p: abs(polygon_area(p.polygon))).name
+
+    def up(part: str) -> list[str]:
+        chain = [part]
+        while doll.part(chain[-1]).parent is not None:
+            chain.append(doll.part(chain[-1]).parent)
+        return chain
+
+    from_foot, from_trunk = up(foot), up(trunk)
+    meet = next(p for p in from_foot if p in from_trunk)
+    return from_trunk[: from_trunk.index(meet)] + from_foot[: from_foot.index(meet) + 1][::-1]
+
+
+def joint_in(doll: Doll, part: str, neighbour: str) -> np.ndarray:
+    """The joint of ``part`` with a neighbouring part (its parent or a child), in ``part``'s local
+    frame (px): its own pivot is the frame's origin."""
+    if doll.part(part).parent == neighbour:
+        return np.zeros(2)
+    return np.asarray(doll.part(neighbour).pivot, float)
 
 
 def leg_length(doll: Doll, foot: str) -> float:
-    """Pivot-to-pivot length (px) of the chain from the hip to the foot, plus the foot's reach."""
-    chain = chain_to(doll, foot)
-    length = sum(float(np.linalg.norm(doll.part(p).pivot)) for p in chain[1:])
-    reach = float(np.max(np.linalg.norm(doll.part(foot).polygon, axis=1)))
+    """Joint-to-joint length (px) of the limb from the hip (its joint with the trunk) to the
+    foot, plus the foot's reach from its joint; the same whichever part the doll is rooted at."""
+    path = limb_path(doll, foot)
+    length = sum(
+        float(np.linalg.norm(joint_in(doll, x, path[i]) - joint_in(doll, x, path[i + 2])))
+        for i, x in enumerate(path[1:-1])
+    )
+    ankle = joint_in(doll, foot, path[-2]) if len(path) > 1 else np.zeros(2)
+    reach = float(np.max(np.linalg.norm(doll.part(foot).polygon - ankle, axis=1)))
     return max(length + reach, 1e-9)
 
 
@@ -443,7 +465,7 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
 
 @node(
     "gait.phases",
-    version=4,
+    version=5,
     params=GaitParams,
     inputs={"pose": "PoseTrajectory", "doll": "Doll"},
     outputs={"events": "Events"},

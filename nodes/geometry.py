@@ -5,6 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 
+def polygon_area(polygon: np.ndarray) -> float:
+    """Signed shoelace area of a (K, 2) polygon, px^2 (positive = clockwise on screen, since y
+    points down)."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
 def _shape(polygon: np.ndarray):
     import shapely
 

@@ -86,6 +86,29 @@ def interior_errors(truth: dict, quad: dict, n: int, edge: int = 20) -> list[int
     return errors
 
 
+def test_phases_do_not_depend_on_the_dolls_root() -> None:
+    """The tolerances are in leg lengths, the hip-to-foot limb's whatever part the doll is rooted
+    at: the walker's doll rooted at the near shin (as pipelines/walk-futurist.yaml roots the real
+    walk's) gives the torso-rooted doll's legs and phases. Before, the leg was measured from the
+    root down, so the near leg was the foot alone (47 px of 227) and the far one ran through the
+    near thigh (319 px): 6 and 4 frames differed."""
+    from doll_truth import truth_and_tracks
+
+    from nodes.doll import DollParams, build_doll
+    from nodes.gait import leg_length
+    from nodes.pivots import PivotParams, detect_pivots
+
+    _truth, tracks = truth_and_tracks("walker", frames=120, noise_px=0.3)
+    graph = detect_pivots(tracks, PivotParams())
+    dolls = {r: build_doll(tracks, graph, DollParams(root=r))[:2] for r in ("torso", "shin_near")}
+    states = {r: gait_phases(doll, pose, GaitParams())[0] for r, (doll, pose) in dolls.items()}
+    for foot in ("foot_near", "foot_far"):
+        legs = [leg_length(doll, foot) for doll, _pose in dolls.values()]
+        assert legs[0] == pytest.approx(legs[1], abs=1.0), (foot, legs)
+        assert 200 < legs[0] < 250, legs
+        assert np.array_equal(states["torso"][foot], states["shin_near"][foot]), foot
+
+
 def test_quadrature_alone_on_interior_boundaries() -> None:
     """The turning-point estimate alone, away from the clip's ends (where the sieve reports no
     turning point), on the synthetic walker: within 2 frames of truth contact."""

@@ -381,10 +381,10 @@ def recover_walk_hinged(shared_data: Path):
 def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> None:
     """gait.phases on the walk's doll (as pipelines/walk-futurist.yaml: track.hinged, rooted at
     the near shin) against the pink ankle marker: the near foot is on the floor where the marker
-    moves less than 2.5 px a frame. Measured: the two agree on 61% of the 77 frames the marker
-    shows (fk alone 57%, quadrature alone 55%); 34% while track.hinged kept the near foot's
-    tracked poses 4-9 px off the re-fitted shin's ankle, whose angles made the quadrature's
-    turning points flicker. A floor under a poor figure: gait.phases is not good on this clip."""
+    moves less than 2.5 px a frame. Measured: the two agree on 87% of the 77 frames the marker
+    shows (fk alone 84%, quadrature alone 90%). Before 19 Dec the tolerances' leg was measured
+    from the doll's root down, so with the root at the shin it was the foot alone (36 px of
+    159): the floor came out as three levels 2-5 px apart and the agreement was 61%."""
     from nodes.doll import DollParams, build_doll
     from nodes.gait import GaitParams, gait_phases
 
@@ -397,7 +397,7 @@ def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> No
     on_floor = speed < 2.5
     agreement = float((states["foot_near"][:-1][seen] == on_floor[seen]).mean())
     assert seen.sum() >= 70
-    assert agreement >= 0.55, agreement
+    assert agreement >= 0.8, agreement
 
 
 def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
