@@ -21,6 +21,7 @@ from pydantic import BaseModel, Field
 
 from engine.registry import InputFile, NodeError, node
 from engine.types import hash_file
+from nodes.geometry import polygon_area
 from nodes.types import Contours
 from nodes.video import Video, image_files
 
@@ -262,12 +263,6 @@ def self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
     i, j = i[keep], j[keep]
     hits = np.flatnonzero(_segments_cross(start[i], end[i], start[j], end[j]))
     return (int(i[hits[0]]), int(j[hits[0]])) if hits.size else None
-
-
-def polygon_area(polygon: np.ndarray) -> float:
-    """Signed area (shoelace), px^2."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
 def check_polygon(name: str, points, source: Path, size: tuple[int, int] | None) -> np.ndarray:

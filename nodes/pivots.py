@@ -35,6 +35,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import node
+from nodes.geometry import polygon_area
 from nodes.types import PartTracks, PivotGraph
 
 WORLD = "world"
@@ -76,9 +77,6 @@ def identity_transforms(T: int) -> np.ndarray:
 
 
 # --- polygon geometry ----------------------------------------------------------------------------
-def polygon_area(poly: np.ndarray) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
 def polygon_centroid(poly: np.ndarray) -> np.ndarray:

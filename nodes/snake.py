@@ -36,14 +36,10 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
+from nodes.geometry import polygon_area
 from nodes.types import Contours
 
-
 # --- geometry ----------------------------------------------------------------------------------
-def polygon_area(polygon: np.ndarray) -> float:
-    """Signed shoelace area, px^2 (positive = clockwise on screen, since y points down)."""
-    x, y = polygon[:, 0], polygon[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
 def resample_closed(polygon: np.ndarray, spacing: float) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
-from nodes.geometry import polygon_iou
+from nodes.geometry import polygon_area, polygon_iou
 from nodes.rigid import (
     apply,
     compose,
@@ -279,9 +279,6 @@ class TrackParams(BaseModel):
 
 
 # --- small geometry helpers -------------------------------------------------------------------
-def polygon_area(poly: np.ndarray) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
 def bbox(points: np.ndarray, margin: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -869,7 +866,7 @@ class Tracker:
         w, h = self.size
         for name, poly in polygons.items():
             poly = np.asarray(poly, float).reshape(-1, 2)
-            if len(poly) < 3 or polygon_area(poly) < 16:
+            if len(poly) < 3 or abs(polygon_area(poly)) < 16:
                 raise NodeError(
                     f"part {name!r}, frame {frame}: the outline has no area ({len(poly)} points)"
                 )
@@ -1080,7 +1077,7 @@ class Tracker:
         mask = raster([poly_now], box)
         if nearer:
             mask[raster(nearer, box) > 0] = 0
-        if (mask > 0).sum() < 0.25 * max(polygon_area(state.polygon), 1.0):
+        if (mask > 0).sum() < 0.25 * max(abs(polygon_area(state.polygon)), 1.0):
             return None, 0.0
         raw = self._colour_crop(state, frame, box)
         score = float(raw[mask > 0].mean()) / 255 / state.colour_score

@@ -7,14 +7,10 @@ import numpy as np
 import pytest
 
 from nodes.deform import DeformParams, deform_points, deformation, drag_bend, run_deform
+from nodes.geometry import polygon_area
 from nodes.kinematics import Doll, Part, PoseTrajectory, world_transforms
 
 FPS = 30.0
-
-
-def polygon_area(poly: np.ndarray) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * abs(float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)))
 
 
 def ball(x: np.ndarray, y: np.ndarray) -> tuple[Doll, PoseTrajectory]:
