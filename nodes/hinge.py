@@ -24,6 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from engine.registry import NodeError, node
 from nodes.hinge_chain import Chain, shoulder_at_length, solve_chain
 from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
+from nodes.parallel import each_frame
 from nodes.pivots import (
     WORLD,
     _adjacent,
@@ -431,7 +432,8 @@ def evaluate_candidates(
         c.cost = np.full((T, len(grid)), np.nan, np.float32)
         c.visible = np.zeros((T, len(grid)), np.float32)
         c.seen_cost = np.full((T, len(grid)), np.nan, np.float32)
-    for t, frame in enumerate(frames):
+
+    def measure(t: int, frame: np.ndarray) -> None:
         grey = blurred_grey(frame, params)
         bits = covered(tracks, transforms, known, t)
         for c in candidates:
@@ -453,8 +455,8 @@ def evaluate_candidates(
                 params.hidden_cost,
             )
             c.cost[t], c.visible[t], c.seen_cost[t] = cost, vis, seen_cost
-        if t + 1 >= T:
-            break
+
+    each_frame(frames, T, measure)
     for c in candidates:
         c.extra["grid"] = grid
         c.extra["points"] = len(refs[c.part][0])

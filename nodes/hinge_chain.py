@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
+from nodes.parallel import each_frame
 
 
 def two_link_costs(
@@ -206,11 +207,14 @@ def coarse_pass(prepared, chain: Chain, A_parent: np.ndarray, samples, grid: np.
     cost = np.full((T, G, G), np.nan, np.float32)
     seen = np.full((T, G, G), np.nan, np.float32)
     visible = np.zeros((T, G, G), np.float32)
-    for t, frame in enumerate(prepared()):
+
+    def measure(t: int, frame) -> None:
         if frame is not None:
             cost[t], visible[t], seen[t] = _frame_costs(
                 chain, frame, A_parent[t], samples, grid, grid, params
             )
+
+    each_frame(prepared(), T, measure)
     return cost, seen, visible
 
 
@@ -221,7 +225,8 @@ def local_pass(
     ``frames``; NaN elsewhere."""
     T, W = len(A_parent), len(window)
     out = np.full((T, W, W), np.nan)
-    for t, frame in enumerate(prepared()):
+
+    def measure(t: int, frame) -> None:
         if frame is not None and frames[t]:
             _, _, out[t] = _frame_costs(
                 chain,
@@ -232,6 +237,8 @@ def local_pass(
                 chain.angles_f[t] + window,
                 params,
             )
+
+    each_frame(prepared(), T, measure)
     return out
 
 
