@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
-from nodes.kinematics import Doll, PoseTrajectory, forward_kinematics
+from nodes.kinematics import Doll, PoseTrajectory, forward_kinematics, limb_parts
 from nodes.types import Events, Image
 
 BGR = tuple[float, float, float]
@@ -146,18 +146,9 @@ def _with_near_rear(intervals: dict, depth: dict, source: str) -> QuarterCycles:
 
 
 def limb_chain(doll: Doll, foot: str, other: str | None) -> list[str]:
-    """The foot and its ancestors up to (not including) the first one shared with ``other``."""
-
-    def ancestors(name: str | None) -> list[str]:
-        out = []
-        while name is not None:
-            out.append(name)
-            name = doll.part(name).parent
-        return out
-
-    mine = ancestors(foot)
-    theirs = set(ancestors(other)) if other else {doll.root.name}
-    return [n for n in mine if n not in theirs]
+    """The parts of the foot's limb (``limb_parts``, the foot first) that are not ``other``'s."""
+    theirs = set(limb_parts(doll, other)) if other else set()
+    return [n for n in limb_parts(doll, foot) if n not in theirs]
 
 
 def near_and_rear_limbs(doll: Doll, cycles: QuarterCycles) -> tuple[list[str], list[str]]:
@@ -781,7 +772,7 @@ def _smooth_trace(path: np.ndarray) -> np.ndarray:
 
 @node(
     "futurist.still",
-    version=1,
+    version=2,
     params=FuturistParams,
     inputs={"video": "Video", "doll": "Doll", "pose": "PoseTrajectory", "events": "Events"},
     outputs={"image": "Image"},

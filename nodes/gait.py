@@ -30,8 +30,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
-from nodes.geometry import polygon_area
-from nodes.kinematics import Doll, PoseTrajectory, world_transforms
+from nodes.kinematics import Doll, PoseTrajectory, joint_in, limb_path, world_transforms
 
 
 class GaitParams(BaseModel):
@@ -82,31 +81,6 @@ class GaitParams(BaseModel):
         "the quadrature only; or FK contact only",
         json_schema_extra={"unit": ""},
     )
-
-
-def limb_path(doll: Doll, foot: str) -> list[str]:
-    """Parts from the trunk (the doll's largest part by area) to ``foot``, both included, along
-    the doll's joints whatever its root: a doll rooted at a shin holds the thigh as the shin's
-    child and the torso as the thigh's."""
-    trunk = max(doll.parts, key=lambda p: abs(polygon_area(p.polygon))).name
-
-    def up(part: str) -> list[str]:
-        chain = [part]
-        while doll.part(chain[-1]).parent is not None:
-            chain.append(doll.part(chain[-1]).parent)
-        return chain
-
-    from_foot, from_trunk = up(foot), up(trunk)
-    meet = next(p for p in from_foot if p in from_trunk)
-    return from_trunk[: from_trunk.index(meet)] + from_foot[: from_foot.index(meet) + 1][::-1]
-
-
-def joint_in(doll: Doll, part: str, neighbour: str) -> np.ndarray:
-    """The joint of ``part`` with a neighbouring part (its parent or a child), in ``part``'s local
-    frame (px): its own pivot is the frame's origin."""
-    if doll.part(part).parent == neighbour:
-        return np.zeros(2)
-    return np.asarray(doll.part(neighbour).pivot, float)
 
 
 def leg_length(doll: Doll, foot: str) -> float:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from nodes.geometry import polygon_area
+
 
 def rotation(theta: float | np.ndarray) -> np.ndarray:
     """2x2 rotation matrix (or (..., 2, 2) for an array of angles)."""
@@ -184,6 +186,50 @@ class PoseTrajectory:
     def times(self) -> np.ndarray:
         """Seconds from the clip's start."""
         return (np.arange(len(self)) + self.start_frame) / self.fps
+
+
+def limb_path(doll: Doll, foot: str) -> list[str]:
+    """Parts from the trunk (the doll's largest part by area) to ``foot``, both included, along
+    the doll's joints whatever its root: a doll rooted at a shin holds the thigh as the shin's
+    child and the torso as the thigh's."""
+    trunk = max(doll.parts, key=lambda p: abs(polygon_area(p.polygon))).name
+
+    def up(part: str) -> list[str]:
+        chain = [part]
+        while doll.part(chain[-1]).parent is not None:
+            chain.append(doll.part(chain[-1]).parent)
+        return chain
+
+    from_foot, from_trunk = up(foot), up(trunk)
+    meet = next(p for p in from_foot if p in from_trunk)
+    return from_trunk[: from_trunk.index(meet)] + from_foot[: from_foot.index(meet) + 1][::-1]
+
+
+def joint_in(doll: Doll, part: str, neighbour: str) -> np.ndarray:
+    """The joint of ``part`` with a neighbouring part (its parent or a child), in ``part``'s local
+    frame (px): its own pivot is the frame's origin."""
+    if doll.part(part).parent == neighbour:
+        return np.zeros(2)
+    return np.asarray(doll.part(neighbour).pivot, float)
+
+
+def limb_parts(doll: Doll, foot: str) -> list[str]:
+    """The parts of ``foot``'s limb, the foot first: its ``limb_path`` without the trunk and
+    without parts the path only passes through at one joint (a doll rooted at the near shin
+    hangs the far thigh on the near thigh at the hip the torso hangs from: the near thigh is no
+    part of the far leg)."""
+    path = limb_path(doll, foot)
+    out = [foot]
+    for i in range(len(path) - 2, 0, -1):
+        x = path[i]
+        span = np.ptp(doll.part(x).polygon, axis=0).max()
+        gap = np.linalg.norm(joint_in(doll, x, path[i - 1]) - joint_in(doll, x, path[i + 1]))
+        if gap > PASS_THROUGH * span:
+            out.append(x)
+    return out
+
+
+PASS_THROUGH = 0.1  # a part whose two joints on a limb are closer than this x its size
 
 
 def world_transforms(

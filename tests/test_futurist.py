@@ -86,6 +86,28 @@ def test_quarter_cycles_from_events_and_from_motion_agree_with_contact(walker):
     assert rear == ["foot_far", "shin_far", "thigh_far"]
 
 
+def test_limbs_do_not_depend_on_the_dolls_root() -> None:
+    """The walker's doll rooted at its near shin (as pipelines/walk-futurist.yaml roots the real
+    walk's; doll.build hangs the far thigh on the near thigh, at the hip the torso hangs from):
+    the same legs as rooted at the torso, with or without the other foot. Before, a limb ran from
+    the foot up to the root, less the other foot's: the near leg was the foot alone (the real
+    walk's still ghosted only the near foot)."""
+    from doll_truth import truth_and_tracks
+
+    from nodes.doll import DollParams, build_doll
+    from nodes.futurist import limb_chain
+    from nodes.pivots import PivotParams, detect_pivots
+
+    _truth, tracks = truth_and_tracks("walker", frames=60, noise_px=0.3)
+    graph = detect_pivots(tracks, PivotParams())
+    doll, _pose, _ = build_doll(tracks, graph, DollParams(root="shin_near"))
+    assert doll.part("thigh_far").parent == "thigh_near"
+    near, far = ["foot_near", "shin_near", "thigh_near"], ["foot_far", "shin_far", "thigh_far"]
+    assert limb_chain(doll, "foot_near", "foot_far") == near
+    assert limb_chain(doll, "foot_far", "foot_near") == far
+    assert limb_chain(doll, "foot_near", None) == near
+
+
 def test_hulls_are_back_to_front_one_per_limb_and_quarter_cycle(walker):
     polys = forward_kinematics(walker.doll, walker.pose)
     cycles = quarter_cycles(walker.doll, walker.pose, polys, phase_events(walker))
