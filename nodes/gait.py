@@ -226,9 +226,12 @@ def quadrature_events(doll: Doll, pose: PoseTrajectory, foot: str) -> dict[str, 
     """Turning-point frames of the foot's own angle and the shin's world angle, by kind."""
     from nodes.signal import stability_sieve
 
-    shin = doll.part(foot).parent
-    foot_angle = pose.column(f"{foot}.theta")
+    shin = limb_path(doll, foot)[-2]
     shin_angle = world_angle(doll, pose, shin)
+    if doll.part(foot).parent == shin:
+        foot_angle = pose.column(f"{foot}.theta")
+    else:  # a doll rooted at the foot: the shin hangs from it
+        foot_angle = world_angle(doll, pose, foot) - shin_angle
     events = {}
     for label, z in (("foot", foot_angle), ("shin", shin_angle)):
         tp = stability_sieve(z)
@@ -380,8 +383,8 @@ def gait_phases(doll: Doll, pose: PoseTrajectory, p: GaitParams) -> tuple[dict, 
     for f in feet:
         if f not in doll.names:
             raise NodeError(f"gait.phases: parameter 'feet': no part {f!r} (parts: {doll.names})")
-        if doll.part(f).parent is None:
-            raise NodeError(f"gait.phases: foot {f!r} is the root; it needs a shin above it")
+        if len(limb_path(doll, f)) < 2:
+            raise NodeError(f"gait.phases: foot {f!r} is the trunk; it needs a shin above it")
     n = len(pose)
     fk, levels, fk_info = fk_contact(doll, pose, feet, p)
     states, records = {}, []

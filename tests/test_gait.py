@@ -89,9 +89,10 @@ def interior_errors(truth: dict, quad: dict, n: int, edge: int = 20) -> list[int
 def test_phases_do_not_depend_on_the_dolls_root() -> None:
     """The tolerances are in leg lengths, the hip-to-foot limb's whatever part the doll is rooted
     at: the walker's doll rooted at the near shin (as pipelines/walk-futurist.yaml roots the real
-    walk's) gives the torso-rooted doll's legs and phases. Before, the leg was measured from the
-    root down, so the near leg was the foot alone (47 px of 227) and the far one ran through the
-    near thigh (319 px): 6 and 4 frames differed."""
+    walk's), or at its near foot, gives the torso-rooted doll's legs and phases. Before, the leg
+    was measured from the root down, so rooted at the shin the near leg was the foot alone (47 px
+    of 227) and the far one ran through the near thigh (319 px): 6 and 4 frames differed; rooted
+    at the foot gait.phases refused it (the foot's shin was taken to be its parent)."""
     from doll_truth import truth_and_tracks
 
     from nodes.doll import DollParams, build_doll
@@ -100,13 +101,18 @@ def test_phases_do_not_depend_on_the_dolls_root() -> None:
 
     _truth, tracks = truth_and_tracks("walker", frames=120, noise_px=0.3)
     graph = detect_pivots(tracks, PivotParams())
-    dolls = {r: build_doll(tracks, graph, DollParams(root=r))[:2] for r in ("torso", "shin_near")}
+    roots = ("torso", "shin_near", "foot_near")
+    dolls = {r: build_doll(tracks, graph, DollParams(root=r))[:2] for r in roots}
     states = {r: gait_phases(doll, pose, GaitParams())[0] for r, (doll, pose) in dolls.items()}
     for foot in ("foot_near", "foot_far"):
         legs = [leg_length(doll, foot) for doll, _pose in dolls.values()]
-        assert legs[0] == pytest.approx(legs[1], abs=1.0), (foot, legs)
+        assert legs == pytest.approx([legs[0]] * len(roots), abs=1.0), (foot, legs)
         assert 200 < legs[0] < 250, legs
-        assert np.array_equal(states["torso"][foot], states["shin_near"][foot]), foot
+        for root in roots[1:]:
+            # measured: 0 frames differ, but 1 for the far foot rooted at the foot (FK through
+            # the other chain differs in the last digits, which moves one FK change by a frame)
+            differ = int((states["torso"][foot] != states[root][foot]).sum())
+            assert differ <= 1, (foot, root, differ)
 
 
 def test_quadrature_alone_on_interior_boundaries() -> None:
