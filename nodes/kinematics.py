@@ -188,11 +188,16 @@ class PoseTrajectory:
         return (np.arange(len(self)) + self.start_frame) / self.fps
 
 
+def trunk_of(doll: Doll) -> str:
+    """The doll's trunk: its largest part by area (the torso of a figure)."""
+    return max(doll.parts, key=lambda p: abs(polygon_area(p.polygon))).name
+
+
 def limb_path(doll: Doll, foot: str) -> list[str]:
-    """Parts from the trunk (the doll's largest part by area) to ``foot``, both included, along
-    the doll's joints whatever its root: a doll rooted at a shin holds the thigh as the shin's
-    child and the torso as the thigh's."""
-    trunk = max(doll.parts, key=lambda p: abs(polygon_area(p.polygon))).name
+    """Parts from the trunk (``trunk_of``) to ``foot``, both included, along the doll's joints
+    whatever its root: a doll rooted at a shin holds the thigh as the shin's child and the torso
+    as the thigh's."""
+    trunk = trunk_of(doll)
 
     def up(part: str) -> list[str]:
         chain = [part]

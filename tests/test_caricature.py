@@ -151,3 +151,26 @@ def test_mocap_walk_root_plant_turns_the_torso_without_jumps() -> None:
     for column in pose.columns:  # root.x/root.y move with the plant, without jumps
         step_in = np.max(np.abs(np.diff(pose.column(column))))
         assert np.max(np.abs(np.diff(out.column(column)))) <= gain * step_in + 1e-9, column
+
+
+def test_root_plant_needs_a_doll_rooted_at_its_trunk() -> None:
+    """plant: root turns the root and counter-turns the planted legs at the hip: on a doll rooted
+    at the near shin (as walk-futurist roots the real walk) it would counter-turn the foot, so it
+    is refused, naming the root and the trunk; plant: chain keeps the planted feet put on it
+    (as on the torso-rooted doll, test_walker_planted_foot_stays_put)."""
+    from doll_truth import truth_and_tracks
+
+    from engine.registry import NodeError
+    from nodes.doll import DollParams, build_doll
+    from nodes.pivots import PivotParams, detect_pivots
+
+    _truth, tracks = truth_and_tracks("walker", frames=60, noise_px=0.3)
+    doll, pose, _ = build_doll(
+        tracks, detect_pivots(tracks, PivotParams()), DollParams(root="shin_near")
+    )
+    _, records, _ = gait_phases(doll, pose, GaitParams())
+    with pytest.raises(NodeError, match="rooted at 'shin_near', not at its trunk 'torso'"):
+        run_exaggerate(CTX, ExaggerateParams(plant="root"), pose, Events(records), doll)
+    moved, swing = plant_check(doll, pose, 2.0, plant="chain")
+    assert moved < 1.0, moved  # measured 0.0
+    assert swing > 5.0, swing  # measured 37.6 px (25.9 on the torso-rooted doll)
