@@ -39,19 +39,11 @@ def two_link_costs(
     the first joint at this frame; ``arm``: (2,) elbow - shoulder on the first frame (px).
     ``hidden``: bool image, points there (or off the frame) cost ``hidden_cost``.
     """
-    U, F = len(grid_u), len(grid_f)
-    cost = np.empty((U, F), np.float64)
-    visible = np.empty((U, F), np.float64)
-    seen = np.empty((U, F), np.float64)
     cu, su = np.cos(grid_u) * scale, np.sin(grid_u) * scale
     elbows = shoulder_t[None, :] + np.stack(
         [cu * arm[0] - su * arm[1], su * arm[0] + cu * arm[1]], 1
     )
-    for i in range(U):
-        cost[i], visible[i], seen[i] = angle_costs(
-            grey, hidden, points, values, elbows[i], scale, grid_f, truncate, hidden_cost
-        )
-    return cost, visible, seen
+    return angle_costs(grey, hidden, points, values, elbows, scale, grid_f, truncate, hidden_cost)
 
 
 def _band_min(D: np.ndarray, axis: int, max_step: int, penalty: float):

@@ -42,7 +42,9 @@ def angle_costs(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean cost (A,), visible fraction (A,) and mean cost of the visible points (A,; NaN where
     none shows) of the reference points rotated by each grid angle
-    about the joint (frame-0 px ``joint``... carried to ``joint_t`` at this frame).
+    about the joint (frame-0 px ``joint``... carried to ``joint_t`` at this frame). With
+    ``joint_t`` (U, 2), one joint per row: each output is (U, A), row u that of joint u (one call
+    instead of U: the same numbers).
 
     ``points`` are relative to the frame-0 joint. A point is hidden where ``hidden`` (bool image)
     is set, or off the frame.
@@ -50,9 +52,11 @@ def angle_costs(
     import cv2
 
     h, w = grey.shape
+    joints = np.asarray(joint_t, float).reshape(-1, 1, 1, 2)
     ca, sa = np.cos(grid) * scale, np.sin(grid) * scale
-    x = joint_t[0] + ca[:, None] * points[None, :, 0] - sa[:, None] * points[None, :, 1]
-    y = joint_t[1] + sa[:, None] * points[None, :, 0] + ca[:, None] * points[None, :, 1]
+    x = joints[..., 0] + ca[:, None] * points[None, :, 0] - sa[:, None] * points[None, :, 1]
+    y = joints[..., 1] + sa[:, None] * points[None, :, 0] + ca[:, None] * points[None, :, 1]
+    x, y = x.reshape(-1, len(points)), y.reshape(-1, len(points))
     inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
     xi = np.clip(np.round(x).astype(np.int32), 0, w - 1)
     yi = np.clip(np.round(y).astype(np.int32), 0, h - 1)
@@ -69,5 +73,7 @@ def angle_costs(
     seen = shown.sum(1)
     visible_sum = np.where(shown, diff, 0.0).sum(1)
     total = visible_sum + hidden_cost * (n - seen)
+    shape = (len(grid),) if np.ndim(joint_t) == 1 else (len(joints), len(grid))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return total / n, shown.mean(1), visible_sum / seen
+        out = total / n, shown.mean(1), visible_sum / seen
+    return tuple(v.reshape(shape) for v in out)

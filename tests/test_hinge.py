@@ -566,3 +566,24 @@ def test_bvh_far_arm_seed_1_far_shoulder(far_arm_seed_1) -> None:
     truth, hinged, _report, doll, pose, _doll_report = far_arm_seed_1
     err, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
     assert err <= bound, err
+
+
+def test_angle_costs_of_many_joints_are_those_of_one_joint_each() -> None:
+    """angle_costs with joints (U, 2) gives row u of joint u's single call, to the last bit (the
+    chains' tables are one call a frame)."""
+    from nodes.hinge_geometry import angle_costs
+
+    rng = np.random.default_rng(3)
+    grey = rng.uniform(0, 255, (60, 80)).astype(np.float32)
+    hidden = np.zeros((60, 80), bool)
+    hidden[:, :20] = True
+    points = rng.uniform(-15, 15, (40, 2))
+    values = rng.uniform(0, 255, 40).astype(np.float32)
+    joints = rng.uniform([10, 10], [70, 50], (5, 2))
+    grid = np.radians(np.arange(-30.0, 31.0, 3.0))
+    many = angle_costs(grey, hidden, points, values, joints, 1.1, grid, 40.0, 7.0)
+    for u, joint in enumerate(joints):
+        one = angle_costs(grey, hidden, points, values, joint, 1.1, grid, 40.0, 7.0)
+        for a, b in zip(many, one, strict=True):
+            assert a.shape == (len(joints), len(grid)) and b.shape == (len(grid),)
+            assert np.array_equal(a[u], b, equal_nan=True)
