@@ -315,12 +315,12 @@ def run_exaggerate(ctx, params: ExaggerateParams, pose, events=None, doll=None):
         raise NodeError(
             f"cue.exaggerate: window start {params.start} is past the clip ({len(pose)})"
         )
-    if params.plant == "root" and doll is not None and doll.root.name != trunk_of(doll):
+    trunk = trunk_of(doll) if doll is not None else None
+    if params.plant == "root" and doll is not None and doll.root.name != trunk:
         raise NodeError(
             f"cue.exaggerate: plant 'root' turns the trunk and counter-turns each planted leg at "
             f"the hip, but the doll is rooted at {doll.root.name!r}, not at its trunk "
-            f"{trunk_of(doll)!r}: root it there (doll.build root: {trunk_of(doll)}) or use "
-            "plant: chain"
+            f"{trunk!r}: root it there (doll.build root: {trunk}) or use plant: chain"
         )
     idx = [pose.columns.index(c) for c in columns]
     held, notes = held_mask(columns, len(pose), events, doll, params.plant)

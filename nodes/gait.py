@@ -30,7 +30,14 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
-from nodes.kinematics import Doll, PoseTrajectory, joint_in, limb_path, world_transforms
+from nodes.kinematics import (
+    Doll,
+    PoseTrajectory,
+    joint_in,
+    limb_path,
+    limb_spans,
+    world_transforms,
+)
 
 
 class GaitParams(BaseModel):
@@ -87,10 +94,7 @@ def leg_length(doll: Doll, foot: str) -> float:
     """Joint-to-joint length (px) of the limb from the hip (its joint with the trunk) to the
     foot, plus the foot's reach from its joint; the same whichever part the doll is rooted at."""
     path = limb_path(doll, foot)
-    length = sum(
-        float(np.linalg.norm(joint_in(doll, x, path[i]) - joint_in(doll, x, path[i + 2])))
-        for i, x in enumerate(path[1:-1])
-    )
+    length = sum(limb_spans(doll, path))
     ankle = joint_in(doll, foot, path[-2]) if len(path) > 1 else np.zeros(2)
     reach = float(np.max(np.linalg.norm(doll.part(foot).polygon - ankle, axis=1)))
     return max(length + reach, 1e-9)

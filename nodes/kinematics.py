@@ -218,20 +218,27 @@ def joint_in(doll: Doll, part: str, neighbour: str) -> np.ndarray:
     return np.asarray(doll.part(neighbour).pivot, float)
 
 
+def limb_spans(doll: Doll, path: list[str]) -> list[float]:
+    """Per interior part of a ``limb_path`` (all but its two ends), the distance (px) between its
+    joints with the parts before and after it on the path."""
+    return [
+        float(np.linalg.norm(joint_in(doll, x, path[i]) - joint_in(doll, x, path[i + 2])))
+        for i, x in enumerate(path[1:-1])
+    ]
+
+
 def limb_parts(doll: Doll, foot: str) -> list[str]:
     """The parts of ``foot``'s limb, the foot first: its ``limb_path`` without the trunk and
     without parts the path only passes through at one joint (a doll rooted at the near shin
     hangs the far thigh on the near thigh at the hip the torso hangs from: the near thigh is no
     part of the far leg)."""
     path = limb_path(doll, foot)
-    out = [foot]
-    for i in range(len(path) - 2, 0, -1):
-        x = path[i]
-        span = np.ptp(doll.part(x).polygon, axis=0).max()
-        gap = np.linalg.norm(joint_in(doll, x, path[i - 1]) - joint_in(doll, x, path[i + 1]))
-        if gap > PASS_THROUGH * span:
-            out.append(x)
-    return out
+    kept = [
+        x
+        for x, span in zip(path[1:-1], limb_spans(doll, path), strict=True)
+        if span > PASS_THROUGH * np.ptp(doll.part(x).polygon, axis=0).max()
+    ]
+    return [foot] + kept[::-1]
 
 
 PASS_THROUGH = 0.1  # a part whose two joints on a limb are closer than this x its size

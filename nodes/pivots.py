@@ -77,8 +77,6 @@ def identity_transforms(T: int) -> np.ndarray:
 
 
 # --- polygon geometry ----------------------------------------------------------------------------
-
-
 def polygon_centroid(poly: np.ndarray) -> np.ndarray:
     """Area centroid of a simple polygon (K, 2); the vertex mean if it is degenerate."""
     poly = np.asarray(poly, dtype=np.float64)

@@ -39,9 +39,8 @@ from engine.registry import NodeError, node
 from nodes.geometry import polygon_area
 from nodes.types import Contours
 
+
 # --- geometry ----------------------------------------------------------------------------------
-
-
 def resample_closed(polygon: np.ndarray, spacing: float) -> np.ndarray:
     """Points every ``spacing`` px (arc length) along a closed polygon; at least 8 points."""
     ring = np.vstack([polygon, polygon[:1]])

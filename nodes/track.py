@@ -279,8 +279,6 @@ class TrackParams(BaseModel):
 
 
 # --- small geometry helpers -------------------------------------------------------------------
-
-
 def bbox(points: np.ndarray, margin: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
     """Integer box (x0, y0, x1, y1), end exclusive, around points grown by margin, clipped."""
     w, h = size
