@@ -10,6 +10,7 @@ NODE_MODULES = [
     "nodes.poseio",
     "nodes.snake",
     "nodes.track",
+    "nodes.outline_motion",
     "nodes.hinge",
     "nodes.pivots",
     "nodes.doll",

@@ -19,7 +19,9 @@ nodes:
   track:    {type: track.parts, inputs: {video: clip.video, polygons: fit}}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   hinged:   {type: track.hinged, inputs: {video: clip.video, tracks: track, pivots: pivots}}
-  doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
+  # each outline moved towards where the pixels stop moving with the part (docs/snake.md)
+  refine:   {type: snake.refine, inputs: {video: clip.video, tracks: hinged.tracks}}
+  doll:     {type: doll.build, inputs: {tracks: refine, pivots: hinged.pivots},
              params: {unjoined: drop}}
   save:     {type: doll.save, inputs: {doll: doll.doll, pose: doll.pose},
              params: {path: ../out/bvh-walker/doll.json}}

@@ -6,7 +6,8 @@ nodes:
   fit:      {type: snake.fit, inputs: {video: clip.video, contours: clip.contours}}
   track:    {type: track.parts, inputs: {video: clip.video, polygons: fit}}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
-  doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}
+  refine:   {type: snake.refine, inputs: {video: clip.video, tracks: track}}
+  doll:     {type: doll.build, inputs: {tracks: refine, pivots: pivots}}
   snap:     {type: cue.anticipation, preset: snappy, inputs: {pose: doll.pose}}
   bend:     {type: cue.deform, params: {bend_gain: 0.01, max_bend: 0.2}, inputs: {doll: doll.doll, pose: snap.pose}}
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: snap.pose}}

@@ -10,6 +10,7 @@ import pytest
 
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
+from nodes.outline_motion import RefineParams, refine_outlines
 from nodes.snake import (
     SnakeParams,
     circular_interp,
@@ -25,6 +26,7 @@ from nodes.snake import (
     solve_circulant,
     visible_fractions,
 )
+from nodes.track import TrackParams, track_parts
 from nodes.types import Contours
 
 IOU_BOUND = 0.90
@@ -184,10 +186,12 @@ MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are measured, not b
 
 
 @pytest.fixture(scope="module")
-def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict, dict]]:
-    """Per seed: (IoU per part, visibility per part on frame 0) of the default snake on the bvh
-    walker, 640x480, noise 3, h264, 60 frames (frame 0 depends on the clip length: the walker
-    is placed relative to the clip's middle)."""
+def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict, dict, dict]]:
+    """Per seed: (IoU per part of snake.fit, of snake.fit + snake.refine, visibility per part on
+    frame 0) on the bvh walker, 640x480, noise 3, h264, 60 frames (frame 0 depends on the clip
+    length: the walker is placed relative to the clip's middle). snake.refine is given
+    track.parts' tracks; pipelines/bvh-walker.yaml gives it track.hinged's, which find more far
+    leg frames (~30 s more here; the near parts come out the same, docs/snake.md)."""
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
     if not bvh.exists():
         pytest.skip(f"{bvh} not present")
@@ -205,32 +209,35 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
         )
         video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(f"bvh{seed}"))
         polygons = fit_contours(video.frame(0), contours, SnakeParams())
+        tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+        refined, _ = refine_outlines(video.frames(), tracks, RefineParams())
         world = {n: truth.world_polygons[n][0] for n in polygons}
         depth = {p.name: p.depth for p in truth.doll.parts}
         shown = visible_fractions(world, depth, video.size)
-        ious = {n: polygon_iou(p, world[n]) for n, p in polygons.items()}
-        out[seed] = (ious, shown)
+        fitted = {n: polygon_iou(p, world[n]) for n, p in polygons.items()}
+        after = {n: polygon_iou(refined.get(n, p), world[n]) for n, p in polygons.items()}
+        out[seed] = (fitted, after, shown)
     return out
 
 
-# measured 18 Dec, snake.fit v4, synth.figure v4, IoU by exact areas (nodes/geometry.py; before,
-# rasterised masks, 0.01-0.03 off on these thin parts; docs/snake.md "The mocap walker"): seeds 0 / 1 / 2
-BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R")  # 0.909-0.967
+# measured 20 Dec, snake.fit v4, synth.figure v4, IoU by exact areas (nodes/geometry.py; docs/snake.md
+# "The mocap walker"), seeds 0 / 1 / 2, snake.fit -> + snake.refine
+BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R", "forearm_R")
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.82,  # 0.874 / 0.903 / 0.856, 57% visible (the near shin hides its top)
-    "upper_arm_R": 0.80,  # 0.857 / 0.931 / 0.838: torso blotches taken for its boundary
-    "forearm_R": 0.85,  # 0.883 / 0.929 / 0.900: a thin limb lying on the torso
+    "foot_L": 0.82,  # 57% visible (the near shin hides its top)
+    "upper_arm_R": 0.81,  # 83% visible: the forearm hides its lower end
 }
 
 
 @pytest.mark.slow
 def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
-    """Mocap walker, seeds 0-2: which parts are >= 50% visible on frame 0 (shin_L 53%, foot_L
-    57%, torso 67%, thigh_R 74%, upper_arm_R 83%, shin_R 88%, foot_R and forearm_R 100%; thigh_L
-    26%, forearm_L 22%, upper_arm_L 0% are reported only), the five that meet the issue's 0.90
-    (measured 0.908-0.967) and floors under the three that do not (measured in BVH_SHORT), so a
-    change that makes them worse fails here. The full bound is test_bvh_walker_issue_bound."""
-    for seed, (ious, shown) in bvh_walker_fits.items():
+    """Mocap walker, seeds 0-2, the pipeline's outlines (snake.fit + snake.refine): which parts
+    are >= 50% visible on frame 0 (shin_L 53%, foot_L 57%, torso 67%, thigh_R 74%, upper_arm_R
+    83%, shin_R 88%, foot_R and forearm_R 100%; thigh_L 26%, forearm_L 22%, upper_arm_L 0% are
+    reported only), the six that meet the issue's 0.90 and floors under the two that do not
+    (BVH_SHORT), so a change that makes them worse fails here. The full bound is
+    test_bvh_walker_issue_bound."""
+    for seed, (_fitted, ious, shown) in bvh_walker_fits.items():
         counted = {n for n, v in shown.items() if v >= MIN_VISIBLE}
         assert counted == set(BVH_MEET_BOUND) | set(BVH_SHORT), f"seed {seed}: visible {shown}"
         for name in BVH_MEET_BOUND:
@@ -240,19 +247,37 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 
 
 @pytest.mark.slow
+def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
+    """snake.refine on the parts >= 50% visible, seeds 0-2 (24 part-seed pairs): IoU rises on
+    at least 18 and falls by at most 0.025 on any; the mean rises by at least 0.006 (measured
+    20 Dec: docs/snake.md "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on
+    seed 0."""
+    gains = []
+    for seed, (fitted, after, shown) in bvh_walker_fits.items():
+        for name, v in shown.items():
+            if v >= MIN_VISIBLE:
+                gains.append((after[name] - fitted[name], seed, name))
+    assert len(gains) == 24
+    assert sum(g > 0 for g, _, _ in gains) >= 18, sorted(gains)
+    assert min(gains)[0] >= -0.025, sorted(gains)
+    assert np.mean([g for g, _, _ in gains]) >= 0.006, sorted(gains)
+    assert bvh_walker_fits[0][0]["forearm_R"] < IOU_BOUND <= bvh_walker_fits[0][1]["forearm_R"]
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="forearm_R (0.883 / 0.929 / 0.900), upper_arm_R (0.857 / 0.931 / 0.838), foot_L "
-    "(0.874 / 0.903 / 0.856): thin limbs over the textured torso, the far foot under the near "
-    "shin; docs/snake.md 'The mocap walker'",
+    reason="foot_L (the near shin hides its top) and upper_arm_R (the near forearm hides its "
+    "lower end) on seeds 0 and 2: hidden boundaries are a guess; docs/snake.md 'The mocap "
+    "walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
-    0.90, seeds 0-2. Not met (3 of 8 parts below on seed 0, 2 on seed 2, 0 on seed 1); strict,
-    so it reports when a change meets it."""
+    0.90, seeds 0-2, on the pipeline's outlines. Not met; strict, so it reports when a change
+    meets it."""
     below = {
         (seed, n): round(ious[n], 3)
-        for seed, (ious, shown) in bvh_walker_fits.items()
+        for seed, (_fitted, ious, shown) in bvh_walker_fits.items()
         for n in ious
         if shown[n] >= MIN_VISIBLE and ious[n] < IOU_BOUND
     }
