@@ -314,6 +314,11 @@ def refine_outlines(
 def run_snake_refine(ctx, params: RefineParams, video, tracks: PartTracks):
     """The tracks with each part's first-frame polygon refined by where its pixels move with it."""
     T = len(tracks)
+    if tuple(tracks.size) != tuple(video.size):
+        raise NodeError(
+            f"snake.refine: the tracks were made on a {tracks.size[0]}x{tracks.size[1]} clip, "
+            f"the video is {video.width}x{video.height}"
+        )
     if tracks.start_frame + T > video.frame_count:
         raise NodeError(
             f"snake.refine: the tracks cover frames {tracks.start_frame}.."

@@ -187,7 +187,7 @@ def test_a_part_found_on_few_frames_is_left_as_fitted(bar_clip, ctx) -> None:
     }
 
 
-def test_node_keeps_the_motions_and_rejects_tracks_longer_than_the_clip(tmp_path, ctx) -> None:
+def test_node_keeps_the_motions_and_rejects_tracks_of_another_clip(tmp_path, ctx) -> None:
     frames, transforms = render_scene(12, with_block=False, seed=2)
     folder = tmp_path / "bar"
     folder.mkdir()
@@ -203,6 +203,10 @@ def test_node_keeps_the_motions_and_rejects_tracks_longer_than_the_clip(tmp_path
     longer = tracks_of({"bar": BAR}, {"bar": np.concatenate([transforms["bar"]] * 2)})
     with pytest.raises(NodeError, match="the tracks cover frames 0..23, the video has 12"):
         run_snake_refine(ctx, RefineParams(), video=video, tracks=longer)
+    other = tracks_of({"bar": BAR}, {"bar": transforms["bar"]})
+    other.size = (320, 240)
+    with pytest.raises(NodeError, match="made on a 320x240 clip, the video is 200x160"):
+        run_snake_refine(ctx, RefineParams(), video=video, tracks=other)
 
 
 @pytest.mark.slow
