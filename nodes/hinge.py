@@ -324,6 +324,37 @@ def grey_of(frame: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
 
 
+FRAME_CACHE_BYTES = 256 * 2**20  # grey frames kept between hinge_parts' passes over the clip
+
+
+def cached_greys(video_frames, budget: int = FRAME_CACHE_BYTES):
+    """``video_frames(start, stop)`` whose frames come back as uint8 grey, each decoded once while
+    they fit in ``budget`` bytes; the rest are decoded again on every pass. hinge_parts passes
+    over the clip once per candidate set and chain evaluation (39 times on the bvh walker)."""
+    store: dict[int, np.ndarray] = {}
+    used = 0
+
+    def frames(start: int, stop: int):
+        nonlocal used
+        source = None
+        for t in range(start, stop):
+            if source is None and t in store:
+                yield store[t]
+                continue
+            if source is None:
+                source = iter(video_frames(t, stop))  # decoding from here on
+            frame = next(source, None)
+            if frame is None:
+                return
+            grey = grey_of(frame)
+            if t not in store and used + grey.nbytes <= budget:
+                store[t] = grey
+                used += grey.nbytes
+            yield grey
+
+    return frames
+
+
 def blurred_grey(frame: np.ndarray, params: HingeParams) -> np.ndarray:
     """A frame as float32 grey, blurred by ``blur_sigma``: what the costs compare."""
     import cv2
@@ -1087,6 +1118,7 @@ def hinge_parts(
     report: dict = {"hinged": {}, "rejected": {}, "messages": []}
     points: dict[str, int] = {}
     hinged_frames: dict[str, np.ndarray] = {}
+    video_frames = cached_greys(video_frames)
     greys = appearance_greys(video_frames, tracks)
     nearer = possibly_nearer(names, tracks.occlusion)
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}

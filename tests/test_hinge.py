@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
 from engine.registry import NodeError
 from nodes.hinge import (
     HingeParams,
+    cached_greys,
     distinct_minimum,
     hinge_parts,
     hinge_transforms,
@@ -587,3 +589,29 @@ def test_angle_costs_of_many_joints_are_those_of_one_joint_each() -> None:
         for a, b in zip(many, one, strict=True):
             assert a.shape == (len(joints), len(grid)) and b.shape == (len(grid),)
             assert np.array_equal(a[u], b, equal_nan=True)
+
+
+def test_cached_greys_decode_each_frame_once_within_the_budget() -> None:
+    """hinge_parts' frames: the same uint8 greys as decoding every pass; a frame is decoded
+    once while the budget holds it, and past the budget the rest are decoded again each pass."""
+    rng = np.random.default_rng(0)
+    clip = [rng.integers(0, 256, (6, 8, 3), dtype=np.uint8) for _ in range(10)]
+    decoded: list[int] = []
+
+    def video_frames(start: int, stop: int):
+        for t in range(start, min(stop, len(clip))):
+            decoded.append(t)
+            yield clip[t]
+
+    grey = [cv2.cvtColor(f, cv2.COLOR_BGR2GRAY) for f in clip]
+    frames = cached_greys(video_frames)
+    assert all(np.array_equal(a, b) for a, b in zip(frames(0, 10), grey, strict=True))
+    assert [np.array_equal(a, grey[3]) for a in frames(3, 4)] == [True]
+    assert len(list(frames(0, 12))) == 10  # past the clip's end: the clip's frames
+    assert decoded == list(range(10))  # every frame decoded once
+    decoded.clear()
+    small = cached_greys(video_frames, budget=4 * 48)  # room for 4 frames of 6 x 8
+    assert len(list(small(0, 10))) == 10 and decoded == list(range(10))
+    decoded.clear()
+    assert all(np.array_equal(a, b) for a, b in zip(small(0, 10), grey, strict=True))
+    assert decoded == list(range(4, 10))  # frames 0-3 from the cache, then decoding from 4
