@@ -15,6 +15,7 @@ from engine.registry import NodeError
 from nodes.geometry import polygon_iou
 from nodes.outline_motion import RefineParams, refine_outlines, run_snake_refine
 from nodes.rigid import apply
+from nodes.snake import resample_closed
 from nodes.types import PartTracks
 from nodes.video import Video
 
@@ -117,8 +118,7 @@ def side_offsets(polygon: np.ndarray) -> dict[str, float]:
 
 
 def dense(polygon: np.ndarray) -> np.ndarray:
-    from nodes.snake import resample_closed
-
+    """The polygon's outline resampled 0.5 px apart."""
     return resample_closed(polygon, 0.5)
 
 
