@@ -73,7 +73,7 @@ def measure(figure: str, seed: int, texture: str, workdir: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument(
-        "--figures", nargs="*", default=["metronome", "contraption", "lamp", "walker"]
+        "--figures", nargs="*", default=["metronome", "pendulum", "contraption", "lamp", "walker"]
     )
     parser.add_argument("--seeds", nargs="*", type=int, default=[0, 1])
     parser.add_argument("--bvh-seeds", nargs="*", type=int, default=[0, 1, 2])
