@@ -209,26 +209,75 @@ def test_node_keeps_the_motions_and_rejects_tracks_of_another_clip(tmp_path, ctx
         run_snake_refine(ctx, RefineParams(), video=video, tracks=other)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("figure", ["walker", "contraption"])
-def test_synth_figures_refined_by_motion(figure: str, tmp_path) -> None:
-    """synth.figure (60 frames, 640x480, noise 3, h264, seed 0) through snake.fit, track.parts and
-    snake.refine: every part's IoU against its true frame-0 polygon rises or falls by at most
-    0.01, and the mean rises by at least 0.005 (measured 20 Dec: walker +0.008, its upper arm
-    -0.005, forearm 0.857 -> 0.871; contraption +0.010; docs/snake.md "Refined by motion")."""
+FIGURES_60 = ("metronome", "pendulum", "contraption", "lamp", "walker")
+# measured 20 Dec (bench/snake_refine.py, seed 0): mean gain per figure
+MEAN_GAIN = {
+    "metronome": 0.005,
+    "pendulum": 0.008,
+    "contraption": 0.010,
+    "lamp": 0.004,
+    "walker": 0.008,
+}
+
+
+@pytest.fixture(scope="module")
+def refined_synth(tmp_path_factory) -> dict[str, tuple[dict, dict]]:
+    """Per figure: (IoU per part of snake.fit, of snake.fit + snake.refine) against the true
+    frame-0 polygons; synth.figure 60 frames, 640x480, noise 3, h264, seed 0, as the pipelines
+    run them (snake.fit, track.parts, snake.refine)."""
     from nodes import synth
     from nodes.snake import SnakeParams, fit_contours
     from nodes.track import TrackParams, track_parts
 
-    params = synth.SynthParams(figure=figure, frames=60, noise_sigma=3.0, compression="h264")
-    video, contours, truth = synth.synthesize(params, tmp_path)
-    polygons = fit_contours(video.frame(0), contours, SnakeParams())
-    tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
-    refined, report = refine_outlines(video.frames(), tracks, RefineParams())
-    assert set(refined) == set(polygons), report
-    world = {n: truth.world_polygons[n][0] for n in polygons}
-    gains = {
-        n: polygon_iou(refined[n], world[n]) - polygon_iou(p, world[n]) for n, p in polygons.items()
-    }
+    out = {}
+    for figure in FIGURES_60:
+        params = synth.SynthParams(figure=figure, frames=60, noise_sigma=3.0, compression="h264")
+        video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(figure))
+        polygons = fit_contours(video.frame(0), contours, SnakeParams())
+        tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
+        refined, report = refine_outlines(video.frames(), tracks, RefineParams())
+        assert set(refined) == set(polygons), report  # every part found on most frames
+        world = {n: truth.world_polygons[n][0] for n in polygons}
+        out[figure] = (
+            {n: polygon_iou(p, world[n]) for n, p in polygons.items()},
+            {n: polygon_iou(refined[n], world[n]) for n in polygons},
+        )
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("figure", FIGURES_60)
+def test_synth_figures_refined_by_motion(refined_synth, figure: str) -> None:
+    """Every part's IoU rises or falls by at most 0.01, and the mean rises by at least 0.6 x the
+    measured gain (MEAN_GAIN; the walker's upper arm -0.005, the one part that falls;
+    docs/snake.md "Refined by motion")."""
+    fitted, refined = refined_synth[figure]
+    gains = {n: refined[n] - fitted[n] for n in fitted}
     assert min(gains.values()) >= -0.01, gains
-    assert np.mean(list(gains.values())) >= 0.005, gains
+    assert np.mean(list(gains.values())) >= 0.6 * MEAN_GAIN[figure], gains
+
+
+@pytest.mark.slow
+def test_synth_figures_on_60_frame_clips_meet_the_bound_but_the_walkers_forearm(
+    refined_synth,
+) -> None:
+    """The issue's bound (IoU >= 0.90 per part) on the pipelines' outlines of 60-frame clips:
+    every part of the five figures (measured 0.922-0.992) but the walker's forearm, whose frame-0
+    pose lies on the upper arm and the torso (0.857 fitted, 0.871 refined; floor 0.84)."""
+    for figure, (_fitted, refined) in refined_synth.items():
+        for name, iou in refined.items():
+            if (figure, name) == ("walker", "forearm"):
+                assert iou >= 0.84, iou
+            else:
+                assert iou >= 0.90, (figure, name, iou)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the snake takes edges 3-6 px outside both ends of the forearm (the elbow end lies on "
+    "the upper arm, alike in colour and, near the joint, in motion); docs/snake.md 'Refined by "
+    "motion'",
+)
+def test_walker_forearm_on_a_60_frame_clip_meets_the_bound(refined_synth) -> None:
+    assert refined_synth["walker"][1]["forearm"] >= 0.90
