@@ -202,9 +202,8 @@ def motion_boundary(
     K = profile.shape[1]
     crossing = np.zeros((len(points), K - 1), bool)
     for j in range(run - 1, K - 1 - run):
-        crossing[:, j] = above[:, j - run + 1 : j + 1].all(1) & ~above[:, j + 1 : j + 1 + run].any(
-            1
-        )
+        outer, inner = above[:, j - run + 1 : j + 1], above[:, j + 1 : j + 1 + run]
+        crossing[:, j] = outer.all(axis=1) & ~inner.any(axis=1)
     measured = ~missing.any(axis=1) & (outside - inside >= min_contrast) & crossing.any(axis=1)
     # the innermost crossing: nearer parts' blur and flat background lie outside it
     j = crossing.shape[1] - 1 - np.argmax(crossing[:, ::-1], axis=1)
@@ -249,8 +248,6 @@ def refine_outlines(
     plan: dict[str, np.ndarray] = {}
     report: dict[str, dict] = {}
     for name in tracks.names:
-        # a nearer part's pose on its lost frames is the tracker's guess; the median over frames
-        # outvotes the few where it is wrong
         found = ~tracks.lost[name].astype(bool)
         rows = frames_to_compare(found, params.max_frames)
         if found.mean() < params.min_found or len(rows) < MIN_FRAMES:
@@ -264,18 +261,21 @@ def refine_outlines(
         plan[name] = rows
     boxes = {n: crop_box(tracks.reference[n], pad) for n in plan}
     stacks = {n: [] for n in plan}
-    wanted = {int(r) for rows in plan.values() for r in rows}
+    wanted = {n: set(rows.tolist()) for n, rows in plan.items()}
+    # a nearer part's pose on its lost frames is the tracker's guess; the median over frames
+    # outvotes the few where it is wrong
+    tracked = {o: tracks.polygons(o) for n in plan for o in nearer[n]}  # (T, K, 2) each
     for t, frame in enumerate(frames):
         if t >= T:
             break
-        if t not in wanted:
+        if not any(t in rows for rows in wanted.values()):
             continue
         grey = (frame.astype(np.float32) @ GREY_WEIGHTS) if frame.ndim == 3 else frame
         grey = np.ascontiguousarray(grey, dtype=np.float32)
-        for name, rows in plan.items():
+        for name, rows in wanted.items():
             if t not in rows:
                 continue
-            occluders = [tracks.polygons(o)[t] for o in nearer[name]]
+            occluders = [tracked[o][t] for o in nearer[name]]
             origin, size = boxes[name]
             stacks[name].append(
                 carried_back(grey, tracks.transforms[name][t], origin, size, occluders)
