@@ -20,37 +20,13 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nodes.geometry import polygon_iou  # noqa: E402
-from nodes.outline_motion import (  # noqa: E402
-    GREY_WEIGHTS,
-    RefineParams,
-    carried_back,
-    crop_box,
-    frames_to_compare,
-    nearer_parts,
-    refine_outlines,
-    stability_spread,
-)
+from nodes.outline_motion import RefineParams, part_spreads, refine_outlines  # noqa: E402
 from nodes.snake import SnakeParams, fit_contours  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 
 SCALE = 6
 PARTS = ("foot_near", "shin_near", "forearm")
-
-
-def spread_of(name, tracks, frames, params: RefineParams):
-    near = nearer_parts(tracks.names, tracks.occlusion)[name]
-    rows = frames_to_compare(~tracks.lost[name], params.max_frames)
-    origin, size = crop_box(tracks.reference[name], params.reach + 4.0)
-    stack, usable = [], []
-    for t in rows:
-        grey = np.ascontiguousarray(frames[t].astype(np.float32) @ GREY_WEIGHTS)
-        J, U = carried_back(
-            grey, tracks.transforms[name][t], origin, size, [tracks.polygons(o)[t] for o in near]
-        )
-        stack.append(J)
-        usable.append(U)
-    return stability_spread(np.stack(stack), np.stack(usable), max(5, len(rows) // 4)), origin
 
 
 def draw(img: np.ndarray, polygon: np.ndarray, origin: np.ndarray, colour) -> None:
@@ -67,9 +43,10 @@ def main() -> None:
     tracks = track_parts(iter(frames), fitted, TrackParams(), fps=video.fps)
     refine = RefineParams()
     refined, _ = refine_outlines(iter(frames), tracks, refine)
+    spreads, _ = part_spreads(iter(frames), tracks, refine)
     rows = []
     for name in PARTS:
-        spread, origin = spread_of(name, tracks, frames, refine)
+        spread, origin, _n = spreads[name]
         h, w = spread.shape
         x0, y0 = int(origin[0]), int(origin[1])
         crop = np.zeros((h, w, 3), np.uint8)

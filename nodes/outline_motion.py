@@ -218,23 +218,72 @@ def blended_outline(
     points: np.ndarray,
     normals: np.ndarray,
     shift: np.ndarray,
-    measured: np.ndarray,
+    used: np.ndarray,
     params: RefineParams,
 ) -> np.ndarray:
     """The outline moved by ``weight`` x the smoothed shift: a running median (+-window) of the
-    measured shifts, relaxing to 0 over stretches with none (hidden_length), a running mean
+    ``used`` shifts, relaxing to 0 over stretches with none (hidden_length), a running mean
     (+-window/2). Returns the polygon, simplified at 0.1 px as snake.fit's."""
     n = len(points)
-    ok = measured & (np.abs(shift) <= params.max_shift)
-    if ok.sum() < 3:
+    if used.sum() < 3:
         return simplify(points, 0.1)
     index = (np.arange(n)[:, None] + np.arange(-params.window, params.window + 1)[None]) % n
-    median = np.median(circular_interp(shift, ok)[index], axis=1)
-    filled = bridge_fill(median, ok, 0.0, params.hidden_length)
+    median = np.median(circular_interp(shift, used)[index], axis=1)
+    filled = bridge_fill(median, used, 0.0, params.hidden_length)
     half = max(1, params.window // 2)
     mean_index = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None]) % n
     smooth = filled[mean_index].mean(axis=1)
     return simplify(points + params.weight * smooth[:, None] * normals, 0.1)
+
+
+def part_spreads(
+    frames, tracks: PartTracks, params: RefineParams
+) -> tuple[dict[str, tuple[np.ndarray, np.ndarray, int]], dict[str, dict]]:
+    """One pass over ``frames`` (BGR, the tracks' rows in order): per part found often enough,
+    (spread (h, w) over its first-frame box, the box's origin (2,) px, frames compared); and,
+    per part left out, why."""
+    T = len(tracks)
+    nearer = nearer_parts(tracks.names, tracks.occlusion)
+    plan: dict[str, set[int]] = {}
+    skipped: dict[str, dict] = {}
+    for name in tracks.names:
+        found = ~tracks.lost[name].astype(bool)
+        rows = frames_to_compare(found, params.max_frames)
+        if found.mean() < params.min_found or len(rows) < MIN_FRAMES:
+            skipped[name] = {
+                "refined": False,
+                "frames": int(found.sum()),
+                "why": f"found on {int(found.sum())} of {T} frames (needs {params.min_found:.0%} "
+                f"and at least {MIN_FRAMES})",
+            }
+            continue
+        plan[name] = set(rows.tolist())
+    boxes = {n: crop_box(tracks.reference[n], params.reach + 4.0) for n in plan}
+    stacks: dict[str, list] = {n: [] for n in plan}
+    # a nearer part's pose on its lost frames is the tracker's guess; the median over frames
+    # outvotes the few where it is wrong
+    tracked = {o: tracks.polygons(o) for n in plan for o in nearer[n]}  # (T, K, 2) each
+    for t, frame in enumerate(frames):
+        if t >= T:
+            break
+        if not any(t in rows for rows in plan.values()):
+            continue
+        grey = (frame.astype(np.float32) @ GREY_WEIGHTS) if frame.ndim == 3 else frame
+        grey = np.ascontiguousarray(grey, dtype=np.float32)
+        for name, rows in plan.items():
+            if t in rows:
+                origin, size = boxes[name]
+                occluders = [tracked[o][t] for o in nearer[name]]
+                stacks[name].append(
+                    carried_back(grey, tracks.transforms[name][t], origin, size, occluders)
+                )
+    spreads = {}
+    for name, rows in plan.items():
+        J = np.stack([j for j, _ in stacks[name]])
+        usable = np.stack([u for _, u in stacks[name]])
+        spread = stability_spread(J, usable, max(5, len(rows) // 4))
+        spreads[name] = (spread, boxes[name][0], len(rows))
+    return spreads, skipped
 
 
 def refine_outlines(
@@ -242,66 +291,25 @@ def refine_outlines(
 ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
     """Every part's first-frame polygon refined by its motion over ``frames`` (BGR, the tracks'
     rows in order). Returns (part -> polygon, part -> report)."""
-    T = len(tracks)
-    nearer = nearer_parts(tracks.names, tracks.occlusion)
-    pad = params.reach + 4.0
-    plan: dict[str, np.ndarray] = {}
-    report: dict[str, dict] = {}
-    for name in tracks.names:
-        found = ~tracks.lost[name].astype(bool)
-        rows = frames_to_compare(found, params.max_frames)
-        if found.mean() < params.min_found or len(rows) < MIN_FRAMES:
-            report[name] = {
-                "refined": False,
-                "frames": int(found.sum()),
-                "why": f"found on {int(found.sum())} of {T} frames (needs {params.min_found:.0%} "
-                f"and at least {MIN_FRAMES})",
-            }
-            continue
-        plan[name] = rows
-    boxes = {n: crop_box(tracks.reference[n], pad) for n in plan}
-    stacks = {n: [] for n in plan}
-    wanted = {n: set(rows.tolist()) for n, rows in plan.items()}
-    # a nearer part's pose on its lost frames is the tracker's guess; the median over frames
-    # outvotes the few where it is wrong
-    tracked = {o: tracks.polygons(o) for n in plan for o in nearer[n]}  # (T, K, 2) each
-    for t, frame in enumerate(frames):
-        if t >= T:
-            break
-        if not any(t in rows for rows in wanted.values()):
-            continue
-        grey = (frame.astype(np.float32) @ GREY_WEIGHTS) if frame.ndim == 3 else frame
-        grey = np.ascontiguousarray(grey, dtype=np.float32)
-        for name, rows in wanted.items():
-            if t not in rows:
-                continue
-            occluders = [tracked[o][t] for o in nearer[name]]
-            origin, size = boxes[name]
-            stacks[name].append(
-                carried_back(grey, tracks.transforms[name][t], origin, size, occluders)
-            )
+    spreads, report = part_spreads(frames, tracks, params)
     polygons: dict[str, np.ndarray] = {}
-    for name, rows in plan.items():
-        J = np.stack([j for j, _ in stacks[name]])
-        usable = np.stack([u for _, u in stacks[name]])
-        spread = stability_spread(J, usable, max(5, len(rows) // 4))
-        origin, _size = boxes[name]
+    for name, (spread, origin, n_frames) in spreads.items():
+        reference = tracks.reference[name]
         points, normals, shift, measured = motion_boundary(
-            tracks.reference[name], spread, origin, params.reach, params.min_contrast
+            reference, spread, origin, params.reach, params.min_contrast
         )
-        polygons[name] = blended_outline(points, normals, shift, measured, params)
         used = measured & (np.abs(shift) <= params.max_shift)
+        polygons[name] = blended_outline(points, normals, shift, used, params)
         report[name] = {
             "refined": True,
-            "frames": int(len(rows)),
+            "frames": n_frames,
             "measured_fraction": round(float(used.mean()), 3),
             "median_shift_px": round(float(np.median(shift[used])), 3) if used.any() else 0.0,
             "area_change": round(
-                abs(polygon_area(polygons[name])) / abs(polygon_area(tracks.reference[name])) - 1.0,
-                4,
+                abs(polygon_area(polygons[name])) / abs(polygon_area(reference)) - 1.0, 4
             ),
         }
-    return polygons, report
+    return polygons, {n: report[n] for n in tracks.names}
 
 
 @node(
