@@ -201,7 +201,23 @@ def test_rendered_frames_deterministic_and_codec_paths(tmp_path) -> None:
     v2, c2, t2 = synthesize(params, tmp_path / "b")
     f1, f2 = list(v1.frames()), list(v2.frames())
     assert len(f1) == len(f2) == 10 and f1[0].shape == (240, 320, 3)
-    assert all(np.array_equal(a, b) for a, b in zip(f1, f2, strict=True))
+    differ = [
+        (i, int(np.abs(a.astype(int) - b).max()))
+        for i, (a, b) in enumerate(zip(f1, f2, strict=True))
+        if not np.array_equal(a, b)
+    ]
+    if differ:  # seen once in ~15 full runs (20 Dec): say where, to tell encoding from decoding
+        same_bytes = v1.path.read_bytes() == v2.path.read_bytes()
+        again = all(np.array_equal(a, b) for a, b in zip(f1, v1.frames(), strict=True))
+        rendered_twice = all(
+            np.array_equal(a, b)
+            for a, b in zip(render_frames(params, t1), render_frames(params, t2), strict=True)
+        )
+        raise AssertionError(
+            f"(frame, max |difference|) {differ}; the two MP4s are "
+            f"{'byte for byte the same' if same_bytes else 'different'}; clip a decoded again "
+            f"{'alike' if again else 'differently'}; the renders {'agree' if rendered_twice else 'differ'}"
+        )
     assert v1.content_hash == v2.content_hash and v1.owned
     rendered = list(render_frames(params, t1))
     err = np.mean([np.abs(a.astype(float) - b).mean() for a, b in zip(f1, rendered, strict=True)])
