@@ -22,6 +22,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from engine.registry import NodeError, node
+from nodes.depth_cues import MIN_VOTE_MARGIN, front_by_error, overlap_errors
 from nodes.hinge_chain import Chain, shoulder_at_length, solve_chain
 from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
 from nodes.parallel import each_frame
@@ -36,7 +37,6 @@ from nodes.pivots import (
     tracked_frames,
     transform_angles,
 )
-from nodes.track import MIN_VOTE_MARGIN, front_by_error, overlap_errors
 from nodes.types import PartTracks, PivotGraph
 
 

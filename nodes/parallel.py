@@ -1,4 +1,5 @@
-"""Per-frame work on the machine's cores: for loops over a clip whose frames are independent."""
+"""Per-frame work on the machine's cores: loops over a clip whose frames are independent
+(``each_frame``), and decoding run ahead of a loop whose frames are not (``prefetch``)."""
 
 from __future__ import annotations
 
@@ -34,3 +35,43 @@ def each_frame(
                 pending.popleft().result()
         while pending:
             pending.popleft().result()
+
+
+def prefetch(frames, depth: int = 4):
+    """Iterate ``frames`` with decoding run ahead in a background thread (PyAV and OpenCV release
+    the GIL), so decode overlaps tracking on a second core. Holds at most ``depth`` frames."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+    stop = threading.Event()
+
+    def produce() -> None:
+        try:
+            for frame in frames:
+                while not stop.is_set():
+                    try:
+                        q.put(frame, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(done)
+        except BaseException as exc:  # re-raised in the consumer
+            q.put(exc)
+
+    thread = threading.Thread(target=produce, name="track-decode", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        thread.join(timeout=5)

@@ -21,7 +21,6 @@ kept, as grey images.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -29,7 +28,19 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
+from nodes.crops import bbox, inside, raster
+from nodes.depth_cues import (
+    MIN_VOTE_MARGIN,
+    PRIOR_WEIGHT,
+    SMALL_OVERLAP_PX,
+    first_frame_depth,
+    front_by_error,
+    overlap_errors,
+)
+from nodes.features import harris_corners, lucas_kanade, reference_points
 from nodes.geometry import polygon_area, polygon_iou
+from nodes.kalman import PoseKalman
+from nodes.parallel import prefetch
 from nodes.rigid import (
     apply,
     compose,
@@ -278,43 +289,6 @@ class TrackParams(BaseModel):
     )
 
 
-# --- small geometry helpers -------------------------------------------------------------------
-def bbox(points: np.ndarray, margin: float, size: tuple[int, int]) -> tuple[int, int, int, int]:
-    """Integer box (x0, y0, x1, y1), end exclusive, around points grown by margin, clipped."""
-    w, h = size
-    lo, hi = points.min(0), points.max(0)
-    # plain Python on the four scalars: np.clip per scalar cost more than the whole box
-    x0 = min(max(math.floor(lo[0] - margin), 0), w)
-    y0 = min(max(math.floor(lo[1] - margin), 0), h)
-    x1 = min(max(math.ceil(hi[0] + margin) + 1, 0), w)
-    y1 = min(max(math.ceil(hi[1] + margin) + 1, 0), h)
-    return x0, y0, x1, y1
-
-
-def raster(polys: list[np.ndarray], box: tuple[int, int, int, int]) -> np.ndarray:
-    """uint8 mask (255 inside any of the polygons) over the box."""
-    import cv2
-
-    x0, y0, x1, y1 = box
-    mask = np.zeros((max(y1 - y0, 1), max(x1 - x0, 1)), np.uint8)
-    shift = 4
-    pts = [np.round((p - [x0, y0]) * (1 << shift)).astype(np.int32) for p in polys]
-    for poly in pts:  # one call per polygon: fillPoly fills a list even-odd (overlaps left empty)
-        cv2.fillPoly(mask, [poly], 255, lineType=cv2.LINE_8, shift=shift)
-    return mask
-
-
-def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
-    """(N,) bool: points (image coords) falling on nonzero pixels of a mask over ``box``."""
-    x0, y0, x1, y1 = box
-    ix = np.floor(points[:, 0] + 0.5).astype(int) - x0
-    iy = np.floor(points[:, 1] + 0.5).astype(int) - y0
-    ok = (ix >= 0) & (iy >= 0) & (ix < mask.shape[1]) & (iy < mask.shape[0])
-    out = np.zeros(len(points), bool)
-    out[ok] = mask[iy[ok], ix[ok]] > 0
-    return out
-
-
 # silhouette tracking (TrackParams.silhouette): a silhouette fit's centroid is noisier than an
 # appearance fit's; its Kalman update uses this x the measurement noise (measured on
 # pendulum_globe: 5 and 10 give the same track; 1 lost the ball at its turning points with an
@@ -322,9 +296,6 @@ def inside(points: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int])
 SILHOUETTE_NOISE = 5.0
 SILHOUETTE_RATIO = 0.5  # colour bins less than this part-vs-scene ratio score 0
 SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projections before their edges are taken
-PRIOR_WEIGHT = 3  # the frame-0 boundary cue counts as this many frames of overlap votes
-MIN_VOTE_MARGIN = 2  # a depth order is believed once it leads by this many votes
-SMALL_OVERLAP_PX = 8  # informative pixels below which an overlap is not even pooled
 
 
 def silhouette_edges(bp: np.ndarray) -> np.ndarray:
@@ -339,211 +310,6 @@ def silhouette_edges(bp: np.ndarray) -> np.ndarray:
     gx = cv2.Sobel(b, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(b, cv2.CV_32F, 0, 1, ksize=3)
     return np.sqrt(gx * gx + gy * gy)
-
-
-def boundary_contrast(
-    smooth: np.ndarray,
-    poly: np.ndarray,
-    other: np.ndarray,
-    offset: float = 3.0,
-    spacing: float = 2.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Colour contrast across ``poly``'s outline where it runs inside ``other`` (and across a line
-    ``2 * offset`` px further inside ``poly``, as the texture's own baseline).
-
-    ``smooth`` is a box-filtered BGR float image. Returns (edge, baseline) contrasts per sample
-    (grey levels). If ``poly`` is in front of ``other``, its outline separates two different
-    textures there; if it is behind, the outline is invisible and the edge contrast is no stronger
-    than the baseline.
-    """
-    import cv2
-
-    h, w = smooth.shape[:2]
-    pts, normals = [], []
-    sign = 1.0 if _signed_area(poly) > 0 else -1.0  # outward normal direction for either winding
-    for a, b in zip(poly, np.roll(poly, -1, 0), strict=True):
-        d = b - a
-        length = float(np.hypot(*d))
-        if length < 1e-6:
-            continue
-        k = max(int(length / spacing), 1)
-        u = (np.arange(k) + 0.5) / k
-        pts.append(a + u[:, None] * d)
-        n = np.array([d[1], -d[0]]) / length * sign
-        normals.append(np.broadcast_to(n, (k, 2)))
-    if not pts:
-        return np.zeros(0), np.zeros(0)
-    p = np.vstack(pts)
-    n = np.vstack(normals)
-    contour = other.astype(np.float32).reshape(-1, 1, 2)
-    depth = np.array([cv2.pointPolygonTest(contour, (float(x), float(y)), True) for x, y in p])
-    margin = 2 * offset + 2
-    ok = depth > margin
-    ok &= (p[:, 0] > margin + 3 * offset) & (p[:, 0] < w - margin - 3 * offset)
-    ok &= (p[:, 1] > margin + 3 * offset) & (p[:, 1] < h - margin - 3 * offset)
-    p, n = p[ok], n[ok]
-    if len(p) == 0:
-        return np.zeros(0), np.zeros(0)
-
-    def sample(q: np.ndarray) -> np.ndarray:
-        ix = np.clip(np.round(q[:, 0]).astype(int), 0, w - 1)
-        iy = np.clip(np.round(q[:, 1]).astype(int), 0, h - 1)
-        return smooth[iy, ix]
-
-    outside, inside1, inside2 = (
-        sample(p + offset * n),
-        sample(p - offset * n),
-        sample(p - 3 * offset * n),
-    )
-    edge = np.linalg.norm(outside - inside1, axis=1)
-    baseline = np.linalg.norm(inside1 - inside2, axis=1)
-    return edge, baseline
-
-
-def _signed_area(poly: np.ndarray) -> float:
-    x, y = poly[:, 0], poly[:, 1]
-    # image coords (y down): positive for clockwise-on-screen polygons (outward normal (dy, -dx))
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
-
-
-# frame-0 cue, one outline inside the other: its edge contrast over the texture's baseline above
-# EDGE_SEEN: it is in front; below EDGE_UNSEEN: behind. Measured on the first frames of 6 figures x
-# 5 seeds (107-111 pairs decided): EDGE_UNSEEN 0.8 and 0.85 both make 8 wrong calls (thighs at the
-# hip), 0.85 one more right one (the bvh walker's far upper arm, wholly behind the torso: 0.81;
-# undecided, track.parts followed the torso's texture with it); 0.9 makes 3 more wrong calls
-EDGE_SEEN = 1.3
-EDGE_UNSEEN = 0.85
-
-
-def first_frame_depth(
-    frame: np.ndarray, polygons: dict[str, np.ndarray], names: list[str], min_samples: int = 6
-) -> np.ndarray:
-    """Frame-0 depth guess per overlapping pair from which outline is visible inside the overlap.
-
-    Returns (n, n) int: prior[i, j] = 1 when part i looks in front of part j on the first frame.
-    """
-    import cv2
-
-    smooth = cv2.blur(frame.astype(np.float32), (5, 5))
-    n = len(names)
-    prior = np.zeros((n, n), np.int64)
-    for i, a in enumerate(names):
-        for j in range(i + 1, n):
-            b = names[j]
-            pa, pb = polygons[a], polygons[b]
-            if np.any(np.minimum(pa.max(0), pb.max(0)) - np.maximum(pa.min(0), pb.min(0)) < 4):
-                continue
-            score = []
-            for poly, other in ((pa, pb), (pb, pa)):
-                edge, baseline = boundary_contrast(smooth, poly, other)
-                if len(edge) < min_samples:
-                    score.append(None)
-                else:
-                    score.append(float(np.median(edge)) / (float(np.median(baseline)) + 2.0))
-            sa, sb = score
-            if sa is not None and sb is not None:
-                if max(sa, sb) > 1.2 * min(sa, sb):
-                    prior[(i, j) if sa > sb else (j, i)] = 1
-            elif sa is not None or sb is not None:
-                k, other_k, s_k = (i, j, sa) if sa is not None else (j, i, sb)
-                if s_k > EDGE_SEEN:
-                    prior[k, other_k] = 1
-                elif s_k < EDGE_UNSEEN:
-                    prior[other_k, k] = 1
-    return prior
-
-
-def overlap_errors(
-    gray: np.ndarray,
-    ref_a: np.ndarray,
-    ref_b: np.ndarray,
-    poly_a: np.ndarray,
-    poly_b: np.ndarray,
-    A_a: np.ndarray,
-    A_b: np.ndarray,
-) -> tuple[int, int, float, float] | None:
-    """Depth evidence where two parts' current polygons (image px) overlap, each eroded by 1 px:
-    (overlap pixels, informative pixels, mean |frame - a's frame-0 pixels fetched through A_a|,
-    the same for b) over the informative pixels, those the two motions (2x3, frame 0 -> now) send
-    to frame-0 places more than 1.5 px apart: there the front part's reference matches the
-    frame and the hidden one's does not, whatever the order on frame 0. ``ref_a``, ``ref_b``: each
-    part's appearance in frame-0 coordinates (frame 0's grey for parts outlined there). Errors in
-    grey levels, NaN without informative pixels; None where the boxes barely overlap. Grey images
-    uint8."""
-    import cv2
-
-    lo = np.maximum(poly_a.min(0), poly_b.min(0))
-    hi = np.minimum(poly_a.max(0), poly_b.max(0))
-    if np.any(hi - lo < 2):
-        return None
-    box = bbox(np.array([lo, hi]), 1, gray.shape[1::-1])
-    x0, y0, x1, y1 = box
-    if x1 - x0 < 3 or y1 - y0 < 3:
-        return None
-    kernel = np.ones((3, 3), np.uint8)
-    overlap = (cv2.erode(raster([poly_a], box), kernel) > 0) & (
-        cv2.erode(raster([poly_b], box), kernel) > 0
-    )
-    ys, xs = np.nonzero(overlap)
-    pix = np.stack([xs + x0, ys + y0], 1).astype(np.float64)
-    back_a, back_b = apply(invert(A_a), pix), apply(invert(A_b), pix)
-    informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
-    n_info = int(np.count_nonzero(informative))
-    if n_info == 0:
-        return len(xs), 0, np.nan, np.nan
-    cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
-    errors = []
-    for back, ref_gray in ((back_a[informative], ref_a), (back_b[informative], ref_b)):
-        mx = back[:, 0].astype(np.float32).reshape(1, -1)
-        my = back[:, 1].astype(np.float32).reshape(1, -1)
-        ref = cv2.remap(ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)
-        errors.append(float(np.mean(np.abs(cur - ref.astype(np.float32)))))
-    return len(xs), n_info, errors[0], errors[1]
-
-
-def front_by_error(error_a: float, error_b: float) -> int:
-    """1 when a is in front (its reference matches the overlap clearly better: by max(1.5, 20%)
-    grey levels), -1 when b is, 0 when neither."""
-    if abs(error_a - error_b) > max(1.5, 0.2 * max(error_a, error_b)):
-        return 1 if error_a < error_b else -1
-    return 0
-
-
-# --- Kalman filter: constant acceleration per pose parameter (paper eq. 2) ----------------------
-@dataclass
-class PoseKalman:
-    """Constant-acceleration filters on (x, y, theta, log_scale) of a part, steps of 1 frame.
-
-    Units: px, rad, log scale; per frame. ``scale`` converts the px noises to each parameter.
-    """
-
-    jerk: np.ndarray  # (4,) process std per parameter
-    measurement: np.ndarray  # (4,) measurement std per parameter
-    x: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
-    P: np.ndarray = field(default_factory=lambda: np.tile(np.eye(3) * 1e3, (4, 1, 1)))
-
-    F = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]])
-    Q1 = np.array([[1 / 20, 1 / 8, 1 / 6], [1 / 8, 1 / 3, 1 / 2], [1 / 6, 1 / 2, 1.0]])
-
-    def reset(self, z: np.ndarray) -> None:
-        self.x = np.zeros((4, 3))
-        self.x[:, 0] = z
-        self.P = np.zeros((4, 3, 3))
-        self.P[:, 0, 0] = self.measurement**2
-        self.P[:, 1, 1] = (10 * self.jerk) ** 2
-        self.P[:, 2, 2] = (10 * self.jerk) ** 2
-
-    def predict(self) -> np.ndarray:
-        self.x = self.x @ self.F.T
-        self.P = self.F @ self.P @ self.F.T + self.Q1[None] * (self.jerk**2)[:, None, None]
-        return self.x[:, 0].copy()
-
-    def update(self, z: np.ndarray) -> None:
-        S = self.P[:, 0, 0] + self.measurement**2  # (4,)
-        K = self.P[:, :, 0] / S[:, None]  # (4, 3)
-        innovation = z - self.x[:, 0]
-        self.x = self.x + K * innovation[:, None]
-        self.P = self.P - K[:, :, None] * self.P[:, None, 0, :]
 
 
 # --- per-part state -------------------------------------------------------------------------------
@@ -598,97 +364,6 @@ class Fit:
     correlation: float = 0.0  # ZNCC of the warped reference with the pixels
     points: np.ndarray | None = None  # inlier matches' positions in this frame (image coords)
     spread: float = 0.0  # RMS distance of the inliers (frame-0 positions) from their centroid (px)
-
-
-def harris_corners(
-    gray: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int], params: TrackParams
-) -> np.ndarray:
-    """Harris corners (image coords, (N, 2) float32) of ``gray`` inside ``mask`` over ``box``."""
-    import cv2
-
-    x0, y0, x1, y1 = box
-    pts = cv2.goodFeaturesToTrack(
-        gray[y0:y1, x0:x1],
-        maxCorners=params.max_corners,
-        qualityLevel=params.corner_quality,
-        minDistance=params.corner_spacing,
-        mask=mask,
-        blockSize=5,
-        useHarrisDetector=True,
-        k=0.04,
-    )
-    if pts is None:
-        return np.zeros((0, 2), np.float32)
-    pts = pts.reshape(-1, 2)
-    # an absolute floor: in a flat region the relative threshold alone would keep noise "corners"
-    strength = cv2.cornerMinEigenVal(gray[y0:y1, x0:x1], 5, 3)
-    ix, iy = np.round(pts).astype(int).T
-    pts = pts[strength[iy, ix] >= params.min_corner_strength]
-    return pts + np.array([x0, y0], np.float32)
-
-
-def reference_points(
-    gray: np.ndarray,
-    mask: np.ndarray,
-    box: tuple[int, int, int, int],
-    params: TrackParams,
-    corners: np.ndarray,
-) -> np.ndarray:
-    """Points aligned against the reference: the Harris corners plus a grid (``grid_spacing``) of
-    well-textured pixels (Shi-Tomasi strength >= 2x the corner floor) inside ``mask``.
-
-    The grid makes small or half-hidden parts, which have few true corners, well constrained.
-    Image coordinates (N, 2) float64.
-    """
-    import cv2
-
-    x0, y0, x1, y1 = box
-    pts = [np.asarray(corners, np.float64).reshape(-1, 2)]
-    step = params.grid_spacing
-    if step > 0:
-        # small (or mostly hidden) parts get a finer grid: aim for ~80 points
-        step = int(np.clip(np.sqrt(np.count_nonzero(mask) / 80.0), 3, step))
-        strength = cv2.cornerMinEigenVal(gray[y0:y1, x0:x1], 5, 3)
-        inner = cv2.erode(mask, np.ones((3, 3), np.uint8))
-        gy, gx = np.mgrid[step // 2 : y1 - y0 : step, step // 2 : x1 - x0 : step]
-        gx, gy = gx.ravel(), gy.ravel()
-        ok = (inner[gy, gx] > 0) & (strength[gy, gx] >= 2 * params.min_corner_strength)
-        grid = np.stack([gx[ok] + x0, gy[ok] + y0], 1).astype(np.float64)
-        if len(pts[0]) and len(grid):
-            d2 = ((grid[:, None, :] - pts[0][None, :, :]) ** 2).sum(-1).min(1)
-            grid = grid[d2 > 4.0]
-        pts.append(grid)
-    out = np.vstack(pts)
-    if len(out) > params.max_points:
-        keep = np.linspace(0, len(out) - 1, params.max_points).round().astype(int)
-        out = out[keep]
-    return out
-
-
-def lucas_kanade(
-    img0: np.ndarray,
-    img1: np.ndarray,
-    p0: np.ndarray,
-    p1_guess: np.ndarray,
-    params: TrackParams,
-    levels: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Pyramidal LK from img0 at p0 to img1, seeded at p1_guess (all in the images' coords)."""
-    import cv2
-
-    if len(p0) == 0:
-        return p1_guess.astype(np.float32), np.zeros(0, bool)
-    p1, status, _err = cv2.calcOpticalFlowPyrLK(
-        img0,
-        img1,
-        p0.astype(np.float32).reshape(-1, 1, 2),
-        p1_guess.astype(np.float32).reshape(-1, 1, 2).copy(),
-        winSize=(params.window, params.window),
-        maxLevel=levels,
-        criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.02),
-        flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-    )
-    return p1.reshape(-1, 2), status.reshape(-1).astype(bool)
 
 
 class Tracker:
@@ -1565,46 +1240,6 @@ class Tracker:
             meta={"events": events, "carried_by": dict(self.carried_by)},
             reference_frame={k: r for k, r in self.reference_row.items() if r},
         )
-
-
-def prefetch(frames, depth: int = 4):
-    """Iterate ``frames`` with decoding run ahead in a background thread (PyAV and OpenCV release
-    the GIL), so decode overlaps tracking on a second core. Holds at most ``depth`` frames."""
-    import queue
-    import threading
-
-    q: queue.Queue = queue.Queue(maxsize=depth)
-    done = object()
-    stop = threading.Event()
-
-    def produce() -> None:
-        try:
-            for frame in frames:
-                while not stop.is_set():
-                    try:
-                        q.put(frame, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
-                    return
-            q.put(done)
-        except BaseException as exc:  # re-raised in the consumer
-            q.put(exc)
-
-    thread = threading.Thread(target=produce, name="track-decode", daemon=True)
-    thread.start()
-    try:
-        while True:
-            item = q.get()
-            if item is done:
-                return
-            if isinstance(item, BaseException):
-                raise item
-            yield item
-    finally:
-        stop.set()
-        thread.join(timeout=5)
 
 
 def track_parts(

@@ -304,7 +304,7 @@ def shirt_flow_path(video, polygon: np.ndarray, rows: tuple[int, int], window: i
     with track.parts. NaN once a tenth of the region is off the frame."""
     import cv2
 
-    from nodes.track import raster
+    from nodes.crops import raster
 
     w, h = video.size
     mask = raster([polygon], (0, 0, w, h))

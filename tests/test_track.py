@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 
 from engine.registry import NodeError
+from nodes.depth_cues import first_frame_depth
+from nodes.kalman import PoseKalman
 from nodes.rigid import apply, fit_similarity, ransac_similarity, rotation_angle
 from nodes.synth import SynthParams, synthesize
-from nodes.track import PoseKalman, TrackParams, first_frame_depth, run_track_parts, track_parts
+from nodes.track import TrackParams, run_track_parts, track_parts
 from nodes.types import Contours
 from tests.track_clips import (
     ClipPart,
