@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -194,33 +195,28 @@ def test_rough_outlines_are_6_to_15_px_outside(figure: str) -> None:
 
 
 def test_rendered_frames_deterministic_and_codec_paths(tmp_path) -> None:
+    """The render is deterministic (the same frames twice; another seed, other frames); the
+    lossless clip decodes to it bit for bit; the H.264 clip decodes within a few grey levels of it
+    and its content hash is that of its bytes. Two H.264 encodes of the same frames are not
+    asserted to be the same bytes: here libx264 (PyAV 18.1.1) gives other bytes for about 1 encode
+    in 300 of the same input, and at times for most of them (bench/codec_determinism.py;
+    docs/architecture.md "Codecs"). This test asserted it until 20 Dec and failed about once in 15
+    suites."""
     params = SynthParams(
         figure="walker", width=320, height=240, frames=10, noise_sigma=3, flicker=0.1
     )
-    v1, c1, t1 = synthesize(params, tmp_path / "a")
-    v2, c2, t2 = synthesize(params, tmp_path / "b")
-    f1, f2 = list(v1.frames()), list(v2.frames())
-    assert len(f1) == len(f2) == 10 and f1[0].shape == (240, 320, 3)
-    differ = [
-        (i, int(np.abs(a.astype(int) - b).max()))
-        for i, (a, b) in enumerate(zip(f1, f2, strict=True))
-        if not np.array_equal(a, b)
-    ]
-    if differ:  # seen once in ~15 full runs (20 Dec): say where, to tell encoding from decoding
-        same_bytes = v1.path.read_bytes() == v2.path.read_bytes()
-        again = all(np.array_equal(a, b) for a, b in zip(f1, v1.frames(), strict=True))
-        rendered_twice = all(
-            np.array_equal(a, b)
-            for a, b in zip(render_frames(params, t1), render_frames(params, t2), strict=True)
-        )
-        raise AssertionError(
-            f"(frame, max |difference|) {differ}; the two MP4s are "
-            f"{'byte for byte the same' if same_bytes else 'different'}; clip a decoded again "
-            f"{'alike' if again else 'differently'}; the renders {'agree' if rendered_twice else 'differ'}"
-        )
-    assert v1.content_hash == v2.content_hash and v1.owned
-    rendered = list(render_frames(params, t1))
-    err = np.mean([np.abs(a.astype(float) - b).mean() for a, b in zip(f1, rendered, strict=True)])
+    rendered = list(render_frames(params, figure_truth(params)))
+    assert all(
+        np.array_equal(a, b)
+        for a, b in zip(rendered, render_frames(params, figure_truth(params)), strict=True)
+    )
+    video, _contours, _truth = synthesize(params, tmp_path / "a")
+    decoded = list(video.frames())
+    assert len(decoded) == 10 and decoded[0].shape == (240, 320, 3) and video.owned
+    assert video.content_hash == hashlib.sha256(video.path.read_bytes()).hexdigest()
+    err = np.mean(
+        [np.abs(a.astype(float) - b).mean() for a, b in zip(decoded, rendered, strict=True)]
+    )
     assert 0 < err < 6, f"H.264 decode differs from the render by {err:.2f} grey levels"
     lossless = params.model_copy(update={"compression": "none"})
     v3, _, _ = synthesize(lossless, tmp_path / "c")
