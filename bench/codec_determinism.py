@@ -31,6 +31,18 @@ sys.path.insert(0, str(REPO))
 import nodes.video as video  # noqa: E402
 from nodes.synth import SynthParams, figure_truth, render_frames  # noqa: E402
 
+_init = video.VideoWriter.__init__
+
+
+def encoder_threads(threads: int) -> None:
+    """Make every VideoWriter encode with ``threads`` libx264 threads."""
+
+    def init(self, *args, **kwargs) -> None:
+        _init(self, *args, **kwargs)
+        self._stream.thread_count = threads
+
+    video.VideoWriter.__init__ = init
+
 
 def encode(frames: list, path: Path, fps: float, crf: int) -> bytes:
     h, w = frames[0].shape[:2]
@@ -46,13 +58,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2, help="libx264 threads")
     parser.add_argument("--flicker", type=float, default=0.0, help="synth.figure flicker")
     args = parser.parse_args()
-    original_init = video.VideoWriter.__init__
-
-    def init(self, *a, **k) -> None:
-        original_init(self, *a, **k)
-        self._stream.thread_count = args.threads
-
-    video.VideoWriter.__init__ = init
+    encoder_threads(args.threads)
     small = SynthParams(
         figure="walker", width=320, height=240, frames=10, noise_sigma=3, flicker=args.flicker
     )

@@ -22,24 +22,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
+from codec_determinism import encoder_threads  # noqa: E402
 from test_track import bvh_walker_tracks, errors, rms  # noqa: E402
 
-import nodes.video as video  # noqa: E402
 from nodes.hinge import HingeParams, hinge_parts  # noqa: E402
 from nodes.pivots import PivotParams, detect_pivots  # noqa: E402
 
 FAR = ("thigh_L", "shin_L", "foot_L", "upper_arm_L", "forearm_L")
-_init = video.VideoWriter.__init__
-
-
-def encoder_threads(threads: int) -> None:
-    """Make every VideoWriter encode with ``threads`` libx264 threads."""
-
-    def init(self, *args, **kwargs) -> None:
-        _init(self, *args, **kwargs)
-        self._stream.thread_count = threads
-
-    video.VideoWriter.__init__ = init
 
 
 def far_side(seed: int, threads: int, workdir: Path) -> dict:

@@ -59,15 +59,29 @@ def tracks_from_truth(
         i, j = names.index(a), names.index(b)
         front, back = (i, j) if depth[a] < depth[b] else (j, i)
         occ[front, back] += T
+    return confident_tracks(reference, transforms, occ, truth.pose.fps, size)
+
+
+def confident_tracks(
+    reference: dict,
+    transforms: dict,
+    occlusion: np.ndarray,
+    fps: float,
+    size: tuple[int, int],
+    lost: dict | None = None,
+) -> PartTracks:
+    """PartTracks of given poses, every part found (50 inliers, confidence 1) unless ``lost``."""
+    names = list(reference)
+    T = len(next(iter(transforms.values())))
     return PartTracks(
         names=names,
         reference=reference,
         transforms=transforms,
         inliers={n: np.full(T, 50) for n in names},
         confidence={n: np.ones(T) for n in names},
-        lost={n: np.zeros(T, bool) for n in names},
-        occlusion=occ,
-        fps=truth.pose.fps,
+        lost=lost or {n: np.zeros(T, bool) for n in names},
+        occlusion=occlusion,
+        fps=fps,
         size=size,
     )
 

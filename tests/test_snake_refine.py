@@ -10,6 +10,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+from doll_truth import confident_tracks
 
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
@@ -91,17 +92,7 @@ def tracks_of(reference: dict, transforms: dict, lost: dict | None = None) -> Pa
     occlusion = np.zeros((len(names), len(names)), int)
     if "block" in names:
         occlusion[names.index("block"), names.index("bar")] = T  # the block is in front
-    return PartTracks(
-        names=names,
-        reference=reference,
-        transforms=transforms,
-        inliers={n: np.full(T, 50) for n in names},
-        confidence={n: np.ones(T) for n in names},
-        lost=lost or {n: np.zeros(T, bool) for n in names},
-        occlusion=occlusion,
-        fps=30.0,
-        size=SIZE,
-    )
+    return confident_tracks(reference, transforms, occlusion, 30.0, SIZE, lost)
 
 
 def side_offsets(polygon: np.ndarray) -> dict[str, float]:
