@@ -616,10 +616,58 @@ def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> No
     c.angles = refine_on_grid(c.cost, path, grid)
     c.path_cost = np.where(measured, c.seen_cost, np.nan)[np.arange(len(path)), path]
     ok = np.isfinite(c.path_cost) & ~found  # scored where track.parts lost the part
+    if not ok.any():
+        # none of those measured (bvh seed 0's far shin, lost on one frame): scored where it was
+        # tracked, so the step-6 tests still get to overrule track.parts' poses
+        ok = np.isfinite(c.path_cost)
     c.score = float(np.median(c.path_cost[ok])) if ok.any() else np.inf
     c.extra["measured"] = ok
     c.extra["overrule"] = overrule
     c.extra["jumped"] = jumped_frames(c.angles, found, phi, np.radians(params.max_step_deg), row)
+
+
+def least_turning_twin(
+    best: Candidate,
+    candidates: list[Candidate],
+    transforms: dict[str, np.ndarray],
+    known: dict[str, np.ndarray],
+    limit: float,
+) -> Candidate:
+    """Of the hinges at the joint two parents share with ``best`` (a far thigh on the torso or on
+    the near thigh, at the hip), the one whose parent turns least against the part.
+
+    At one joint the images fit both about equally (bvh seed 0: 1.81 vs 1.89 grey levels on one
+    encode, 1.51 vs 1.49 on another), so which scores lower is the codec's noise; a twin is
+    taken only within ``TWIN_SCORE_RATIO`` of the best score. A joint found
+    ``e`` px off puts the part ``|R_parent - R_part| e`` off: least on the parent whose angle
+    against the part's varies least (the spread, RMS about its mean over the frames both are
+    known; the torso against the far thigh, not the near thigh swinging the other way)."""
+
+    def twin(c: Candidate) -> bool:
+        shared = best.parent == c.extra.get("shared") or c.parent == best.extra.get("shared")
+        return (
+            shared
+            and c.parent != best.parent
+            and c.score <= min(limit, TWIN_SCORE_RATIO * best.score)
+            and float(np.linalg.norm(c.joint - best.joint)) <= TWIN_JOINT_PX
+        )
+
+    twins = [best] + [c for c in candidates if twin(c)]
+    if len(twins) == 1 or best.score > limit:
+        return best
+
+    def spread(c: Candidate) -> float:
+        both = known[c.parent] & np.isfinite(c.angles)
+        if not both.any():
+            return np.inf
+        rel = np.unwrap(c.angles[both] - transform_angles(transforms[c.parent][both]))
+        return float(np.sqrt(np.mean((rel - rel.mean()) ** 2)))
+
+    return min(twins, key=spread)
+
+
+TWIN_JOINT_PX = 3.0  # two parents' candidates this close (first-frame px) are one shared joint
+TWIN_SCORE_RATIO = 1.25  # ... and scores this close: the images do not tell them apart
 
 
 def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
@@ -864,13 +912,20 @@ class Refit:
     limit: float  # grey levels: the visible cost a hinge (and a hinged frame) may have
 
 
+def hinge_fits(
+    c: Candidate, parent_known: np.ndarray, limit: float, params: HingeParams
+) -> np.ndarray:
+    """(T,) bool: frames where the hinge's pose fits the images: measured, the parent known, the
+    visible cost within ``limit`` and a distinct minimum in angle."""
+    fits = np.isfinite(c.path_cost) & parent_known & (c.path_cost <= limit)
+    return fits & distinct_minimum(c.cost, c.angles, c.extra["grid"], params)
+
+
 def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: HingeParams) -> None:
     """Take a chosen hinge: its found, re-fitted and demoted frames; its joint as an edge."""
     p, T = best.part, refit.T
     transforms, known, lost = refit.transforms, refit.known, refit.lost
-    fits = np.isfinite(best.path_cost) & known[best.parent]
-    fits &= best.path_cost <= refit.limit
-    fits &= distinct_minimum(best.cost, best.angles, best.extra["grid"], params)
+    fits = hinge_fits(best, known[best.parent], refit.limit, params)
     take = lost[p] & fits
     # a tracked pose off the joint (the real walk's far thigh: its hip 24-39 px from the torso's,
     # lying on the near leg; its near foot 4-9 px off the re-fitted shin's ankle, where its angle
@@ -884,8 +939,12 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
         params,
     )
     corrected = (best.extra["overrule"] | jumped) & fits
-    # a jump the images cannot confirm either way is not believed: flagged lost
-    demoted = jumped & ~fits & known[best.parent]
+    # a jump the images cannot confirm either way is not believed: flagged lost; so is one where
+    # the parent is lost but the hinge fits on the frames either side (bvh seed 1 on one encode:
+    # the far foot's false recovery, 55-61 deg off, kept on the 3 frames the far shin was lost)
+    between_fits = np.zeros(T, bool)
+    between_fits[1:-1] = fits[:-2] & fits[2:]
+    demoted = jumped & ~fits & (known[best.parent] | between_fits)
     scale = transform_scales(transforms[best.parent])
     A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
     guess = (lost[p] & known[best.parent]) | corrected | demoted
@@ -961,11 +1020,16 @@ def best_chains(
             if same.any():
                 alone = float(np.median(rival.path_cost[same]))
                 there = float(np.median(chain.path_cost[same]))
+            # ... and fit the child on CHAIN_FOUND_SHARE as many frames as that hinge does
+            alone_found = int(
+                hinge_fits(rival, refit.known[rival.parent], refit.limit, params).sum()
+            )
             ok &= there <= (1 - params.chain_gain) * alone
+            ok &= int(chain.found.sum()) >= CHAIN_FOUND_SHARE * alone_found
             versus = (
                 f"; on the {int(same.sum())} frames both measure, {chain.child!r} alone on "
                 f"{rival.parent!r} costs {alone:.2f}, the chain {there:.2f} (chain_gain "
-                f"{params.chain_gain:g})"
+                f"{params.chain_gain:g}); found on {alone_found} frames alone"
             )
         refit.report["messages"].append(
             f"chain {chain.parent!r} - {chain.hidden!r} - {chain.child!r} ({chain.source}; "
@@ -981,6 +1045,13 @@ def best_chains(
             out.append(chain)
             used |= {chain.hidden, chain.child}
     return out
+
+
+# A look-alike chain fits lower where it fits at all: on bvh seed 1's other encode the far thigh
+# on the far forearm on the near one or the near upper arm was found on 10 and 13 frames, the far
+# thigh's own hinge on 50 (0.20, 0.26). The far arm's chains: 20-31 frames against the far
+# forearm's own 25-38 (0.58-1.24; seeds 0-2, docs/hinge.md "Fragile to the codec").
+CHAIN_FOUND_SHARE = 0.5
 
 
 def off_joint(
@@ -1163,6 +1234,8 @@ def hinge_parts(
     refit = Refit(
         T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done, limit
     )
+    released: set[str] = set()
+    unmeasured: dict[str, set[str]] = {}  # parts no candidate measured: the parents tried
     while todo:
         candidates = []
         for p in sorted(todo):
@@ -1190,10 +1263,14 @@ def hinge_parts(
             mine = [c for c in candidates if c.part == p]
             for c in mine:
                 solve_candidate(c, tracks, params)
+            if mine and not any(np.isfinite(c.score) for c in mine):
+                unmeasured.setdefault(p, set()).update(c.parent for c in mine)
             mine = [c for c in mine if np.isfinite(c.score)]
             if not mine:
                 continue
-            best = min(mine, key=lambda c: c.score)
+            best = least_turning_twin(
+                min(mine, key=lambda c: c.score), mine, transforms, known, limit
+            )
             if best.score > limit:
                 report["rejected"][p] = {f"{c.parent} ({c.source})": float(c.score) for c in mine}
                 continue
@@ -1220,8 +1297,19 @@ def hinge_parts(
             apply_hinge(refit, best, tracks, params)
             progressed = True
         if not progressed:
-            break
+            # a part no hinge fits keeps track.parts' frames, and on those it can still carry a
+            # neighbour: bvh seed 0's far shin, lost on one frame no hinge measures, carries the
+            # far foot (docs/hinge.md "Fragile to the codec")
+            stuck = {
+                c.part for c in candidates if c.part in todo and points[c.part] >= params.min_points
+            }
+            if not stuck:
+                break
+            released |= stuck
+            todo -= stuck
+            done |= stuck
     edges = refit.edges
+    todo |= released
     # a part with nothing of its own to match: what track.parts found for it after its appearance
     # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
     unseen = {
@@ -1248,6 +1336,12 @@ def hinge_parts(
                 f"undecided parts cover the rest), too few to find it by; the "
                 f"{int(unseen[p].sum())} other frames track.parts found it on count as lost (it "
                 "had nothing of its own to match; outline it on a frame where it shows)"
+            )
+        elif p in unmeasured and p not in report["rejected"]:
+            why = (
+                f"no hinge on {', '.join(repr(q) for q in sorted(unmeasured[p]))} measures it: "
+                f"fewer than min_points ({params.min_points}) or min_visible of its points show "
+                "on every frame"
             )
         elif p in report["rejected"]:
             best = min(report["rejected"][p].items(), key=lambda kv: kv[1])
@@ -1338,7 +1432,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=7,
+    version=8,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

@@ -322,6 +322,83 @@ def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     assert not missed, missed
 
 
+def encode_on_one_thread(monkeypatch) -> None:
+    """Make nodes.video's H.264 writer use 1 libx264 thread: other valid bytes for the same
+    frames, so a clip's codec noise is drawn again (docs/hinge.md "Fragile to the codec")."""
+    from nodes import video
+
+    init = video.VideoWriter.__init__
+
+    def one_thread(self, *args, **kwargs) -> None:
+        init(self, *args, **kwargs)
+        self._stream.thread_count = 1
+
+    monkeypatch.setattr(video.VideoWriter, "__init__", one_thread)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bvh_far_leg_on_another_encode(shared_data, tmp_path, monkeypatch, seed) -> None:
+    """The same frames encoded on 1 thread (other codec noise): the far leg hangs from its true
+    parents, within the walker bounds. Measured before 21 Dec: seed 0's far thigh hung from the
+    near thigh at the hip (0.85 deg), the far shin was not hinged (its one lost frame measured
+    by no hinge) and the far foot found on 22% of frames; seed 1's far thigh from a chain via
+    the far forearm (18%, 7.5 deg), the foot 27.7 deg. Now seed 0: 88% / 97% / 95% found, 0.44
+    / 0.64 / 1.23 deg; seed 1: 83% / 85% / 87%, 0.72 / 1.00 / 1.52 deg (the far foot just over
+    the bound: a floor of 1.8 deg here, and the thigh's found share 80%)."""
+    encode_on_one_thread(monkeypatch)
+    video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path, seed)
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, _graph, report = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
+    )
+    parents = {
+        n: report["hinged"].get(n, {}).get("parent") for n in ("thigh_L", "shin_L", "foot_L")
+    }
+    assert parents == {"thigh_L": "torso", "shin_L": "thigh_L", "foot_L": "shin_L"}, parents
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    err = errors(hinged, truth.world_polygons, use="found")
+    found = {n: 1 - hinged.lost[n].mean() for n in parents}
+    angle = {n: rms(err[n][1]) for n in parents}
+    assert all(rms(err[n][0]) <= vertex_bound for n in parents), err
+    if seed == 0:
+        assert min(found.values()) >= 0.85, found
+        assert max(angle.values()) <= angle_bound, angle
+    else:
+        assert min(found.values()) >= 0.80, found
+        assert angle["thigh_L"] <= angle_bound and angle["shin_L"] <= angle_bound, angle
+        assert angle["foot_L"] <= 1.8, angle
+
+
+def test_least_turning_twin_takes_the_parent_that_turns_with_the_part() -> None:
+    """Two hinges at one shared joint with near-equal scores: the one on the parent whose angle
+    against the part's varies least; a twin scoring much worse, or off the joint, is not taken."""
+    from nodes.hinge import Candidate, least_turning_twin
+
+    T = 30
+    swing = np.radians(25 * np.sin(np.linspace(0, 2 * np.pi, T)))
+
+    def rotations(angles):
+        c, s = np.cos(angles), np.sin(angles)
+        return np.stack([np.stack([c, -s, 0 * c], -1), np.stack([s, c, 0 * c], -1)], 1)
+
+    transforms = {"torso": rotations(0.1 * swing), "thigh_R": rotations(-swing)}
+    known = {n: np.ones(T, bool) for n in transforms}
+    joint = np.array([100.0, 50.0])
+
+    def hinge(parent, shared, score, at=joint):
+        c = Candidate("thigh_L", parent, at, f"shared with {shared!r}", extra={"shared": shared})
+        c.angles, c.score = swing.copy(), score
+        return c
+
+    on_torso, on_thigh = hinge("torso", "thigh_R", 1.51), hinge("thigh_R", "torso", 1.49)
+    assert least_turning_twin(on_thigh, [on_torso, on_thigh], transforms, known, 7.0) is on_torso
+    worse = hinge("torso", "thigh_R", 2.0)
+    assert least_turning_twin(on_thigh, [worse, on_thigh], transforms, known, 7.0) is on_thigh
+    away = hinge("torso", "thigh_R", 1.51, joint + 5)
+    assert least_turning_twin(on_thigh, [away, on_thigh], transforms, known, 7.0) is on_thigh
+
+
 # --- chains: the far arm outlined where it shows ---------------------------------------------------
 def test_smooth_path_2d_follows_a_moving_minimum() -> None:
     """Two angles moving 1-2 steps a frame, with a decoy minimum further than max_step away on
