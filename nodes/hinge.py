@@ -1234,8 +1234,6 @@ def hinge_parts(
     refit = Refit(
         T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done, limit
     )
-    released: set[str] = set()
-    unmeasured: dict[str, set[str]] = {}  # parts no candidate measured: the parents tried
     while todo:
         candidates = []
         for p in sorted(todo):
@@ -1263,8 +1261,6 @@ def hinge_parts(
             mine = [c for c in candidates if c.part == p]
             for c in mine:
                 solve_candidate(c, tracks, params)
-            if mine and not any(np.isfinite(c.score) for c in mine):
-                unmeasured.setdefault(p, set()).update(c.parent for c in mine)
             mine = [c for c in mine if np.isfinite(c.score)]
             if not mine:
                 continue
@@ -1297,19 +1293,8 @@ def hinge_parts(
             apply_hinge(refit, best, tracks, params)
             progressed = True
         if not progressed:
-            # a part no hinge fits keeps track.parts' frames, and on those it can still carry a
-            # neighbour: bvh seed 0's far shin, lost on one frame no hinge measures, carries the
-            # far foot (docs/hinge.md "Fragile to the codec")
-            stuck = {
-                c.part for c in candidates if c.part in todo and points[c.part] >= params.min_points
-            }
-            if not stuck:
-                break
-            released |= stuck
-            todo -= stuck
-            done |= stuck
+            break
     edges = refit.edges
-    todo |= released
     # a part with nothing of its own to match: what track.parts found for it after its appearance
     # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
     unseen = {
@@ -1336,12 +1321,6 @@ def hinge_parts(
                 f"undecided parts cover the rest), too few to find it by; the "
                 f"{int(unseen[p].sum())} other frames track.parts found it on count as lost (it "
                 "had nothing of its own to match; outline it on a frame where it shows)"
-            )
-        elif p in unmeasured and p not in report["rejected"]:
-            why = (
-                f"no hinge on {', '.join(repr(q) for q in sorted(unmeasured[p]))} measures it: "
-                f"fewer than min_points ({params.min_points}) or min_visible of its points show "
-                "on every frame"
             )
         elif p in report["rejected"]:
             best = min(report["rejected"][p].items(), key=lambda kv: kv[1])
