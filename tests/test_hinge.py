@@ -340,7 +340,7 @@ def encode_on_one_thread(monkeypatch) -> None:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_bvh_far_leg_on_another_encode(shared_data, tmp_path, monkeypatch, seed) -> None:
     """The same frames encoded on 1 thread (other codec noise): the far leg hangs from its true
-    parents, within the walker bounds. Measured before 21 Dec: seed 0's far thigh hung from the
+    parents, within the walker bounds. Measured with track.hinged v7: seed 0's far thigh hung from the
     near thigh at the hip (0.85 deg), the far shin was not hinged (its one lost frame measured
     by no hinge) and the far foot found on 22% of frames; seed 1's far thigh from a chain via
     the far forearm (18%, 7.5 deg), the foot 27.7 deg. Now seed 0: 88% / 97% / 95% found, 0.44
