@@ -26,22 +26,12 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path[:0] = [str(REPO), str(REPO / "tests")]
+
+from codec_noise import encoder_threads  # noqa: E402
 
 import nodes.video as video  # noqa: E402
 from nodes.synth import SynthParams, figure_truth, render_frames  # noqa: E402
-
-_init = video.VideoWriter.__init__
-
-
-def encoder_threads(threads: int) -> None:
-    """Make every VideoWriter encode with ``threads`` libx264 threads."""
-
-    def init(self, *args, **kwargs) -> None:
-        _init(self, *args, **kwargs)
-        self._stream.thread_count = threads
-
-    video.VideoWriter.__init__ = init
 
 
 def encode(frames: list, path: Path, fps: float, crf: int) -> bytes:

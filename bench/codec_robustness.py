@@ -22,7 +22,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
-from codec_determinism import encoder_threads  # noqa: E402
+from codec_noise import encoder_threads  # noqa: E402
 from test_track import bvh_walker_tracks, errors, rms  # noqa: E402
 
 from nodes.hinge import HingeParams, hinge_parts  # noqa: E402

@@ -642,6 +642,8 @@ def least_turning_twin(
     ``e`` px off puts the part ``|R_parent - R_part| e`` off: least on the parent whose angle
     against the part's varies least (the spread, RMS about its mean over the frames both are
     known; the torso against the far thigh, not the near thigh swinging the other way)."""
+    if best.score > limit:
+        return best
 
     def twin(c: Candidate) -> bool:
         shared = best.parent == c.extra.get("shared") or c.parent == best.extra.get("shared")
@@ -653,7 +655,7 @@ def least_turning_twin(
         )
 
     twins = [best] + [c for c in candidates if twin(c)]
-    if len(twins) == 1 or best.score > limit:
+    if len(twins) == 1:
         return best
 
     def spread(c: Candidate) -> float:

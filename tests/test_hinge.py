@@ -21,6 +21,7 @@ from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
+from tests.codec_noise import encoder_threads
 from tests.test_track import (
     SYNTH_BOUNDS,
     bvh_walker_params,
@@ -322,20 +323,6 @@ def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
     assert not missed, missed
 
 
-def encode_on_one_thread(monkeypatch) -> None:
-    """Make nodes.video's H.264 writer use 1 libx264 thread: other valid bytes for the same
-    frames, so a clip's codec noise is drawn again (docs/hinge.md "Fragile to the codec")."""
-    from nodes import video
-
-    init = video.VideoWriter.__init__
-
-    def one_thread(self, *args, **kwargs) -> None:
-        init(self, *args, **kwargs)
-        self._stream.thread_count = 1
-
-    monkeypatch.setattr(video.VideoWriter, "__init__", one_thread)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_bvh_far_leg_on_another_encode(shared_data, tmp_path, monkeypatch, seed) -> None:
@@ -346,7 +333,7 @@ def test_bvh_far_leg_on_another_encode(shared_data, tmp_path, monkeypatch, seed)
     the far forearm (18%, 7.5 deg), the foot 27.7 deg. Now seed 0: 88% / 97% / 95% found, 0.44
     / 0.64 / 1.23 deg; seed 1: 83% / 85% / 87%, 0.72 / 1.00 / 1.52 deg (the far foot just over
     the bound: a floor of 1.8 deg here, and the thigh's found share 80%)."""
-    encode_on_one_thread(monkeypatch)
+    encoder_threads(1, monkeypatch.setattr)
     video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path, seed)
     graph = detect_pivots(tracks, PivotParams())
     hinged, _graph, report = hinge_parts(
