@@ -1,6 +1,7 @@
 """docs/snake_refine.png: snake.refine on synth.figure walker (60 frames, seed 0, 640x480, noise 3,
-h264): for three parts, frame 0 with the truth polygon (green), snake.fit's (cyan) and the
-refined one (red), and beside it the spread the refinement measures (per pixel, the median
+h264): for three parts, frame 0 with the truth polygon (green), snake.fit's (cyan), the refined
+one (red) and the one snake.refine v1 gave (orange: no inward shift over 1.5 px, reach 4 px), and
+beside it the spread the refinement measures (per pixel, the median
 |frame - median| of the part's found frames carried back into first-frame coordinates; black:
 still in the part's frame, white: moving; grey hatching: left out under nearer parts).
 
@@ -43,6 +44,9 @@ def main() -> None:
     tracks = track_parts(iter(frames), fitted, TrackParams(), fps=video.fps)
     refine = RefineParams()
     refined, _ = refine_outlines(iter(frames), tracks, refine)
+    # v1 moved every shift half-way and used none over 1.5 px (smoothed shifts stay within
+    # max_shift_out, so moved_share is the flat weight)
+    v1, _ = refine_outlines(iter(frames), tracks, RefineParams(reach=4.0, max_shift_in=1.5))
     spreads, _ = part_spreads(iter(frames), tracks, refine)
     rows = []
     for name in PARTS:
@@ -66,10 +70,11 @@ def main() -> None:
         for img in (left, right):
             draw(img, true, origin, (0, 255, 0))
             draw(img, fitted[name], origin, (255, 255, 0))
+            draw(img, v1[name], origin, (0, 165, 255))
             draw(img, refined[name], origin, (0, 0, 255))
         label = (
             f"{name}: snake.fit {polygon_iou(fitted[name], true):.3f}, "
-            f"refined {polygon_iou(refined[name], true):.3f}"
+            f"refined {polygon_iou(refined[name], true):.3f} (v1 {polygon_iou(v1[name], true):.3f})"
         )
         row = np.hstack([left, np.full((left.shape[0], 6, 3), 255, np.uint8), right])
         bar = np.full((28, row.shape[1], 3), 255, np.uint8)

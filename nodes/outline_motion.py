@@ -7,7 +7,9 @@ the part's own transform, a frame shows the part's pixels in place and everythin
 median is the noise level inside the part and larger outside it wherever what lies behind is
 textured; the boundary is where the spread crosses half-way between the two. That measurement's
 errors are unlike the gradient's (which a blotch next to the edge displaces), so the two are
-averaged. Coordinates: first-frame image px, pixel (i, j) centred on (x, y) = (j, i), as
+averaged; where the motion puts the boundary well inside the fit, it is taken as it is (pixels
+that do not move with the part are not the part, while pixels outside it may move with it).
+Coordinates: first-frame image px, pixel (i, j) centred on (x, y) = (j, i), as
 everywhere (docs/snake.md "Refined by motion").
 """
 
@@ -17,7 +19,7 @@ import warnings
 from dataclasses import replace
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from engine.registry import NodeError, node
 from nodes.geometry import polygon_area
@@ -60,7 +62,7 @@ class RefineParams(BaseModel):
         json_schema_extra={"unit": "1"},
     )
     reach: float = Field(
-        4.0,
+        5.0,
         gt=1.0,
         le=20.0,
         description="the boundary is looked for this far either side of the outline",
@@ -73,11 +75,29 @@ class RefineParams(BaseModel):
         description="spread outside minus inside a point needs to be measured there",
         json_schema_extra={"unit": "grey levels"},
     )
-    max_shift: float = Field(
+    max_shift_out: float = Field(
         1.5,
         gt=0.0,
         le=20.0,
-        description="a point measured farther than this from the outline is not used",
+        description="a point measured farther than this outside the outline is not used (what "
+        "lies outside a part can move with it too: a neighbour near their joint, the floor under "
+        "a planted foot, a flat wall)",
+        json_schema_extra={"unit": "px"},
+    )
+    max_shift_in: float = Field(
+        4.0,
+        gt=0.0,
+        le=20.0,
+        description="a point measured farther than this inside the outline is not used",
+        json_schema_extra={"unit": "px"},
+    )
+    full_shift_in: float = Field(
+        2.5,
+        gt=0.0,
+        le=20.0,
+        description="where the smoothed shift is inwards by more than max_shift_out, the "
+        "outline moves by a share rising linearly from weight to 1 at this many px: pixels that "
+        "do not move with the part are not the part",
         json_schema_extra={"unit": "px"},
     )
     window: int = Field(
@@ -94,6 +114,15 @@ class RefineParams(BaseModel):
         description="over a stretch with no measurement the shift relaxes to 0 over this length",
         json_schema_extra={"unit": "px"},
     )
+
+    @model_validator(mode="after")
+    def _check(self) -> RefineParams:
+        if self.full_shift_in <= self.max_shift_out:
+            raise ValueError(
+                f"need full_shift_in > max_shift_out, got {self.full_shift_in} and "
+                f"{self.max_shift_out}"
+            )
+        return self
 
 
 PROFILE_STEP = 0.25  # px between samples along a normal
@@ -214,6 +243,16 @@ def motion_boundary(
     return points, normals, np.where(measured, shift, 0.0), measured
 
 
+def moved_share(shift: np.ndarray, params: RefineParams) -> np.ndarray:
+    """Share of each smoothed shift (px, positive inwards) the outline moves by: ``weight``, rising
+    linearly to 1 from ``max_shift_out`` to ``full_shift_in`` px inwards. Near the outline the
+    fit's edge and the motion's err alike and their average does better than either; far inside
+    it, the fit took an edge outside the part (a blotch of a neighbour's texture, a wrong peak)
+    and the pixels between do not move with the part."""
+    ramp = (shift - params.max_shift_out) / (params.full_shift_in - params.max_shift_out)
+    return params.weight + (1.0 - params.weight) * np.clip(ramp, 0.0, 1.0)
+
+
 def blended_outline(
     points: np.ndarray,
     normals: np.ndarray,
@@ -221,7 +260,7 @@ def blended_outline(
     used: np.ndarray,
     params: RefineParams,
 ) -> np.ndarray:
-    """The outline moved by ``weight`` x the smoothed shift: a running median (+-window) of the
+    """The outline moved by ``moved_share`` x the smoothed shift: a running median (+-window) of the
     ``used`` shifts, relaxing to 0 over stretches with none (hidden_length), a running mean
     (+-window/2). Returns the polygon, simplified at 0.1 px as snake.fit's."""
     n = len(points)
@@ -233,7 +272,8 @@ def blended_outline(
     half = max(1, params.window // 2)
     mean_index = (np.arange(n)[:, None] + np.arange(-half, half + 1)[None]) % n
     smooth = filled[mean_index].mean(axis=1)
-    return simplify(points + params.weight * smooth[:, None] * normals, 0.1)
+    moved = moved_share(smooth, params) * smooth
+    return simplify(points + moved[:, None] * normals, 0.1)
 
 
 def part_spreads(
@@ -298,7 +338,7 @@ def refine_outlines(
         points, normals, shift, measured = motion_boundary(
             reference, spread, origin, params.reach, params.min_contrast
         )
-        used = measured & (np.abs(shift) <= params.max_shift)
+        used = measured & (shift >= -params.max_shift_out) & (shift <= params.max_shift_in)
         polygons[name] = blended_outline(points, normals, shift, used, params)
         report[name] = {
             "refined": True,
@@ -314,7 +354,7 @@ def refine_outlines(
 
 @node(
     "snake.refine",
-    version=1,
+    version=2,
     params=RefineParams,
     inputs={"video": "Video", "tracks": "PartTracks"},
     outputs={"tracks": "PartTracks"},
