@@ -21,16 +21,22 @@ Structure (docs/pivots.md):
   residual of its polygon then includes the spin; ``root_centroid_rms`` is the centroid's);
 - depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
   broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
+  Pairs set by hand (``in_front``) override the votes. Parts whose tracked polygons overlap but
+  which no vote orders, directly or through other parts, are reported (``depth_unordered``):
+  their order is the tie rule's guess, which the video does not confirm.
 """
 
 from __future__ import annotations
 
 from typing import Literal
 
+import networkx as nx
 import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
+from nodes.depth_cues import MIN_VOTE_MARGIN
+from nodes.geometry import overlap_area, polygon_area
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import (
     WORLD,
@@ -66,6 +72,12 @@ class DollParams(BaseModel):
         description="a part hangs from its grandparent when their joints are this close (a shared "
         "hip)",
         json_schema_extra={"unit": "px"},
+    )
+    in_front: list[tuple[str, str]] = Field(
+        default_factory=list,
+        description="pairs [a, b] ordered by hand, a in front of b, whatever the occlusion votes "
+        "(for the pairs the log calls unordered: the video shows no overlap of theirs)",
+        json_schema_extra={"unit": "part names"},
     )
 
 
@@ -104,8 +116,6 @@ def spanning_parents(names: list[str], edges: list[dict], root: str) -> dict[str
 
     Raises NodeError when the accepted edges do not connect every part.
     """
-    import networkx as nx
-
     graph = nx.Graph()
     graph.add_nodes_from(names)
     for e in edges:
@@ -132,8 +142,6 @@ def spanning_parents(names: list[str], edges: list[dict], root: str) -> dict[str
 
 def joined_groups(names: list[str], edges: list[dict]) -> list[set[str]]:
     """Connected groups of parts under the accepted part-part edges, largest first."""
-    import networkx as nx
-
     graph = nx.Graph()
     graph.add_nodes_from(names)
     graph.add_edges_from((e["a"], e["b"]) for e in edges if WORLD not in (e["a"], e["b"]))
@@ -212,14 +220,11 @@ def topological_parts(parents: dict[str, str | None], order: list[str]) -> list[
     return out
 
 
-def depth_ranks(names: list[str], occlusion: np.ndarray) -> dict[str, int]:
-    """0 = nearest: topological order of the majority "i in front of j" votes.
-
-    Cycles are broken at their weakest vote margin; ties go to the part with fewer "behind" votes,
-    then to the first-listed part.
-    """
-    import networkx as nx
-
+def depth_graph(
+    names: list[str], occlusion: np.ndarray, in_front: list[tuple[str, str]] = ()
+) -> nx.DiGraph:
+    """The "in front of" relation (edge i -> j: i nearer) of the majority votes, with the pairs
+    set by hand (``in_front``, never removed), cycles broken at their weakest vote margin."""
     occ = np.asarray(occlusion, dtype=np.float64)
     n = len(names)
     graph = nx.DiGraph()
@@ -229,16 +234,53 @@ def depth_ranks(names: list[str], occlusion: np.ndarray) -> dict[str, int]:
             margin = occ[i, j] - occ[j, i]
             if margin > 0:
                 graph.add_edge(i, j, margin=margin)
+    for a, b in in_front:
+        i, j = names.index(a), names.index(b)
+        if graph.has_edge(j, i):
+            graph.remove_edge(j, i)
+        graph.add_edge(i, j, margin=np.inf)
     while True:
         try:
             cycle = nx.find_cycle(graph)
         except nx.NetworkXNoCycle:
             break
         weakest = min(cycle, key=lambda e: graph.edges[e[0], e[1]]["margin"])
+        if np.isinf(graph.edges[weakest[0], weakest[1]]["margin"]):
+            order = " > ".join(names[e[0]] for e in cycle)
+            raise NodeError(f"doll.build: in_front orders parts in a cycle: {order}")
         graph.remove_edge(weakest[0], weakest[1])
-    behind = occ.sum(0)
+    return graph
+
+
+def depth_ranks(
+    names: list[str], occlusion: np.ndarray, in_front: list[tuple[str, str]] = ()
+) -> dict[str, int]:
+    """0 = nearest: topological order of ``depth_graph``; ties go to the part with fewer "behind"
+    votes, then to the first-listed part."""
+    graph = depth_graph(names, occlusion, in_front)
+    behind = np.asarray(occlusion, dtype=np.float64).sum(0)
     order = list(nx.lexicographical_topological_sort(graph, key=lambda i: (behind[i], i)))
     return {names[i]: rank for rank, i in enumerate(order)}
+
+
+def unordered_overlaps(
+    names: list[str],
+    graph: nx.DiGraph,
+    polygons: dict[str, np.ndarray],
+) -> list[tuple[str, str]]:
+    """Pairs (in ``names`` order) whose polygons (T, K, 2; image px) overlap by more than 1 px^2 on
+    some frame and which ``depth_graph`` does not order, directly or through other parts."""
+    reach = {i: nx.descendants(graph, i) for i in graph.nodes}
+    out = []
+    for i, a in enumerate(names):
+        for j in range(i + 1, len(names)):
+            b = names[j]
+            if j in reach[i] or i in reach[j]:
+                continue
+            pa, pb = polygons[a], polygons[b]
+            if any(overlap_area(pa[t], pb[t]) > 1.0 for t in range(len(pa))):
+                out.append((a, b))
+    return out
 
 
 # --- pose ----------------------------------------------------------------------------------------
@@ -279,7 +321,7 @@ def build_doll(
     else:
         parents = {root: None}
     world_edge = next((e for e in accepted if e["a"] == WORLD and e["b"] == root), None)
-    depth = depth_ranks(names, tracks.occlusion)
+    in_front = checked_in_front(params.in_front, names, dropped)
     order = topological_parts(parents, names)
 
     T = len(tracks)
@@ -307,7 +349,7 @@ def build_doll(
             pivot = None if world_edge is None else origin0
         else:
             pivot = joint0[n] - joint0[p]
-        parts.append(Part(n, p, ref[n] - joint0[n], pivot, depth[n]))
+        parts.append(Part(n, p, ref[n] - joint0[n], pivot))  # depth: below, from the votes
 
     # world angles since the reference pose (the rest polygon's; a part outlined on a later frame
     # has a first-frame stand-in, and its first found frame is not at angle 0), unwrapped; lost
@@ -353,6 +395,16 @@ def build_doll(
         "max": worst,
         "per_part": per_part,
     }
+    # depth: the votes; for pairs they do not order that overlap in the doll's pose (lost frames
+    # interpolated), which of the two is lost where they overlap
+    occlusion = np.asarray(tracks.occlusion, dtype=np.int64)
+    unvoted = unordered_overlaps(names, depth_graph(names, occlusion, in_front), fk)
+    lost_votes, lost_behind = votes_from_loss(names, unvoted, fk, valid)
+    occlusion = occlusion + lost_votes
+    depth = depth_ranks(names, occlusion, in_front)
+    unordered = unordered_overlaps(names, depth_graph(names, occlusion, in_front), fk)
+    for part in doll.parts:
+        part.depth = depth[part.name]
     doll.meta.update(
         fk_residual_px=residual,
         root_rule="requested" if params.root != "auto" else "least world rotation",
@@ -373,11 +425,74 @@ def build_doll(
         "root_angle": "arc" if from_arc else "tracked rotation",
         "parents": parents,
         "depth": depth,
+        "depth_unordered": unordered,
+        "depth_from_loss": lost_behind,
         "fk_residual_px": residual,
         "interpolated_frames": interpolated,
         "dropped": dropped,
     }
     return doll, pose, report
+
+
+def votes_from_loss(
+    names: list[str],
+    pairs: list[tuple[str, str]],
+    polygons: dict[str, np.ndarray],
+    valid: dict[str, np.ndarray],
+    min_share: float = 0.1,
+) -> tuple[np.ndarray, list[dict]]:
+    """Occlusion votes (n, n; [i, j]: i in front of j) for ``pairs`` from where each part is lost:
+    on the frames their polygons (T, K, 2; image px) overlap by at least ``min_share`` of the
+    smaller one's area, a part lost where the other is tracked (``valid``) is taken to be behind
+    it (the tracker lost it because the other hid it). A pair gets votes only when one side leads
+    by MIN_VOTE_MARGIN frames. Returns (votes, [{front, behind, frames, of}] per pair ordered)."""
+    votes = np.zeros((len(names), len(names)), np.int64)
+    ordered = []
+    for a, b in pairs:
+        pa, pb = polygons[a], polygons[b]
+        smaller = np.minimum(
+            np.abs([polygon_area(x) for x in pa]), np.abs([polygon_area(x) for x in pb])
+        )
+        shared = np.array([overlap_area(pa[t], pb[t]) for t in range(len(pa))])
+        overlapping = shared >= min_share * smaller
+        a_hidden = int((overlapping & ~valid[a] & valid[b]).sum())
+        b_hidden = int((overlapping & ~valid[b] & valid[a]).sum())
+        if abs(a_hidden - b_hidden) < MIN_VOTE_MARGIN:
+            continue
+        front, behind = (b, a) if a_hidden > b_hidden else (a, b)
+        i, j = names.index(front), names.index(behind)
+        votes[i, j] = max(a_hidden, b_hidden)
+        votes[j, i] = min(a_hidden, b_hidden)
+        ordered.append(
+            {
+                "front": front,
+                "behind": behind,
+                "frames": max(a_hidden, b_hidden),
+                "of": int(overlapping.sum()),
+            }
+        )
+    return votes, ordered
+
+
+def checked_in_front(
+    pairs: list[tuple[str, str]], names: list[str], dropped: list[str]
+) -> list[tuple[str, str]]:
+    """The hand-set depth pairs between parts of the doll (pairs with a dropped part are left
+    out); a name the tracks do not hold, or a part paired with itself, is an error."""
+    known = set(names) | set(dropped)
+    out = []
+    for a, b in pairs:
+        for x in (a, b):
+            if x not in known:
+                raise NodeError(
+                    f"doll.build: in_front [{a!r}, {b!r}] names {x!r}, which is not a part of "
+                    f"the tracks ({', '.join(sorted(known))})"
+                )
+        if a == b:
+            raise NodeError(f"doll.build: in_front [{a!r}, {b!r}] pairs a part with itself")
+        if a in names and b in names:
+            out.append((a, b))
+    return out
 
 
 def first_frame_pose(doll: Doll) -> PoseTrajectory:
@@ -399,7 +514,7 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 # --- node wrappers -------------------------------------------------------------------------------
 @node(
     "doll.build",
-    version=3,
+    version=4,
     params=DollParams,
     inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"doll": "Doll", "pose": "PoseTrajectory"},
@@ -426,6 +541,19 @@ def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGra
         )
     for n, k in report["interpolated_frames"].items():
         ctx.log(f"part {n!r}: {k} untracked frames interpolated in the pose")
+    for d in report["depth_from_loss"]:
+        ctx.log(
+            f"depth: {d['front']!r} put in front of {d['behind']!r}: no occlusion vote orders "
+            f"them, and {d['behind']!r} is lost on {d['frames']} of the {d['of']} frames the "
+            f"two overlap in the doll's pose, {d['front']!r} tracked"
+        )
+    for a, b in report["depth_unordered"]:
+        front, back = sorted((a, b), key=report["depth"].get)
+        ctx.log(
+            f"depth: parts {a!r} and {b!r} overlap, but no occlusion vote orders them (their "
+            f"overlap never shows, or shows too little): {front!r} put in front of {back!r} by "
+            f"the tie rule; set in_front to order them"
+        )
     return {"doll": doll, "pose": pose}
 
 

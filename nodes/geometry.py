@@ -25,3 +25,11 @@ def polygon_iou(a: np.ndarray, b: np.ndarray) -> float:
     pa, pb = _shape(a), _shape(b)
     union = pa.union(pb).area
     return float(pa.intersection(pb).area / union) if union > 0 else 0.0
+
+
+def overlap_area(a: np.ndarray, b: np.ndarray) -> float:
+    """Area (px^2) two (K, 2) polygons share, exact; 0 where their bounding boxes are apart."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if np.any(np.maximum(a.min(0), b.min(0)) >= np.minimum(a.max(0), b.max(0))):
+        return 0.0
+    return float(_shape(a).intersection(_shape(b)).area)

@@ -912,6 +912,9 @@ class Refit:
     todo: set[str]
     done: set[str]
     limit: float  # grey levels: the visible cost a hinge (and a hinged frame) may have
+    # parts whose track.parts poses are no evidence (riders; a chain's hidden link), so neither
+    # are the occlusion votes track.parts cast at them: {part: why}
+    untracked: dict[str, str] = field(default_factory=dict)
 
 
 def hinge_fits(
@@ -1122,6 +1125,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
         if part == chain.hidden:
             # too hidden to match: what track.parts found for it is not evidence; only its
             # outline's row stays as tracked
+            refit.untracked.setdefault(part, "too hidden to match, hinged as a chain's link")
             keep = np.arange(T) == tracks.appearance_row(part)
             known[part] = keep | chain.found
             refit.transforms[part][~keep] = A[~keep]
@@ -1205,7 +1209,8 @@ def hinge_parts(
 
     # a part that rides on one it lies inside (its outline holds only that part's texture: a far
     # arm behind the torso) was not tracked itself; its frames but its appearance row count as lost
-    for x, (_carrier, why) in riders(names, transforms, ref, known).items():
+    rode = riders(names, transforms, ref, known)
+    for x, (_carrier, why) in rode.items():
         flagged = known[x].copy()
         flagged[tracks.appearance_row(x)] = False
         known[x] &= ~flagged
@@ -1235,6 +1240,9 @@ def hinge_parts(
     )
     refit = Refit(
         T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done, limit
+    )
+    refit.untracked.update(
+        {x: f"its poses rode on {carrier!r}" for x, (carrier, _) in rode.items()}
     )
     while todo:
         candidates = []
@@ -1335,6 +1343,17 @@ def hinge_parts(
         report["messages"].append(
             f"part {p!r}: not hinged ({why}); lost on {int(lost[p].sum())} of {T} frames as tracked"
         )
+    # votes track.parts cast at poses that are no evidence are none either (bvh far upper arm,
+    # riding on the torso: "in front of" the near upper arm, 8 to 5, and of the far forearm)
+    occlusion = np.asarray(tracks.occlusion).copy()
+    for x, why in refit.untracked.items():
+        i = names.index(x)
+        cast = int(occlusion[i].sum() + occlusion[:, i].sum())
+        if cast:
+            report["messages"].append(
+                f"depth: track.parts' {cast} occlusion votes on {x!r} are dropped ({why})"
+            )
+        occlusion[i, :] = occlusion[:, i] = 0
     out = PartTracks(
         names=names,
         reference=tracks.reference,
@@ -1342,7 +1361,7 @@ def hinge_parts(
         inliers=tracks.inliers,
         confidence=confidence,
         lost=lost,
-        occlusion=tracks.occlusion,
+        occlusion=occlusion,
         fps=tracks.fps,
         size=tracks.size,
         start_frame=tracks.start_frame,
@@ -1360,7 +1379,6 @@ def hinge_parts(
         # where track.parts' own evidence (both parts found, or the first frame) decides an
         # order, votes on hinged poses do not overturn it: the real walk's far thigh, hinged on
         # poses that are doubtful, "voted" itself in front of the near thigh on 33 frames
-        occlusion = np.asarray(tracks.occlusion)
         decided = np.abs(occlusion - occlusion.T) >= MIN_VOTE_MARGIN
         votes = np.where(decided, 0, votes)
         out.occlusion = occlusion + votes
@@ -1413,7 +1431,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=8,
+    version=9,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

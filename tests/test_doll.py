@@ -110,6 +110,77 @@ def test_depth_ranks_are_a_total_order_even_with_a_vote_cycle():
     assert ranks["d"] < ranks["a"] < ranks["b"] < ranks["c"]
 
 
+def unvoted_lamp(lost_link2: slice | None = None) -> tuple[PartTracks, object]:
+    """The lamp's truth tracks (60 frames) with every occlusion vote removed; link2 lost on
+    ``lost_link2``."""
+    _truth, tracks = truth_and_tracks("lamp", frames=60, noise_px=0.5, seed=5)
+    graph = detect_pivots(tracks, PivotParams())
+    lost = {n: v.copy() for n, v in tracks.lost.items()}
+    if lost_link2 is not None:
+        lost["link2"][lost_link2] = True
+    return PartTracks(**{**tracks.__dict__, "occlusion": np.zeros((4, 4)), "lost": lost}), graph
+
+
+def test_overlapping_parts_no_vote_orders_are_reported(ctx):
+    """No votes at all: the lamp's three overlapping pairs are listed as unordered (the tie rule
+    ranks them) and the log says how to order them by hand."""
+    tracks, graph = unvoted_lamp()
+    out = run_doll_build(ctx, DollParams(), tracks=tracks, pivots=graph)
+    report = build_doll(tracks, graph, DollParams())[2]
+    assert report["depth_unordered"] == [("base", "link1"), ("link1", "link2"), ("link2", "shade")]
+    assert report["depth_from_loss"] == []
+    assert out["doll"].part("link2").depth == report["depth"]["link2"]
+    assert any(
+        "parts 'link1' and 'link2' overlap, but no occlusion vote orders them" in line
+        and "set in_front to order them" in line
+        for line in ctx.logs
+    ), ctx.logs
+
+
+def test_a_part_lost_where_it_overlaps_an_unordered_one_is_put_behind_it(ctx):
+    """link2 lost on frames 10-29, where it overlaps link1 and the shade (both tracked): with no
+    vote for either pair, link2 goes behind both (the truth: shade 0, link1 1, link2 2), and
+    base / link1, which no loss tells apart, stays unordered."""
+    tracks, graph = unvoted_lamp(slice(10, 30))
+    out = run_doll_build(ctx, DollParams(), tracks=tracks, pivots=graph)
+    report = build_doll(tracks, graph, DollParams())[2]
+    assert report["depth_from_loss"] == [
+        {"front": "link1", "behind": "link2", "frames": 20, "of": 60},
+        {"front": "shade", "behind": "link2", "frames": 20, "of": 60},
+    ]
+    assert report["depth_unordered"] == [("base", "link1")]
+    depth = report["depth"]
+    assert depth["link1"] < depth["link2"] and depth["shade"] < depth["link2"]
+    assert out["doll"].part("link2").depth == depth["link2"]
+    assert any(
+        "'link1' put in front of 'link2': no occlusion vote orders them, and 'link2' is lost on "
+        "20 of the 60 frames" in line
+        for line in ctx.logs
+    ), ctx.logs
+
+
+def test_in_front_orders_pairs_by_hand_and_is_checked() -> None:
+    tracks, graph = unvoted_lamp()
+    pairs = [("shade", "link2"), ("link1", "link2"), ("link1", "base")]
+    report = build_doll(tracks, graph, DollParams(in_front=pairs))[2]
+    assert report["depth_unordered"] == []
+    depth = report["depth"]
+    assert depth["shade"] < depth["link2"] and depth["link1"] < depth["link2"]
+    assert depth["link1"] < depth["base"]
+    # a hand-set pair beats the votes
+    voted = PartTracks(**{**tracks.__dict__, "occlusion": np.zeros((4, 4))})
+    voted.occlusion[2, 1] = 50  # link2 "in front of" link1, 50 to 0
+    report = build_doll(voted, graph, DollParams(in_front=[("link1", "link2")]))[2]
+    assert report["depth"]["link1"] < report["depth"]["link2"]
+    with pytest.raises(NodeError, match=r"in_front \['link1', 'lamp'\] names 'lamp', which is not"):
+        build_doll(tracks, graph, DollParams(in_front=[("link1", "lamp")]))
+    with pytest.raises(NodeError, match="pairs a part with itself"):
+        build_doll(tracks, graph, DollParams(in_front=[("base", "base")]))
+    cycle = [("base", "link1"), ("link1", "shade"), ("shade", "base")]
+    with pytest.raises(NodeError, match="in_front orders parts in a cycle"):
+        build_doll(tracks, graph, DollParams(in_front=cycle))
+
+
 def test_parts_without_joints_fail_with_the_groups_named():
     T = 40
     rng = np.random.default_rng(0)

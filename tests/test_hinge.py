@@ -564,7 +564,31 @@ def assert_far_arm_doll(truth, hinged, doll, pose, doll_report) -> dict[str, tup
         assert (~hinged.lost[name]).sum() >= 20, name
     assert doll_report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
+    assert_far_arm_depth(truth, doll_report)
     return far_joint_errors(truth, hinged, doll, pose)
+
+
+def assert_far_arm_depth(truth, doll_report) -> None:
+    """Every overlapping pair (26) in the true depth order, but the far upper arm and forearm,
+    which no frame orders (the upper arm shows no pixel of its own, and where the two overlap
+    they move alike): doll.build says their order is a guess. The far forearm behind the far
+    thigh comes from where it is lost (doll.build v4): no vote orders that pair (measured
+    before: the forearm ranked in front of the far thigh and of the far upper arm, on track.parts'
+    2 votes cast at the upper arm's riding poses)."""
+    from doll_truth import overlapping_pairs
+
+    unordered = {frozenset(pair) for pair in doll_report["depth_unordered"]}
+    assert unordered == {frozenset(("upper_arm_L", "forearm_L"))}, unordered
+    assert {"front": "thigh_L", "behind": "forearm_L"}.items() <= next(
+        d for d in doll_report["depth_from_loss"] if d["behind"] == "forearm_L"
+    ).items()
+    true_depth = {p.name: p.depth for p in truth.doll.parts}
+    pairs = overlapping_pairs(truth)
+    assert len(pairs) == 26
+    for a, b in pairs:
+        if frozenset((a, b)) not in unordered:
+            got = np.sign(doll_report["depth"][a] - doll_report["depth"][b])
+            assert got == np.sign(true_depth[a] - true_depth[b]), (a, b, doll_report["depth"])
 
 
 @pytest.fixture(scope="module")
