@@ -441,11 +441,14 @@ def votes_from_loss(
     valid: dict[str, np.ndarray],
     min_share: float = 0.1,
 ) -> tuple[np.ndarray, list[dict]]:
-    """Occlusion votes (n, n; [i, j]: i in front of j) for ``pairs`` from where each part is lost:
-    on the frames their polygons (T, K, 2; image px) overlap by at least ``min_share`` of the
+    """Occlusion votes (n, n; [i, j]: i in front of j) for ``pairs`` from where each part is lost.
+
+    On the frames their polygons (T, K, 2; image px) overlap by at least ``min_share`` of the
     smaller one's area, a part lost where the other is tracked (``valid``) is taken to be behind
-    it (the tracker lost it because the other hid it). A pair gets votes only when one side leads
-    by MIN_VOTE_MARGIN frames. Returns (votes, [{front, behind, frames, of}] per pair ordered)."""
+    it (the tracker lost it because the other hid it), if it leads by MIN_VOTE_MARGIN frames and
+    the part is lost more often where they overlap than where they do not. Parts that always
+    overlap (neighbours at a joint) give no vote: their losses cannot be put down to each other.
+    Returns (votes, [{front, behind, frames, of}] per pair ordered)."""
     votes = np.zeros((len(names), len(names)), np.int64)
     ordered = []
     for a, b in pairs:
@@ -455,19 +458,21 @@ def votes_from_loss(
         )
         shared = np.array([overlap_area(pa[t], pb[t]) for t in range(len(pa))])
         overlapping = shared >= min_share * smaller
-        a_hidden = int((overlapping & ~valid[a] & valid[b]).sum())
-        b_hidden = int((overlapping & ~valid[b] & valid[a]).sum())
-        if abs(a_hidden - b_hidden) < MIN_VOTE_MARGIN:
+        if overlapping.all():
             continue
-        front, behind = (b, a) if a_hidden > b_hidden else (a, b)
+        hidden = {x: int((overlapping & ~valid[x] & valid[y]).sum()) for x, y in ((a, b), (b, a))}
+        behind, front = sorted((a, b), key=hidden.get, reverse=True)
+        if hidden[behind] - hidden[front] < MIN_VOTE_MARGIN:
+            continue
+        if (~valid[behind][overlapping]).mean() <= (~valid[behind][~overlapping]).mean():
+            continue
         i, j = names.index(front), names.index(behind)
-        votes[i, j] = max(a_hidden, b_hidden)
-        votes[j, i] = min(a_hidden, b_hidden)
+        votes[i, j], votes[j, i] = hidden[behind], hidden[front]
         ordered.append(
             {
                 "front": front,
                 "behind": behind,
-                "frames": max(a_hidden, b_hidden),
+                "frames": hidden[behind],
                 "of": int(overlapping.sum()),
             }
         )

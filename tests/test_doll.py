@@ -110,20 +110,17 @@ def test_depth_ranks_are_a_total_order_even_with_a_vote_cycle():
     assert ranks["d"] < ranks["a"] < ranks["b"] < ranks["c"]
 
 
-def unvoted_lamp(lost_link2: slice | None = None) -> tuple[PartTracks, object]:
-    """The lamp's truth tracks (60 frames) with every occlusion vote removed; link2 lost on
-    ``lost_link2``."""
+def unvoted_lamp() -> tuple[PartTracks, object]:
+    """The lamp's truth tracks (60 frames) with every occlusion vote removed, and their pivots."""
     _truth, tracks = truth_and_tracks("lamp", frames=60, noise_px=0.5, seed=5)
     graph = detect_pivots(tracks, PivotParams())
-    lost = {n: v.copy() for n, v in tracks.lost.items()}
-    if lost_link2 is not None:
-        lost["link2"][lost_link2] = True
-    return PartTracks(**{**tracks.__dict__, "occlusion": np.zeros((4, 4)), "lost": lost}), graph
+    return PartTracks(**{**tracks.__dict__, "occlusion": np.zeros((4, 4))}), graph
 
 
 def test_overlapping_parts_no_vote_orders_are_reported(ctx):
     """No votes at all: the lamp's three overlapping pairs are listed as unordered (the tie rule
-    ranks them) and the log says how to order them by hand."""
+    ranks them) and the log says how to order them by hand; link2 lost on frames 10-29 changes
+    nothing (the three pairs, neighbours at their joints, overlap on every frame)."""
     tracks, graph = unvoted_lamp()
     out = run_doll_build(ctx, DollParams(), tracks=tracks, pivots=graph)
     report = build_doll(tracks, graph, DollParams())[2]
@@ -135,26 +132,47 @@ def test_overlapping_parts_no_vote_orders_are_reported(ctx):
         and "set in_front to order them" in line
         for line in ctx.logs
     ), ctx.logs
+    tracks.lost["link2"][10:30] = True
+    again = build_doll(tracks, graph, DollParams())[2]
+    assert again["depth_from_loss"] == [] and again["depth_unordered"] == report["depth_unordered"]
 
 
 def test_a_part_lost_where_it_overlaps_an_unordered_one_is_put_behind_it(ctx):
-    """link2 lost on frames 10-29, where it overlaps link1 and the shade (both tracked): with no
-    vote for either pair, link2 goes behind both (the truth: shade 0, link1 1, link2 2), and
-    base / link1, which no loss tells apart, stays unordered."""
-    tracks, graph = unvoted_lamp(slice(10, 30))
-    out = run_doll_build(ctx, DollParams(), tracks=tracks, pivots=graph)
-    report = build_doll(tracks, graph, DollParams())[2]
-    assert report["depth_from_loss"] == [
-        {"front": "link1", "behind": "link2", "frames": 20, "of": 60},
-        {"front": "shade", "behind": "link2", "frames": 20, "of": 60},
-    ]
-    assert report["depth_unordered"] == [("base", "link1")]
+    """The walker's truth tracks with no occlusion vote, and the far shin lost wherever the near
+    shin covers a tenth of it (as a tracker loses what is hidden): doll.build puts the far shin
+    behind the near shin and behind every other part it is lost under (all as in the truth),
+    and says so. Pairs that overlap on every frame (the far shin and its thigh, at the knee)
+    get no order from it: their losses cannot be put down to each other."""
+    from nodes.geometry import overlap_area, polygon_area
+
+    truth, tracks = truth_and_tracks("walker", frames=60, noise_px=0.5, seed=5)
+    graph = detect_pivots(tracks, PivotParams())
+    near, far = truth.world_polygons["shin_near"], truth.world_polygons["shin_far"]
+    covered = np.array(
+        [overlap_area(near[t], far[t]) >= 0.1 * abs(polygon_area(far[t])) for t in range(60)]
+    )
+    assert 10 <= covered.sum() <= 40, covered.sum()  # the shins cross on part of the clip
+    lost = {n: v.copy() for n, v in tracks.lost.items()}
+    lost["shin_far"] |= covered
+    n = len(tracks.names)
+    unvoted = PartTracks(**{**tracks.__dict__, "occlusion": np.zeros((n, n)), "lost": lost})
+    out = run_doll_build(ctx, DollParams(), tracks=unvoted, pivots=graph)
+    report = build_doll(unvoted, graph, DollParams())[2]
+    ordered = {(d["front"], d["behind"]): d for d in report["depth_from_loss"]}
+    assert ("shin_near", "shin_far") in ordered, report["depth_from_loss"]
+    # counted on the doll's pose, which interpolates the far shin where it is lost (15 of 17)
+    assert 0.8 * covered.sum() <= ordered[("shin_near", "shin_far")]["frames"] <= covered.sum()
+    true_depth = {p.name: p.depth for p in truth.doll.parts}
+    for front, behind in ordered:
+        assert behind == "shin_far" and true_depth[front] < true_depth[behind], (front, behind)
+    assert ("thigh_far", "shin_far") not in ordered and ("shin_far", "thigh_far") not in ordered
+    assert frozenset(("thigh_far", "shin_far")) in {frozenset(p) for p in report["depth_unordered"]}
     depth = report["depth"]
-    assert depth["link1"] < depth["link2"] and depth["shade"] < depth["link2"]
-    assert out["doll"].part("link2").depth == depth["link2"]
+    assert all(depth[front] < depth[behind] for front, behind in ordered)
+    assert out["doll"].part("shin_far").depth == depth["shin_far"]
     assert any(
-        "'link1' put in front of 'link2': no occlusion vote orders them, and 'link2' is lost on "
-        "20 of the 60 frames" in line
+        "'shin_near' put in front of 'shin_far': no occlusion vote orders them, and 'shin_far' is "
+        f"lost on {ordered[('shin_near', 'shin_far')]['frames']} of the" in line
         for line in ctx.logs
     ), ctx.logs
 
