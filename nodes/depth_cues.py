@@ -1,10 +1,12 @@
 """Depth evidence between overlapping parts (image px, grey levels): which outline shows on the
 first frame (``first_frame_depth``) and, on later frames, whose frame-0 appearance the overlap's
 pixels match (``overlap_errors``, ``front_by_error``). track.parts votes with them; track.hinged
-re-votes the parts it hinged."""
+re-votes the parts it hinged. ``depth_graph``: the order the votes make, which doll.build ranks
+and snake.refine masks by."""
 
 from __future__ import annotations
 
+import networkx as nx
 import numpy as np
 
 from nodes.crops import bbox, raster
@@ -176,3 +178,37 @@ def front_by_error(error_a: float, error_b: float) -> int:
     if abs(error_a - error_b) > max(1.5, 0.2 * max(error_a, error_b)):
         return 1 if error_a < error_b else -1
     return 0
+
+
+def depth_graph(
+    names: list[str], occlusion: np.ndarray, in_front: list[tuple[str, str]] = ()
+) -> nx.DiGraph:
+    """The "in front of" relation of occlusion votes (n, n; [i, j]: i seen in front of j): an edge
+    i -> j where i leads, the pairs set by hand (``in_front``, names) added and never removed,
+    cycles broken at their weakest vote margin (a cycle of hand-set pairs: ValueError). The depth
+    order of doll.build and the nearer parts of snake.refine."""
+    occ = np.asarray(occlusion, dtype=np.float64)
+    n = len(names)
+    graph = nx.DiGraph()
+    graph.add_nodes_from(range(n))
+    for i in range(n):
+        for j in range(n):
+            margin = occ[i, j] - occ[j, i]
+            if margin > 0:
+                graph.add_edge(i, j, margin=margin)
+    for a, b in in_front:
+        i, j = names.index(a), names.index(b)
+        if graph.has_edge(j, i):
+            graph.remove_edge(j, i)
+        graph.add_edge(i, j, margin=np.inf)
+    while True:
+        try:
+            cycle = nx.find_cycle(graph)
+        except nx.NetworkXNoCycle:
+            break
+        weakest = min(cycle, key=lambda e: graph.edges[e[0], e[1]]["margin"])
+        if np.isinf(graph.edges[weakest[0], weakest[1]]["margin"]):
+            order = " > ".join(names[e[0]] for e in cycle)
+            raise ValueError(f"in_front orders parts in a cycle: {order}")
+        graph.remove_edge(weakest[0], weakest[1])
+    return graph

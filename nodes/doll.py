@@ -35,7 +35,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
-from nodes.depth_cues import MIN_VOTE_MARGIN
+from nodes.depth_cues import MIN_VOTE_MARGIN, depth_graph
 from nodes.geometry import overlap_area, polygon_area
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import (
@@ -218,38 +218,6 @@ def topological_parts(parents: dict[str, str | None], order: list[str]) -> list[
         out.append(n)
         frontier += [c for c in order if parents[c] == n]
     return out
-
-
-def depth_graph(
-    names: list[str], occlusion: np.ndarray, in_front: list[tuple[str, str]] = ()
-) -> nx.DiGraph:
-    """The "in front of" relation (edge i -> j: i nearer) of the majority votes, with the pairs
-    set by hand (``in_front``, never removed), cycles broken at their weakest vote margin."""
-    occ = np.asarray(occlusion, dtype=np.float64)
-    n = len(names)
-    graph = nx.DiGraph()
-    graph.add_nodes_from(range(n))
-    for i in range(n):
-        for j in range(n):
-            margin = occ[i, j] - occ[j, i]
-            if margin > 0:
-                graph.add_edge(i, j, margin=margin)
-    for a, b in in_front:
-        i, j = names.index(a), names.index(b)
-        if graph.has_edge(j, i):
-            graph.remove_edge(j, i)
-        graph.add_edge(i, j, margin=np.inf)
-    while True:
-        try:
-            cycle = nx.find_cycle(graph)
-        except nx.NetworkXNoCycle:
-            break
-        weakest = min(cycle, key=lambda e: graph.edges[e[0], e[1]]["margin"])
-        if np.isinf(graph.edges[weakest[0], weakest[1]]["margin"]):
-            order = " > ".join(names[e[0]] for e in cycle)
-            raise NodeError(f"doll.build: in_front orders parts in a cycle: {order}")
-        graph.remove_edge(weakest[0], weakest[1])
-    return graph
 
 
 def depth_ranks(
@@ -483,7 +451,8 @@ def checked_in_front(
     pairs: list[tuple[str, str]], names: list[str], dropped: list[str]
 ) -> list[tuple[str, str]]:
     """The hand-set depth pairs between parts of the doll (pairs with a dropped part are left
-    out); a name the tracks do not hold, or a part paired with itself, is an error."""
+    out); a name the tracks do not hold, a part paired with itself, or pairs in a cycle are an
+    error."""
     known = set(names) | set(dropped)
     out = []
     for a, b in pairs:
@@ -497,7 +466,12 @@ def checked_in_front(
             raise NodeError(f"doll.build: in_front [{a!r}, {b!r}] pairs a part with itself")
         if a in names and b in names:
             out.append((a, b))
-    return out
+    try:
+        cycle = nx.find_cycle(nx.DiGraph(out))
+    except nx.NetworkXNoCycle:
+        return out
+    order = " > ".join(a for a, _ in cycle)
+    raise NodeError(f"doll.build: in_front orders parts in a cycle: {order}")
 
 
 def first_frame_pose(doll: Doll) -> PoseTrajectory:

@@ -18,10 +18,12 @@ from __future__ import annotations
 import warnings
 from dataclasses import replace
 
+import networkx as nx
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from engine.registry import NodeError, node
+from nodes.depth_cues import depth_graph
 from nodes.geometry import polygon_area
 from nodes.snake import (
     bilinear,
@@ -141,11 +143,10 @@ def frames_to_compare(found: np.ndarray, max_frames: int) -> np.ndarray:
 
 
 def nearer_parts(names: list[str], occlusion: np.ndarray) -> dict[str, list[str]]:
-    """Part -> the parts seen in front of it more often than behind (track.parts' votes)."""
-    return {
-        b: [a for i, a in enumerate(names) if i != j and occlusion[i, j] > occlusion[j, i]]
-        for j, b in enumerate(names)
-    }
+    """Part -> the parts in front of it in the depth order doll.build takes (``depth_graph``:
+    the votes' majority, cycles broken, and what lies in front of those), in ``names`` order."""
+    graph = depth_graph(names, occlusion)
+    return {b: [names[i] for i in sorted(nx.ancestors(graph, j))] for j, b in enumerate(names)}
 
 
 def crop_box(polygon: np.ndarray, pad: float) -> tuple[np.ndarray, tuple[int, int]]:
@@ -354,7 +355,7 @@ def refine_outlines(
 
 @node(
     "snake.refine",
-    version=2,
+    version=3,
     params=RefineParams,
     inputs={"video": "Video", "tracks": "PartTracks"},
     outputs={"tracks": "PartTracks"},
