@@ -21,9 +21,10 @@ Structure (docs/pivots.md):
   residual of its polygon then includes the spin; ``root_centroid_rms`` is the centroid's);
 - depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
   broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
-  Pairs set by hand (``in_front``) override the votes. Parts whose tracked polygons overlap but
-  which no vote orders, directly or through other parts, are reported (``depth_unordered``):
-  their order is the tie rule's guess, which the video does not confirm.
+  Pairs set by hand (``in_front``) override the votes. Parts that overlap in the doll's pose but
+  that no vote orders, directly or through other parts, are ordered by which of the two is lost
+  where they overlap (``depth_from_loss``, ``votes_from_loss``); those still open are reported
+  (``depth_unordered``): their order is the tie rule's guess, which the video does not confirm.
 """
 
 from __future__ import annotations
@@ -231,24 +232,21 @@ def depth_ranks(
     return {names[i]: rank for rank, i in enumerate(order)}
 
 
-def unordered_overlaps(
-    names: list[str],
-    graph: nx.DiGraph,
-    polygons: dict[str, np.ndarray],
-) -> list[tuple[str, str]]:
-    """Pairs (in ``names`` order) whose polygons (T, K, 2; image px) overlap by more than 1 px^2 on
-    some frame and which ``depth_graph`` does not order, directly or through other parts."""
+def unordered_pairs(names: list[str], graph: nx.DiGraph) -> list[tuple[str, str]]:
+    """Pairs (in ``names`` order) that ``depth_graph`` does not order, directly or through other
+    parts."""
     reach = {i: nx.descendants(graph, i) for i in graph.nodes}
-    out = []
-    for i, a in enumerate(names):
-        for j in range(i + 1, len(names)):
-            b = names[j]
-            if j in reach[i] or i in reach[j]:
-                continue
-            pa, pb = polygons[a], polygons[b]
-            if any(overlap_area(pa[t], pb[t]) > 1.0 for t in range(len(pa))):
-                out.append((a, b))
-    return out
+    return [
+        (a, names[j])
+        for i, a in enumerate(names)
+        for j in range(i + 1, len(names))
+        if j not in reach[i] and i not in reach[j]
+    ]
+
+
+def ever_overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two parts' polygons (T, K, 2; image px) share more than 1 px^2 on some frame."""
+    return any(overlap_area(a[t], b[t]) > 1.0 for t in range(len(a)))
 
 
 # --- pose ----------------------------------------------------------------------------------------
@@ -366,11 +364,16 @@ def build_doll(
     # depth: the votes; for pairs they do not order that overlap in the doll's pose (lost frames
     # interpolated), which of the two is lost where they overlap
     occlusion = np.asarray(tracks.occlusion, dtype=np.int64)
-    unvoted = unordered_overlaps(names, depth_graph(names, occlusion, in_front), fk)
+    unvoted = [
+        (a, b)
+        for a, b in unordered_pairs(names, depth_graph(names, occlusion, in_front))
+        if ever_overlap(fk[a], fk[b])
+    ]
     lost_votes, lost_behind = votes_from_loss(names, unvoted, fk, valid)
     occlusion = occlusion + lost_votes
     depth = depth_ranks(names, occlusion, in_front)
-    unordered = unordered_overlaps(names, depth_graph(names, occlusion, in_front), fk)
+    still = set(unordered_pairs(names, depth_graph(names, occlusion, in_front)))
+    unordered = [pair for pair in unvoted if pair in still]
     for part in doll.parts:
         part.depth = depth[part.name]
     doll.meta.update(
