@@ -267,9 +267,9 @@ def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="foot_L (the near shin hides its top) and upper_arm_R (the near forearm hides its "
-    "lower end) on seeds 0 and 2: hidden boundaries are a guess; docs/snake.md 'The mocap "
-    "walker'",
+    reason="measured 20 Dec (snake.refine v3): foot_L (the near shin hides its top) on seeds 0 "
+    "and 2 (0.874, 0.892) and upper_arm_R (the near forearm hides its lower end) on seed 2 "
+    "(0.878): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
