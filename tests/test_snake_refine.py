@@ -14,7 +14,7 @@ from doll_truth import confident_tracks
 
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
-from nodes.outline_motion import RefineParams, refine_outlines, run_snake_refine
+from nodes.outline_motion import RefineParams, nearer_parts, refine_outlines, run_snake_refine
 from nodes.rigid import apply
 from nodes.snake import resample_closed
 from nodes.types import PartTracks
@@ -185,6 +185,20 @@ def test_a_nearer_parts_pixels_are_not_taken_for_the_parts_edge() -> None:
     q = dense(pulled["bar"])
     pulled_end = q[(q[:, 0] > 125) & (q[:, 1] > 74) & (q[:, 1] < 86)]
     assert np.median(pulled_end[:, 0]) == pytest.approx(128.8, abs=0.3), pulled_end[:, 0]
+
+
+def test_nearer_parts_follow_the_depth_order_not_each_pair_alone() -> None:
+    """snake.refine leaves out what doll.build puts in front: a in front of b (9 to 0), b of c
+    (9 to 0), and a weak 'c in front of a' (2 to 1) that the order breaks (bvh far upper arm:
+    5 to 2 'in front of' the near one, against the order through the torso): c's nearer parts
+    are a and b; each pair's majority alone (snake.refine v1-v2) gave b only, and made c nearer
+    than a."""
+    names = ["a", "b", "c"]
+    occ = np.zeros((3, 3))
+    occ[0, 1] = occ[1, 2] = 9
+    occ[2, 0], occ[0, 2] = 2, 1
+    nearer = nearer_parts(names, occ)
+    assert nearer == {"a": [], "b": ["a"], "c": ["a", "b"]}
 
 
 def test_a_part_found_on_few_frames_is_left_as_fitted(bar_clip, ctx) -> None:
