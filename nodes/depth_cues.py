@@ -184,9 +184,9 @@ def depth_graph(
     names: list[str], occlusion: np.ndarray, in_front: list[tuple[str, str]] = ()
 ) -> nx.DiGraph:
     """The "in front of" relation of occlusion votes (n, n; [i, j]: i seen in front of j): an edge
-    i -> j where i leads, the pairs set by hand (``in_front``, names) added and never removed,
-    cycles broken at their weakest vote margin (a cycle of hand-set pairs: ValueError). The depth
-    order of doll.build and the nearer parts of snake.refine."""
+    i -> j where i leads, the pairs set by hand (``in_front``, names; acyclic, which doll.build
+    checks) added with an infinite margin, cycles broken at their weakest margin. The depth order
+    of doll.build and the nearer parts of snake.refine."""
     occ = np.asarray(occlusion, dtype=np.float64)
     n = len(names)
     graph = nx.DiGraph()
@@ -207,8 +207,5 @@ def depth_graph(
         except nx.NetworkXNoCycle:
             break
         weakest = min(cycle, key=lambda e: graph.edges[e[0], e[1]]["margin"])
-        if np.isinf(graph.edges[weakest[0], weakest[1]]["margin"]):
-            order = " > ".join(names[e[0]] for e in cycle)
-            raise ValueError(f"in_front orders parts in a cycle: {order}")
         graph.remove_edge(weakest[0], weakest[1])
     return graph

@@ -244,9 +244,9 @@ def unordered_pairs(names: list[str], graph: nx.DiGraph) -> list[tuple[str, str]
     ]
 
 
-def ever_overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether two parts' polygons (T, K, 2; image px) share more than 1 px^2 on some frame."""
-    return any(overlap_area(a[t], b[t]) > 1.0 for t in range(len(a)))
+def shared_areas(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T,) area (px^2) two parts' polygons (T, K, 2; image px) share on each frame."""
+    return np.array([overlap_area(a[t], b[t]) for t in range(len(a))])
 
 
 # --- pose ----------------------------------------------------------------------------------------
@@ -364,12 +364,14 @@ def build_doll(
     # depth: the votes; for pairs they do not order that overlap in the doll's pose (lost frames
     # interpolated), which of the two is lost where they overlap
     occlusion = np.asarray(tracks.occlusion, dtype=np.int64)
-    unvoted = [
-        (a, b)
-        for a, b in unordered_pairs(names, depth_graph(names, occlusion, in_front))
-        if ever_overlap(fk[a], fk[b])
-    ]
-    lost_votes, lost_behind = votes_from_loss(names, unvoted, fk, valid)
+    shared = {
+        pair: shared_areas(fk[pair[0]], fk[pair[1]])
+        for pair in unordered_pairs(names, depth_graph(names, occlusion, in_front))
+    }
+    shared = {pair: areas for pair, areas in shared.items() if areas.max(initial=0.0) > 1.0}
+    unvoted = list(shared)
+    areas = {p.name: abs(polygon_area(p.polygon)) for p in doll.parts}  # rigid: every frame's
+    lost_votes, lost_behind = votes_from_loss(names, shared, areas, valid)
     occlusion = occlusion + lost_votes
     depth = depth_ranks(names, occlusion, in_front)
     still = set(unordered_pairs(names, depth_graph(names, occlusion, in_front)))
@@ -407,28 +409,24 @@ def build_doll(
 
 def votes_from_loss(
     names: list[str],
-    pairs: list[tuple[str, str]],
-    polygons: dict[str, np.ndarray],
+    shared: dict[tuple[str, str], np.ndarray],
+    areas: dict[str, float],
     valid: dict[str, np.ndarray],
     min_share: float = 0.1,
 ) -> tuple[np.ndarray, list[dict]]:
-    """Occlusion votes (n, n; [i, j]: i in front of j) for ``pairs`` from where each part is lost.
+    """Occlusion votes (n, n; [i, j]: i in front of j) for the pairs of ``shared`` (the area, px^2,
+    their polygons share on each frame) from where each part is lost.
 
-    On the frames their polygons (T, K, 2; image px) overlap by at least ``min_share`` of the
-    smaller one's area, a part lost where the other is tracked (``valid``) is taken to be behind
-    it (the tracker lost it because the other hid it), if it leads by MIN_VOTE_MARGIN frames and
-    the part is lost more often where they overlap than where they do not. Parts that always
-    overlap (neighbours at a joint) give no vote: their losses cannot be put down to each other.
+    On the frames they overlap by at least ``min_share`` of the smaller one's area (``areas``,
+    px^2), a part lost where the other is tracked (``valid``) is taken to be behind it (the
+    tracker lost it because the other hid it), if it leads by MIN_VOTE_MARGIN frames and the part
+    is lost more often where they overlap than where they do not. Parts that always overlap
+    (neighbours at a joint) give no vote: their losses cannot be put down to each other.
     Returns (votes, [{front, behind, frames, of}] per pair ordered)."""
     votes = np.zeros((len(names), len(names)), np.int64)
     ordered = []
-    for a, b in pairs:
-        pa, pb = polygons[a], polygons[b]
-        smaller = np.minimum(
-            np.abs([polygon_area(x) for x in pa]), np.abs([polygon_area(x) for x in pb])
-        )
-        shared = np.array([overlap_area(pa[t], pb[t]) for t in range(len(pa))])
-        overlapping = shared >= min_share * smaller
+    for (a, b), area in shared.items():
+        overlapping = area >= min_share * min(areas[a], areas[b])
         if overlapping.all():
             continue
         hidden = {x: int((overlapping & ~valid[x] & valid[y]).sum()) for x, y in ((a, b), (b, a))}
