@@ -431,9 +431,13 @@ def part_samples(
     bits = coverage_bits({names.index(n): q for n, q in polys.items()}, tracks.size)
     A = transforms[part][row : row + 1]
     polygon = apply_transforms(A, np.asarray(tracks.reference[part], float))[0]
-    pts, vals = reference_samples(
-        grey, polygon, (bits & nearer[part]) != 0, params.max_points, params.inset_px
-    )
+    hidden = (bits & nearer[part]) != 0
+    pts, vals = reference_samples(grey, polygon, hidden, params.max_points, params.inset_px)
+    if params.min_points <= len(pts) < THIN_SAMPLES * params.min_points and params.inset_px > 1:
+        # a thin part that shows (the bvh far forearm through snake.fit, ~5.5 px wide: 22 samples
+        # 3 px in) would go unmeasured on any frame a tenth of it is hidden; 1 px nearer its edge
+        # it has 161. Parts with fewer than min_points are too hidden to match, as they were.
+        pts, vals = reference_samples(grey, polygon, hidden, params.max_points, params.inset_px - 1)
     if row and len(pts):
         pts = apply_transforms(invert_transforms(A), pts)[0]
     return pts, vals
@@ -668,6 +672,7 @@ def least_turning_twin(
     return min(twins, key=spread)
 
 
+THIN_SAMPLES = 3  # a part with fewer than this x min_points samples takes them 1 px nearer its edge
 TWIN_JOINT_PX = 3.0  # two parents' candidates this close (first-frame px) are one shared joint
 TWIN_SCORE_RATIO = 1.25  # ... and scores this close: the images do not tell them apart
 
@@ -915,6 +920,7 @@ class Refit:
     # parts whose track.parts poses are no evidence (riders; a chain's hidden link), so neither
     # are the occlusion votes track.parts cast at them: {part: why}
     untracked: dict[str, str] = field(default_factory=dict)
+    chained: list[tuple[str, str]] = field(default_factory=list)  # (hidden link, child) per chain
 
 
 def hinge_fits(
@@ -1126,6 +1132,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # too hidden to match: what track.parts found for it is not evidence; only its
             # outline's row stays as tracked
             refit.untracked.setdefault(part, "too hidden to match, hinged as a chain's link")
+            refit.chained.append((chain.hidden, chain.child))
             keep = np.arange(T) == tracks.appearance_row(part)
             known[part] = keep | chain.found
             refit.transforms[part][~keep] = A[~keep]
@@ -1381,6 +1388,22 @@ def hinge_parts(
         # poses that are doubtful, "voted" itself in front of the near thigh on 33 frames
         decided = np.abs(occlusion - occlusion.T) >= MIN_VOTE_MARGIN
         votes = np.where(decided, 0, votes)
+        # a chain's links overlap at their joint on every frame; where the hidden link has no
+        # pixel of its own, its appearance there is whatever covered it on its outline's row (the
+        # far upper arm's: the forearm's or the torso's; bvh seed 0 through snake.fit voted the
+        # forearm in front 8 to 0): no evidence either way. (A far thigh with a few pixels of its
+        # own, hinged as a link, keeps its votes over the far shin: right on seed 1.)
+        for hidden, child in refit.chained:
+            if len(samples_of(hidden)[0]):
+                continue
+            i, j = names.index(hidden), names.index(child)
+            cast = int(votes[i, j] + votes[j, i])
+            if cast:
+                report["messages"].append(
+                    f"depth: the {cast} votes between the chain's links {hidden!r} and {child!r} "
+                    "on hinged frames are dropped (the hidden link has no pixels of its own)"
+                )
+            votes[i, j] = votes[j, i] = 0
         out.occlusion = occlusion + votes
         report["depth_votes"] = votes.tolist()
         for i, j in zip(*np.nonzero(votes), strict=True):
@@ -1431,7 +1454,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=9,
+    version=10,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

@@ -27,6 +27,7 @@ from tests.test_track import (
     bvh_walker_params,
     bvh_walker_tracks,
     errors,
+    motion_errors,
     over_bounds,
     rms,
 )
@@ -267,14 +268,10 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
         run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
 
 
-@pytest.mark.slow
-def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_path) -> None:
-    """The chain of pipelines/bvh-walker.yaml (rough outlines, the far arm's on frame 8 where the
-    forearm shows -> snake.fit -> track.parts -> pivot.detect -> track.hinged -> doll.build): all
-    11 parts in the doll, each from its true parent. The far upper arm is too hidden to match and
-    is hinged as a chain with the far forearm. Without the far arm's later outlines (all on frame
-    0) it is dropped: its outline there covers only torso texture, so it moved with the torso,
-    and pivot.detect refuses a rider's joints (measured before: hung from the near upper arm)."""
+def doll_through_snake(shared_data, tmp_path, seed: int):
+    """The chain of pipelines/bvh-walker.yaml but snake.refine (rough outlines, the far arm's on
+    frame 8 where the forearm shows -> snake.fit -> track.parts -> pivot.detect -> track.hinged
+    -> doll.build): (truth, hinged tracks, hinge report, doll, pose, doll report)."""
     from nodes.doll import DollParams, build_doll
     from nodes.snake import SnakeParams, run_snake_fit
 
@@ -285,7 +282,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
         def progress(self, *args) -> None:
             pass
 
-    params = bvh_walker_params(shared_data, outline_frames={"upper_arm_L": 8, "forearm_L": 8})
+    params = bvh_walker_params(shared_data, seed, outline_frames={"upper_arm_L": 8, "forearm_L": 8})
     video, rough, truth = synthesize(params, tmp_path)
     fitted = run_snake_fit(Ctx(), SnakeParams(), video=video, contours=rough)["polygons"]
     rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
@@ -295,15 +292,97 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(shared_data, tmp_pat
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
     )
     doll, pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    return truth, hinged, hinge_report, doll, pose, report
+
+
+@pytest.fixture(scope="module")
+def bvh_through_snake(shared_data, tmp_path_factory):
+    """seed -> doll_through_snake(seed), each seed run once for the module."""
+    done = {}
+
+    def run(seed: int):
+        if seed not in done:
+            path = tmp_path_factory.mktemp(f"through_snake_{seed}")
+            done[seed] = doll_through_snake(shared_data, path, seed)
+        return done[seed]
+
+    return run
+
+
+def motion_bound_misses(truth, hinged) -> dict[str, tuple[int, float, float]]:
+    """Parts over the walker bounds on their found frames: (frames, deg RMS, px RMS)."""
+    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
+    out = {}
+    for name, (verr, aerr) in motion_errors(hinged, truth.world_polygons).items():
+        if rms(aerr) > angle_bound or rms(verr) > vertex_bound:
+            out[name] = (len(aerr), round(rms(aerr), 2), round(rms(verr), 2))
+    return out
+
+
+@pytest.mark.slow
+def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -> None:
+    """Seed 0 through snake.fit (doll_through_snake): all 11 parts in the doll, each from its
+    true parent. The far upper arm is too hidden to match and is hinged as a chain with the far
+    forearm. Without the far arm's later outlines (all on frame 0) it is dropped: its outline
+    there covers only torso texture, so it moved with the torso, and pivot.detect refuses a
+    rider's joints (measured before: hung from the near upper arm).
+
+    Every part within the walker bounds where found, the far links on >= 30 frames (measured
+    20 Dec, track.hinged v10: upper arm 33, 0.56 deg, 0.46 px; forearm 34, 0.94 deg, 0.54 px;
+    v9: 14 and 18 frames: the forearm's snake outline is ~5.5 px wide and kept 22 samples 3 px
+    inside it, so any frame with a tenth of it hidden went unmeasured), and every overlapping
+    pair in the true depth order but the far links', reported open (assert_far_arm_depth; v9:
+    the far thigh / far forearm wrong, their doll poses never overlapping). Not asserted: the
+    far ankle, 2.29 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
+    truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(0)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     text = "\n".join(hinge_report["messages"])
     assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain" in text
-    # the far shoulder at the near upper arm's length (measured 0.45 px from the true one; 4.08
+    # the far shoulder at the near upper arm's length (measured 0.42 px from the true one; 4.08
     # while the twin also had to match the far upper arm's outline area, 41% off through the snake)
     assert "px from the elbow as 'upper_arm_R' is from its joint with 'forearm_R'" in text
     shoulder, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
     assert shoulder <= bound, shoulder
+    assert motion_bound_misses(truth, hinged) == {}
+    for name in ("upper_arm_L", "forearm_L"):
+        assert (~hinged.lost[name]).sum() >= 30, name
+    assert_far_arm_depth(truth, report)
+
+
+@pytest.mark.slow
+def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
+    """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
+    32 / 33) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
+    samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
+    far foot is over the angle bound (2.75 deg; test_bvh_walker_through_snake_issue_bounds)."""
+    truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
+    assert report["dropped"] == []
+    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
+    for name in ("upper_arm_L", "forearm_L"):
+        assert (~hinged.lost[name]).sum() >= 30, name
+    assert set(motion_bound_misses(truth, hinged)) <= {"foot_L"}
+    assert_far_arm_depth(truth, report)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 20 Dec (track.hinged v10): seed 1's far leg is found on 17-19 frames of 60 "
+    "(the far thigh keeps 18 samples of its own and is hinged as a chain's link), the far "
+    "forearm 2.63 deg and 4.66 px off at the elbow; seed 2's far foot 2.75 deg, its ankle 2.23 "
+    "px and the far elbow 2.17 px off; seed 0's far ankle 2.29 px (bounds 1.5 deg, 2 px)",
+)
+def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
+    """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
+    bounds where found, every joint within 2 px or 2% of its child's length."""
+    missed = {}
+    for seed in (0, 1, 2):
+        truth, hinged, _hinge_report, doll, pose, _report = bvh_through_snake(seed)
+        missed.update({(seed, n): v for n, v in motion_bound_misses(truth, hinged).items()})
+        joints = far_joint_errors(truth, hinged, doll, pose)
+        missed.update({(seed, n): e for n, (e, b) in joints.items() if e > b})
+    assert not missed, missed
 
 
 @pytest.mark.slow
@@ -634,28 +713,15 @@ def far_joint_errors(truth, hinged, doll, pose) -> dict[str, tuple[float, float]
 def test_bvh_far_arm_chain_seed_1(far_arm_seed_1) -> None:
     """Seed 1: the chain's frames costing more than footage_cost x its median (track.hinged v7)
     are not found: frames 1, 2, 15 and 38 at the ends of runs, 3.5-6.5 deg off. Both far links
-    within the walker bounds (measured: upper arm 30 frames, 1.21 deg, 0.95 px; forearm 30,
-    0.77 deg, 0.55 px; v6: 1.51 and 1.79 deg), the true parents, and every joint but the far
-    shoulder within the issue's bound (test_bvh_far_arm_seed_1_far_shoulder)."""
+    within the walker bounds (measured 20 Dec, v10: upper arm 36 frames, 1.23 deg, 0.87 px;
+    forearm 36, 0.60 deg, 0.44 px; v7: 30 and 30 frames; v6: 1.51 and 1.79 deg), the true
+    parents, and every joint within the issue's bound. The far shoulder, placed the near upper
+    arm's length from the elbow, is 1.86 px off (bound 2): the near elbow's pivot is 1.40 px off,
+    so that length is 46.2 px where the far arm's is 48.6. v7-v9 put it 2.12 px off: the forearm,
+    whose pixels place it, had 44 samples 3 px inside its outline, now 2 px (v10, thin parts)."""
     truth, hinged, _report, doll, pose, doll_report = far_arm_seed_1
     joints = assert_far_arm_doll(truth, hinged, doll, pose, doll_report)
-    shoulder, _bound = joints.pop("upper_arm_L")
-    assert shoulder <= 2.5, shoulder  # measured 2.12: a floor, so it cannot get worse unseen
     assert all(err <= bound for err, bound in joints.values()), joints
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 19 Dec (track.hinged v7): seed 1, the far shoulder, placed the near upper "
-    "arm's length from the elbow, is 2.12 px from the true one (bound 2 px): the near elbow's "
-    "pivot is 1.40 px off, so that length is 46.2 px where the near arm's is 47.8 and the far "
-    "arm's 48.6 (the mocap skeleton's arms differ by 0.8 px)",
-)
-def test_bvh_far_arm_seed_1_far_shoulder(far_arm_seed_1) -> None:
-    truth, hinged, _report, doll, pose, _doll_report = far_arm_seed_1
-    err, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
-    assert err <= bound, err
 
 
 def test_angle_costs_of_many_joints_are_those_of_one_joint_each() -> None:

@@ -48,6 +48,26 @@ def errors(tracks, truth_polygons: dict[str, np.ndarray], use: str = "found"):
     return out
 
 
+def motion_errors(tracks, truth_polygons: dict[str, np.ndarray]):
+    """Per part: (vertex error per frame px, angle error per frame deg) over frames not lost, for
+    tracks of fitted outlines (whose vertices are not the truth's): the tracked polygon against
+    its polygon on the appearance row carried by the true motion from that row."""
+    out = {}
+    for name in tracks.names:
+        tp = np.asarray(truth_polygons[name])
+        poly = tracks.polygons(name)
+        row = tracks.appearance_row(name)
+        true_A = [fit_similarity(tp[row], tp[t], allow_scale=False) for t in range(len(tp))]
+        carried = np.stack([apply(A, poly[row]) for A in true_A])
+        verr = np.sqrt(np.mean(np.sum((poly - carried) ** 2, -1), -1))
+        ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
+        true = np.unwrap([rotation_angle(A) for A in true_A])
+        aerr = np.rad2deg((ang - ang[row]) - true)
+        keep = ~tracks.lost[name]
+        out[name] = (verr[keep], aerr[keep])
+    return out
+
+
 def rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x))))
 
