@@ -21,6 +21,7 @@ from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
+from tests.bvh_pipeline import run_bvh_pipeline
 from tests.codec_noise import encoder_threads
 from tests.test_track import (
     SYNTH_BOUNDS,
@@ -268,42 +269,17 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
         run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
 
 
-def doll_through_snake(shared_data, tmp_path, seed: int):
-    """The chain of pipelines/bvh-walker.yaml but snake.refine (rough outlines, the far arm's on
-    frame 8 where the forearm shows -> snake.fit -> track.parts -> pivot.detect -> track.hinged
-    -> doll.build): (truth, hinged tracks, hinge report, doll, pose, doll report)."""
-    from nodes.doll import DollParams, build_doll
-    from nodes.snake import SnakeParams, run_snake_fit
-
-    class Ctx:
-        def log(self, message: str) -> None:
-            pass
-
-        def progress(self, *args) -> None:
-            pass
-
-    params = bvh_walker_params(shared_data, seed, outline_frames={"upper_arm_L": 8, "forearm_L": 8})
-    video, rough, truth = synthesize(params, tmp_path)
-    fitted = run_snake_fit(Ctx(), SnakeParams(), video=video, contours=rough)["polygons"]
-    rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
-    tracks = track_parts(video.frames(), fitted.parts, TrackParams(), part_rows=rows)
-    graph = detect_pivots(tracks, PivotParams())
-    hinged, hinged_graph, hinge_report = hinge_parts(
-        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
-    )
-    doll, pose, report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
-    return truth, hinged, hinge_report, doll, pose, report
-
-
 @pytest.fixture(scope="module")
 def bvh_through_snake(shared_data, tmp_path_factory):
-    """seed -> doll_through_snake(seed), each seed run once for the module."""
+    """seed -> (truth, hinged tracks, hinge report, doll, pose, doll report) of
+    run_bvh_pipeline, each seed run once for the module."""
     done = {}
 
     def run(seed: int):
         if seed not in done:
             path = tmp_path_factory.mktemp(f"through_snake_{seed}")
-            done[seed] = doll_through_snake(shared_data, path, seed)
+            r = run_bvh_pipeline(shared_data, path, seed)
+            done[seed] = (r.truth, r.hinged, r.hinge_report, r.doll, r.pose, r.doll_report)
         return done[seed]
 
     return run
@@ -321,7 +297,7 @@ def motion_bound_misses(truth, hinged) -> dict[str, tuple[int, float, float]]:
 
 @pytest.mark.slow
 def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -> None:
-    """Seed 0 through snake.fit (doll_through_snake): all 11 parts in the doll, each from its
+    """Seed 0 through snake.fit (run_bvh_pipeline): all 11 parts in the doll, each from its
     true parent. The far upper arm is too hidden to match and is hinged as a chain with the far
     forearm. Without the far arm's later outlines (all on frame 0) it is dropped: its outline
     there covers only torso texture, so it moved with the torso, and pivot.detect refuses a

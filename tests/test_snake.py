@@ -11,6 +11,7 @@ import pytest
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
 from nodes.outline_motion import RefineParams, refine_outlines
+from nodes.pivots import apply_transforms
 from nodes.snake import (
     SnakeParams,
     circular_interp,
@@ -26,8 +27,8 @@ from nodes.snake import (
     solve_circulant,
     visible_fractions,
 )
-from nodes.track import TrackParams, track_parts
 from nodes.types import Contours
+from tests.bvh_pipeline import run_bvh_pipeline
 
 IOU_BOUND = 0.90
 
@@ -182,61 +183,55 @@ def test_depth_order_from_colour_matches_truth(figure: str) -> None:
 
 # --- the mocap walker (figure "bvh"): thin limbs over a textured torso --------------------------
 BVH_SEEDS = (0, 1, 2)
-MIN_VISIBLE = 0.5  # parts less visible than this on frame 0 are measured, not bounded
+MIN_VISIBLE = 0.5  # parts less visible on their outline's frame are measured, not bounded
 
 
 @pytest.fixture(scope="module")
 def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict, dict, dict]]:
     """Per seed: (IoU per part of snake.fit, of snake.fit + snake.refine, visibility per part on
-    frame 0) on the bvh walker, 640x480, noise 3, h264, 60 frames (frame 0 depends on the clip
-    length: the walker is placed relative to the clip's middle). snake.refine is given
-    track.parts' tracks; pipelines/bvh-walker.yaml gives it track.hinged's, which find more far
-    leg frames (~30 s more here; the near parts come out the same, docs/snake.md)."""
+    the frame it is outlined on) on the bvh walker as pipelines/bvh-walker.yaml renders, outlines
+    and refines it (tests/bvh_pipeline.py: 640x480, noise 3, h264, 60 frames, the far arm
+    outlined on FAR_ARM_ROW; snake.refine on track.hinged's tracks), each part against the truth
+    on its own outline's frame."""
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
     if not bvh.exists():
         pytest.skip(f"{bvh} not present")
     out = {}
     for seed in BVH_SEEDS:
-        params = synth.SynthParams(
-            figure="bvh",
-            width=640,
-            height=480,
-            frames=60,
-            noise_sigma=3.0,
-            compression="h264",
-            bvh_path=str(bvh),
-            seed=seed,
-        )
-        video, contours, truth = synth.synthesize(params, tmp_path_factory.mktemp(f"bvh{seed}"))
-        polygons = fit_contours(video.frame(0), contours, SnakeParams())
-        tracks = track_parts(video.frames(), polygons, TrackParams(), fps=video.fps)
-        refined, _ = refine_outlines(video.frames(), tracks, RefineParams())
-        world = {n: truth.world_polygons[n][0] for n in polygons}
-        depth = {p.name: p.depth for p in truth.doll.parts}
-        shown = visible_fractions(world, depth, video.size)
-        fitted = {n: polygon_iou(p, world[n]) for n, p in polygons.items()}
-        after = {n: polygon_iou(refined.get(n, p), world[n]) for n, p in polygons.items()}
+        run = run_bvh_pipeline(shared_data, tmp_path_factory.mktemp(f"bvh{seed}"), seed)
+        refined, _ = refine_outlines(run.video.frames(), run.hinged, RefineParams())
+        depth = {p.name: p.depth for p in run.truth.doll.parts}
+        fitted, after, shown = {}, {}, {}
+        for n, polygon in run.fitted.parts.items():
+            row = run.fitted.frame_of(n)
+            world = {m: run.truth.world_polygons[m][row] for m in run.fitted.parts}
+            shown[n] = visible_fractions(world, depth, run.video.size)[n]
+            fitted[n] = polygon_iou(polygon, world[n])
+            if n in refined:  # a refined outline is the first-frame polygon: carried to its row
+                polygon = apply_transforms(run.hinged.transforms[n][row : row + 1], refined[n])[0]
+            after[n] = polygon_iou(polygon, world[n])
         out[seed] = (fitted, after, shown)
     return out
 
 
-# measured 20 Dec, snake.fit v4, synth.figure v4, IoU by exact areas (nodes/geometry.py; docs/snake.md
-# "The mocap walker"), seeds 0 / 1 / 2, snake.fit -> + snake.refine
+# measured 20 Dec, snake.fit v4, synth.figure v4, snake.refine v3 on track.hinged v10's tracks,
+# IoU by exact areas (nodes/geometry.py; docs/snake.md "The mocap walker"), seeds 0 / 1 / 2
 BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R", "forearm_R")
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.82,  # 57% visible (the near shin hides its top)
-    "upper_arm_R": 0.81,  # 83% visible: the forearm hides its lower end
+    "foot_L": 0.82,  # 57% visible (the near shin hides its top): 0.880 / 0.898 / 0.853
+    "upper_arm_R": 0.84,  # 83% visible, the forearm hides its lower end: 0.929 / 0.911 / 0.878
+    "forearm_L": 0.76,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.843 / 0.798 / 0.869
 }
 
 
 @pytest.mark.slow
 def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
     """Mocap walker, seeds 0-2, the pipeline's outlines (snake.fit + snake.refine): which parts
-    are >= 50% visible on frame 0 (shin_L 53%, foot_L 57%, torso 67%, thigh_R 74%, upper_arm_R
-    83%, shin_R 88%, foot_R and forearm_R 100%; thigh_L 26%, forearm_L 22%, upper_arm_L 0% are
-    reported only), the six that meet the issue's 0.90 and floors under the two that do not
-    (BVH_SHORT), so a change that makes them worse fails here. The full bound is
-    test_bvh_walker_issue_bound."""
+    are >= 50% visible on the frame they are outlined on (shin_L 53%, foot_L 57%, torso 67%,
+    thigh_R 74%, forearm_L 77% on FAR_ARM_ROW, upper_arm_R 83%, shin_R 88%, foot_R and forearm_R
+    100%; thigh_L 26% and upper_arm_L 23% are reported only), the six that meet the issue's 0.90
+    and floors under the three that do not (BVH_SHORT), so a change that makes them worse fails
+    here. The full bound is test_bvh_walker_issue_bound."""
     for seed, (_fitted, ious, shown) in bvh_walker_fits.items():
         counted = {n for n, v in shown.items() if v >= MIN_VISIBLE}
         assert counted == set(BVH_MEET_BOUND) | set(BVH_SHORT), f"seed {seed}: visible {shown}"
@@ -248,33 +243,34 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 
 @pytest.mark.slow
 def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
-    """snake.refine on the parts >= 50% visible, seeds 0-2 (24 part-seed pairs): IoU rises on
-    at least 18 and falls by at most 0.025 on any; the mean rises by at least 0.006 (measured
-    20 Dec: docs/snake.md "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on
-    seed 0."""
+    """snake.refine on the parts >= 50% visible, seeds 0-2 (27 part-seed pairs): IoU rises on
+    at least 19 and falls by at most 0.025 on any; the mean rises by at least 0.009 (measured
+    20 Dec: 21 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.013; docs/snake.md
+    "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on seed 0."""
     gains = []
     for seed, (fitted, after, shown) in bvh_walker_fits.items():
         for name, v in shown.items():
             if v >= MIN_VISIBLE:
                 gains.append((after[name] - fitted[name], seed, name))
-    assert len(gains) == 24
-    assert sum(g > 0 for g, _, _ in gains) >= 18, sorted(gains)
+    assert len(gains) == 27
+    assert sum(g > 0 for g, _, _ in gains) >= 19, sorted(gains)
     assert min(gains)[0] >= -0.025, sorted(gains)
-    assert np.mean([g for g, _, _ in gains]) >= 0.006, sorted(gains)
+    assert np.mean([g for g, _, _ in gains]) >= 0.009, sorted(gains)
     assert bvh_walker_fits[0][0]["forearm_R"] < IOU_BOUND <= bvh_walker_fits[0][1]["forearm_R"]
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (snake.refine v3): foot_L (the near shin hides its top) on seeds 0 "
-    "and 2 (0.874, 0.892) and upper_arm_R (the near forearm hides its lower end) on seed 2 "
-    "(0.878): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
+    reason="measured 20 Dec (snake.refine v3, track.hinged v10): foot_L (the near shin hides its "
+    "top) on seeds 0-2 (0.880, 0.898, 0.853), upper_arm_R (the near forearm hides its lower "
+    "end) on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 (0.843, "
+    "0.798, 0.869): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
-    """The issue's bound on the mocap walker: every part >= 50% visible on frame 0 at IoU >=
-    0.90, seeds 0-2, on the pipeline's outlines. Not met; strict, so it reports when a change
-    meets it."""
+    """The issue's bound on the mocap walker: every part >= 50% visible on its outline's frame
+    at IoU >= 0.90, seeds 0-2, on the pipeline's outlines. Not met; strict, so it reports when a
+    change meets it."""
     below = {
         (seed, n): round(ious[n], 3)
         for seed, (_fitted, ious, shown) in bvh_walker_fits.items()

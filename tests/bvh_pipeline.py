@@ -1,0 +1,47 @@
+"""The chain of pipelines/bvh-walker.yaml run as functions, for the tests that measure it."""
+
+from __future__ import annotations
+
+import types
+from pathlib import Path
+
+from nodes.doll import DollParams, build_doll
+from nodes.hinge import HingeParams, hinge_parts
+from nodes.pivots import PivotParams, detect_pivots
+from nodes.snake import SnakeParams, run_snake_fit
+from nodes.synth import synthesize
+from nodes.track import TrackParams, track_parts
+from tests.test_track import bvh_walker_params
+
+FAR_ARM_ROW = 8  # the pipeline outlines the far arm here, where the forearm shows
+
+
+def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.SimpleNamespace:
+    """pipelines/bvh-walker.yaml but snake.refine (the doll is built on track.hinged's tracks):
+    rough outlines, the far arm's on FAR_ARM_ROW -> snake.fit -> track.parts -> pivot.detect ->
+    track.hinged -> doll.build, on seed ``seed``. Returns video, truth, fitted (Contours),
+    tracks, hinged, hinge_report, doll, pose, doll_report."""
+    quiet = types.SimpleNamespace(log=lambda *a: None, progress=lambda *a, **k: None)
+    far_arm = dict.fromkeys(("upper_arm_L", "forearm_L"), FAR_ARM_ROW)
+    video, rough, truth = synthesize(
+        bvh_walker_params(shared_data, seed, outline_frames=far_arm), tmp_path
+    )
+    fitted = run_snake_fit(quiet, SnakeParams(), video=video, contours=rough)["polygons"]
+    rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
+    tracks = track_parts(video.frames(), fitted.parts, TrackParams(), part_rows=rows)
+    graph = detect_pivots(tracks, PivotParams())
+    hinged, hinged_graph, hinge_report = hinge_parts(
+        lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
+    )
+    doll, pose, doll_report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    return types.SimpleNamespace(
+        video=video,
+        truth=truth,
+        fitted=fitted,
+        tracks=tracks,
+        hinged=hinged,
+        hinge_report=hinge_report,
+        doll=doll,
+        pose=pose,
+        doll_report=doll_report,
+    )
