@@ -887,10 +887,11 @@ def prepared_frames(
     params: HingeParams,
 ):
     """Per frame of the tracks' clip: None where the chain's parent is not known, else (blurred
-    float32 grey, bool image where a known part that may be in front of the child lies)."""
+    float32 grey, bool image where a known part that may be in front of the child lies, the same
+    for the hidden link)."""
 
     names = list(tracks.names)
-    nearer = possibly_nearer(names, tracks.occlusion)[chain.child]
+    nearer = possibly_nearer(names, tracks.occlusion)
     T = len(tracks)
     for t, frame in enumerate(video_frames(tracks.start_frame, tracks.start_frame + T)):
         if t >= T:
@@ -899,7 +900,8 @@ def prepared_frames(
             yield None
             continue
         bits = covered(tracks, transforms, known, t, skip=(chain.hidden, chain.child))
-        yield blurred_grey(frame, params), (bits & nearer) != 0
+        grey = blurred_grey(frame, params)
+        yield grey, (bits & nearer[chain.child]) != 0, (bits & nearer[chain.hidden]) != 0
 
 
 @dataclass
@@ -1006,6 +1008,7 @@ def best_chains(
     chain."""
     kept = []
     for chain in pending:
+        chain.hidden_samples = samples_of(chain.hidden)
         solve_chain(
             lambda chain=chain: prepared_frames(
                 video_frames, tracks, refit.known, refit.transforms, chain, params
@@ -1454,7 +1457,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=10,
+    version=11,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

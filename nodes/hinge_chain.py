@@ -123,6 +123,8 @@ class Chain:
     angles_f: np.ndarray | None = None  # (T,) of ``child``
     path_cost: np.ndarray | None = None  # (T,) the child's visible cost there, NaN unmeasured
     found: np.ndarray | None = None  # (T,) frames both are found on
+    # the hidden link's own samples (points (K, 2) first-frame px, grey values (K,)); K may be 0
+    hidden_samples: tuple[np.ndarray, np.ndarray] | None = None
     score: float = np.inf
     extra: dict = field(default_factory=dict)
 
@@ -173,12 +175,15 @@ def _vertex(a: float, b: float, c: float) -> float:
 
 
 def _frame_costs(chain: Chain, frame, A_parent_t: np.ndarray, samples, grid_u, grid_f, params):
-    """two_link_costs on one prepared frame (grey, hidden image) for the chain's joints."""
-    grey, hidden = frame
+    """Mean cost, visible fraction and mean visible cost (each (U, F)) on one prepared frame
+    (grey, what may hide the child, what may hide the hidden link) of the child's ``samples``
+    (two_link_costs) together with the hidden link's own samples, if it has any: those turn with
+    the hidden link's angle alone and pin it where the child's pixels leave a valley."""
+    grey, hidden, hidden_link = frame
     pts, vals = samples
     scale = float(transform_scales(A_parent_t[None])[0])
     shoulder_t = A_parent_t[:, :2] @ chain.shoulder + A_parent_t[:, 2]
-    return two_link_costs(
+    cost, visible, seen = two_link_costs(
         grey,
         hidden,
         pts - chain.elbow,
@@ -191,6 +196,26 @@ def _frame_costs(chain: Chain, frame, A_parent_t: np.ndarray, samples, grid_u, g
         params.truncate,
         params.hidden_cost,
     )
+    own = chain.hidden_samples
+    if own is None or not len(own[0]):
+        return cost, visible, seen
+    cost_u, visible_u, seen_u = angle_costs(
+        grey,
+        hidden_link,
+        own[0] - chain.shoulder,
+        own[1],
+        shoulder_t,
+        scale,
+        grid_u,
+        params.truncate,
+        params.hidden_cost,
+    )
+    n, m = len(pts), len(own[0])
+    shown = visible * n + (visible_u * m)[:, None]
+    seen_sum = np.nan_to_num(seen * visible * n) + np.nan_to_num(seen_u * visible_u * m)[:, None]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        seen = np.where(shown > 0, seen_sum / shown, np.nan)
+    return (cost * n + (cost_u * m)[:, None]) / (n + m), shown / (n + m), seen
 
 
 def coarse_pass(prepared, chain: Chain, A_parent: np.ndarray, samples, grid: np.ndarray, params):
@@ -246,8 +271,9 @@ def solve_chain(
 ) -> None:
     """The chain's angle paths, found frames and score.
 
-    ``prepared()`` yields per frame (blurred float grey, bool image of what may cover the child)
-    or None where the parent is not known. A coarse pass (grid 3 x ``angle_step_deg``) and a
+    ``prepared()`` yields per frame (blurred float grey, bool images of what may cover the child
+    and the hidden link) or None where the parent is not known; the hidden link's own samples,
+    if any, count with the child's (``_frame_costs``). A coarse pass (grid 3 x ``angle_step_deg``) and a
     two-dimensional Viterbi path (the child anchored at ``anchor_angles`` on ``anchored`` frames,
     as track.hinged anchors a tracked part); the angles refined on a window of +-3
     ``angle_step_deg``. The joints are not moved here: the images pin the shoulder across the
@@ -272,7 +298,8 @@ def solve_chain(
         anchor,
     )
     chain.angles_u, chain.angles_f = refine_2d(cost, u, f, grid, grid)
-    enough = (visible >= params.min_visible) & (visible * len(samples[0]) >= params.min_points)
+    points = len(samples[0]) + (len(chain.hidden_samples[0]) if chain.hidden_samples else 0)
+    enough = (visible >= params.min_visible) & (visible * points >= params.min_points)
     measured = enough[np.arange(T), u, f]
     window = np.radians(params.angle_step_deg) * np.arange(-3, 4)
     table = local_pass(prepared, chain, A_parent, samples, window, measured, params)

@@ -342,12 +342,31 @@ def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
 
 
 @pytest.mark.slow
+def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None:
+    """Seed 1 through snake.fit: the far thigh keeps 18 samples of its own (too few to match
+    alone) and is hinged as a chain's link with the far shin. Since track.hinged v11 its own
+    samples count in the chain's cost with the shin's: the far thigh and shin found on >= 25
+    frames (measured 29 / 31; v10, the shin's pixels alone: 17 / 19), the true parents, and the
+    far hip, knee and ankle within the issue's bound (measured 0.80 / 1.78 / 1.38 px; v10: 2.05 /
+    2.50 / 3.50). Not yet: the far shin's vertex RMS (2.84 px, one found frame 14.4 px off) and
+    the far foot's angle (1.63 deg): test_bvh_walker_through_snake_issue_bounds."""
+    truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
+    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
+    for name in ("thigh_L", "shin_L"):
+        assert (~hinged.lost[name]).sum() >= 25, name
+    joints = far_joint_errors(truth, hinged, doll, pose)
+    for name in ("thigh_L", "shin_L", "foot_L"):
+        assert joints[name][0] <= joints[name][1], (name, joints[name])
+
+
+@pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (track.hinged v10): seed 1's far leg is found on 17-19 frames of 60 "
-    "(the far thigh keeps 18 samples of its own and is hinged as a chain's link), the far "
-    "forearm 2.63 deg and 4.66 px off at the elbow; seed 2's far foot 2.75 deg, its ankle 2.23 "
-    "px and the far elbow 2.17 px off; seed 0's far ankle 2.29 px (bounds 1.5 deg, 2 px)",
+    reason="measured 20 Dec (track.hinged v11): seed 1's far shin 2.84 px RMS (one found frame "
+    "14.4 px off), far foot 1.63 deg, far upper arm 3.03 deg and forearm 2.63 deg, the far "
+    "shoulder 2.32 px and elbow 4.66 px off; seed 2's far foot 2.75 deg, its ankle 2.23 px, "
+    "the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle 2.29 px (bounds "
+    "1.5 deg, 2.5 px RMS, 2 px)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
