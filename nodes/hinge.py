@@ -1147,6 +1147,14 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # the frame, else flagged lost
             row = tracks.appearance_row(part)
             broken = off_joint(A_hidden, refit.transforms[part], at, known[part], row, params)
+            # ... and so is one the chain, anchored at it, fits worse than its own frames may
+            # (bvh seed 1 through snake.fit frame 34: the far shin 14.4 px off, the chain there
+            # bent 11 deg both ways to meet it at 5.6 grey levels, its median 2.0)
+            limit = min(refit.limit, params.footage_cost * chain.score)
+            with np.errstate(invalid="ignore"):
+                poor = known[part] & (chain.path_cost > limit)
+            poor[row] = False
+            broken |= poor
             corrected, demoted = broken & chain.found, broken & ~chain.found
             refit.transforms[part][lost[part] | corrected] = A[lost[part] | corrected]
             known[part] = (known[part] & ~demoted) | take
@@ -1457,7 +1465,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=11,
+    version=12,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

@@ -304,7 +304,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     rider's joints (measured before: hung from the near upper arm).
 
     Every part within the walker bounds where found, the far links on >= 30 frames (measured
-    20 Dec, track.hinged v10: upper arm 33, 0.56 deg, 0.46 px; forearm 34, 0.94 deg, 0.54 px;
+    20 Dec, track.hinged v12: upper arm 33, 0.56 deg, 0.46 px; forearm 33, 0.85 deg, 0.46 px;
     v9: 14 and 18 frames: the forearm's snake outline is ~5.5 px wide and kept 22 samples 3 px
     inside it, so any frame with a tenth of it hidden went unmeasured), and every overlapping
     pair in the true depth order but the far links', reported open (assert_far_arm_depth; v9:
@@ -329,7 +329,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
 @pytest.mark.slow
 def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
-    32 / 33) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
+    32 / 32) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
     samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
     far foot is over the angle bound (2.75 deg; test_bvh_walker_through_snake_issue_bounds)."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
@@ -348,8 +348,10 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     samples count in the chain's cost with the shin's: the far thigh and shin found on >= 25
     frames (measured 29 / 31; v10, the shin's pixels alone: 17 / 19), the true parents, and the
     far hip, knee and ankle within the issue's bound (measured 0.80 / 1.78 / 1.38 px; v10: 2.05 /
-    2.50 / 3.50). Not yet: the far shin's vertex RMS (2.84 px, one found frame 14.4 px off) and
-    the far foot's angle (1.63 deg): test_bvh_walker_through_snake_issue_bounds."""
+    2.50 / 3.50), the far thigh and shin within the walker bounds where found (v12: track.parts'
+    far shin on frame 34, 14.4 px off, which the chain anchored at it fits at 5.6 grey levels
+    against its median 2.0, is flagged lost; the shin's vertex RMS 2.84 -> 1.17 px). Not yet:
+    the far foot's angle (1.63 deg) and the far arm: test_bvh_walker_through_snake_issue_bounds."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     for name in ("thigh_L", "shin_L"):
@@ -357,13 +359,14 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     joints = far_joint_errors(truth, hinged, doll, pose)
     for name in ("thigh_L", "shin_L", "foot_L"):
         assert joints[name][0] <= joints[name][1], (name, joints[name])
+    assert not {"thigh_L", "shin_L"} & set(motion_bound_misses(truth, hinged))
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (track.hinged v11): seed 1's far shin 2.84 px RMS (one found frame "
-    "14.4 px off), far foot 1.63 deg, far upper arm 3.03 deg and forearm 2.63 deg, the far "
+    reason="measured 20 Dec (track.hinged v12): seed 1's far foot 1.63 deg, far upper arm "
+    "3.03 deg and forearm 2.63 deg, the far "
     "shoulder 2.32 px and elbow 4.66 px off; seed 2's far foot 2.75 deg, its ankle 2.23 px, "
     "the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle 2.29 px (bounds "
     "1.5 deg, 2.5 px RMS, 2 px)",
