@@ -672,7 +672,7 @@ def least_turning_twin(
     return min(twins, key=spread)
 
 
-THIN_SAMPLES = 3  # a part with fewer than this x min_points samples takes them 1 px nearer its edge
+THIN_SAMPLES = 4  # a part with fewer than this x min_points samples takes them 1 px nearer its edge
 TWIN_JOINT_PX = 3.0  # two parents' candidates this close (first-frame px) are one shared joint
 TWIN_SCORE_RATIO = 1.25  # ... and scores this close: the images do not tell them apart
 

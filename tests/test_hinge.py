@@ -309,7 +309,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     inside it, so any frame with a tenth of it hidden went unmeasured), and every overlapping
     pair in the true depth order but the far links', reported open (assert_far_arm_depth; v9:
     the far thigh / far forearm wrong, their doll poses never overlapping). Not asserted: the
-    far ankle, 2.29 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
+    far ankle, 2.28 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
     truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(0)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -331,7 +331,7 @@ def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
     32 / 32) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
     samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
-    far foot is over the angle bound (2.75 deg; test_bvh_walker_through_snake_issue_bounds)."""
+    far foot is over the angle bound (2.25 deg; v10: 2.75; test_bvh_walker_through_snake_issue_bounds)."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -350,8 +350,11 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     far hip, knee and ankle within the issue's bound (measured 0.80 / 1.78 / 1.38 px; v10: 2.05 /
     2.50 / 3.50), the far thigh and shin within the walker bounds where found (v12: track.parts'
     far shin on frame 34, 14.4 px off, which the chain anchored at it fits at 5.6 grey levels
-    against its median 2.0, is flagged lost; the shin's vertex RMS 2.84 -> 1.17 px). Not yet:
-    the far foot's angle (1.63 deg) and the far arm: test_bvh_walker_through_snake_issue_bounds."""
+    against its median 2.0, is flagged lost; the shin's vertex RMS 2.84 -> 1.17 px). The far
+    forearm (78 samples 3 px inside its outline) is a thin part since THIN_SAMPLES is 4: both far
+    arm links found on >= 30 frames (measured 38 / 38; with 3: 14 / 17), the forearm within the
+    bounds (0.78 deg). Not yet: the far foot's angle (1.63 deg), the far upper arm's (2.66 deg),
+    the far elbow and shoulder: test_bvh_walker_through_snake_issue_bounds."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     for name in ("thigh_L", "shin_L"):
@@ -359,17 +362,18 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     joints = far_joint_errors(truth, hinged, doll, pose)
     for name in ("thigh_L", "shin_L", "foot_L"):
         assert joints[name][0] <= joints[name][1], (name, joints[name])
-    assert not {"thigh_L", "shin_L"} & set(motion_bound_misses(truth, hinged))
+    assert not {"thigh_L", "shin_L", "forearm_L"} & set(motion_bound_misses(truth, hinged))
+    for name in ("upper_arm_L", "forearm_L"):
+        assert (~hinged.lost[name]).sum() >= 30, name
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason="measured 20 Dec (track.hinged v12): seed 1's far foot 1.63 deg, far upper arm "
-    "3.03 deg and forearm 2.63 deg, the far "
-    "shoulder 2.32 px and elbow 4.66 px off; seed 2's far foot 2.75 deg, its ankle 2.23 px, "
-    "the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle 2.29 px (bounds "
-    "1.5 deg, 2.5 px RMS, 2 px)",
+    "2.66 deg, the far shoulder 2.22 px and elbow 4.72 px off; seed 2's far foot 2.25 deg, its "
+    "ankle 2.07 px, the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle "
+    "2.28 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker

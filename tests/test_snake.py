@@ -214,13 +214,13 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
     return out
 
 
-# measured 20 Dec, snake.fit v4, synth.figure v4, snake.refine v3 on track.hinged v10's tracks,
+# measured 20 Dec, snake.fit v4, synth.figure v4, snake.refine v3 on track.hinged v12's tracks,
 # IoU by exact areas (nodes/geometry.py; docs/snake.md "The mocap walker"), seeds 0 / 1 / 2
 BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R", "forearm_R")
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.82,  # 57% visible (the near shin hides its top): 0.880 / 0.898 / 0.853
+    "foot_L": 0.84,  # 57% visible (the near shin hides its top): 0.885 / 0.901 / 0.870
     "upper_arm_R": 0.84,  # 83% visible, the forearm hides its lower end: 0.929 / 0.911 / 0.878
-    "forearm_L": 0.76,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.843 / 0.798 / 0.869
+    "forearm_L": 0.76,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.847 / 0.797 / 0.855
 }
 
 
@@ -245,7 +245,7 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
     """snake.refine on the parts >= 50% visible, seeds 0-2 (27 part-seed pairs): IoU rises on
     at least 19 and falls by at most 0.025 on any; the mean rises by at least 0.009 (measured
-    20 Dec: 21 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.013; docs/snake.md
+    20 Dec: 23 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.014; docs/snake.md
     "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on seed 0."""
     gains = []
     for seed, (fitted, after, shown) in bvh_walker_fits.items():
@@ -262,10 +262,10 @@ def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (snake.refine v3, track.hinged v10): foot_L (the near shin hides its "
-    "top) on seeds 0-2 (0.880, 0.898, 0.853), upper_arm_R (the near forearm hides its lower "
-    "end) on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 (0.843, "
-    "0.798, 0.869): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
+    reason="measured 20 Dec (snake.refine v3, track.hinged v12): foot_L (the near shin hides its "
+    "top) on seeds 0 and 2 (0.885, 0.870), upper_arm_R (the near forearm hides its lower end) "
+    "on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 (0.847, 0.797, "
+    "0.855): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on its outline's frame
