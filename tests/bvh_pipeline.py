@@ -6,9 +6,11 @@ import types
 from pathlib import Path
 
 from nodes.doll import DollParams, build_doll
+from nodes.geometry import polygon_iou
 from nodes.hinge import HingeParams, hinge_parts
-from nodes.pivots import PivotParams, detect_pivots
-from nodes.snake import SnakeParams, run_snake_fit
+from nodes.outline_motion import RefineParams, refine_outlines
+from nodes.pivots import PivotParams, apply_transforms, detect_pivots
+from nodes.snake import SnakeParams, run_snake_fit, visible_fractions
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from tests.test_track import bvh_walker_params
@@ -45,3 +47,21 @@ def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.Simp
         pose=pose,
         doll_report=doll_report,
     )
+
+
+def outline_ious(run: types.SimpleNamespace) -> tuple[dict, dict, dict]:
+    """(IoU per part of snake.fit, of snake.fit + snake.refine on the run's track.hinged tracks,
+    visible fraction per part), each part against the truth on its own outline's frame (the
+    part's polygon minus the nearer parts' there)."""
+    refined, _ = refine_outlines(run.video.frames(), run.hinged, RefineParams())
+    depth = {p.name: p.depth for p in run.truth.doll.parts}
+    fitted, after, shown = {}, {}, {}
+    for n, polygon in run.fitted.parts.items():
+        row = run.fitted.frame_of(n)
+        world = {m: run.truth.world_polygons[m][row] for m in run.fitted.parts}
+        shown[n] = visible_fractions(world, depth, run.video.size)[n]
+        fitted[n] = polygon_iou(polygon, world[n])
+        if n in refined:  # a refined outline is the first-frame polygon: carried to its row
+            polygon = apply_transforms(run.hinged.transforms[n][row : row + 1], refined[n])[0]
+        after[n] = polygon_iou(polygon, world[n])
+    return fitted, after, shown

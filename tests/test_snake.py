@@ -10,8 +10,6 @@ import pytest
 
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
-from nodes.outline_motion import RefineParams, refine_outlines
-from nodes.pivots import apply_transforms
 from nodes.snake import (
     SnakeParams,
     circular_interp,
@@ -25,10 +23,9 @@ from nodes.snake import (
     resample_closed,
     run_snake_fit,
     solve_circulant,
-    visible_fractions,
 )
 from nodes.types import Contours
-from tests.bvh_pipeline import run_bvh_pipeline
+from tests.bvh_pipeline import outline_ious, run_bvh_pipeline
 
 IOU_BOUND = 0.90
 
@@ -199,18 +196,7 @@ def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict
     out = {}
     for seed in BVH_SEEDS:
         run = run_bvh_pipeline(shared_data, tmp_path_factory.mktemp(f"bvh{seed}"), seed)
-        refined, _ = refine_outlines(run.video.frames(), run.hinged, RefineParams())
-        depth = {p.name: p.depth for p in run.truth.doll.parts}
-        fitted, after, shown = {}, {}, {}
-        for n, polygon in run.fitted.parts.items():
-            row = run.fitted.frame_of(n)
-            world = {m: run.truth.world_polygons[m][row] for m in run.fitted.parts}
-            shown[n] = visible_fractions(world, depth, run.video.size)[n]
-            fitted[n] = polygon_iou(polygon, world[n])
-            if n in refined:  # a refined outline is the first-frame polygon: carried to its row
-                polygon = apply_transforms(run.hinged.transforms[n][row : row + 1], refined[n])[0]
-            after[n] = polygon_iou(polygon, world[n])
-        out[seed] = (fitted, after, shown)
+        out[seed] = outline_ious(run)
     return out
 
 
