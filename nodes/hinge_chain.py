@@ -121,7 +121,8 @@ class Chain:
     source: str
     angles_u: np.ndarray | None = None  # (T,) world angle of ``hidden`` since the first frame
     angles_f: np.ndarray | None = None  # (T,) of ``child``
-    path_cost: np.ndarray | None = None  # (T,) the child's visible cost there, NaN unmeasured
+    # (T,) visible cost there of the child's samples (and the hidden link's own), NaN unmeasured
+    path_cost: np.ndarray | None = None
     found: np.ndarray | None = None  # (T,) frames both are found on
     # the hidden link's own samples (points (K, 2) first-frame px, grey values (K,)); K may be 0
     hidden_samples: tuple[np.ndarray, np.ndarray] | None = None
@@ -273,15 +274,15 @@ def solve_chain(
 
     ``prepared()`` yields per frame (blurred float grey, bool images of what may cover the child
     and the hidden link) or None where the parent is not known; the hidden link's own samples,
-    if any, count with the child's (``_frame_costs``). A coarse pass (grid 3 x ``angle_step_deg``) and a
-    two-dimensional Viterbi path (the child anchored at ``anchor_angles`` on ``anchored`` frames,
-    as track.hinged anchors a tracked part); the angles refined on a window of +-3
-    ``angle_step_deg``. The joints are not moved here: the images pin the shoulder across the
-    hidden link, not along it (``shoulder_at_length`` moves it with a length given). A frame is
-    found where the child is measured (``min_visible``, ``min_points``), its visible cost is
-    within ``limit`` (grey levels) and within ``footage_cost`` x the chain's median, the minimum
-    is distinct in both angles (``distinct_minimum_2d``) and the frame is in a run of at least
-    MIN_RUN such frames."""
+    if any, count with the child's (``_frame_costs``). A coarse pass (grid 3 x
+    ``angle_step_deg``) and a two-dimensional Viterbi path (the child anchored at
+    ``anchor_angles`` on ``anchored`` frames, as track.hinged anchors a tracked part); the angles
+    refined on a window of +-3 ``angle_step_deg``. The joints are not moved here: the images pin
+    the shoulder across the hidden link, not along it (``shoulder_at_length`` moves it with a
+    length given). A frame is found where the child is measured (``min_visible``,
+    ``min_points``), its visible cost is within ``limit`` (grey levels) and within
+    ``footage_cost`` x the chain's median, the minimum is distinct in both angles
+    (``distinct_minimum_2d``) and the frame is in a run of at least MIN_RUN such frames."""
     T = len(A_parent)
     coarse = np.radians(3 * params.angle_step_deg)
     grid = np.arange(-np.pi, np.pi, coarse)
@@ -357,6 +358,7 @@ def shoulder_at_length(
             chain.source,
             chain.angles_u.copy(),
             chain.angles_f.copy(),
+            hidden_samples=chain.hidden_samples,
         )
         for _ in range(3):
             table = local_pass(
