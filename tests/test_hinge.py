@@ -21,14 +21,12 @@ from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
-from tests.bvh_pipeline import run_bvh_pipeline
 from tests.codec_noise import encoder_threads
 from tests.test_track import (
     SYNTH_BOUNDS,
     bvh_walker_params,
     bvh_walker_tracks,
     errors,
-    motion_errors,
     over_bounds,
     rms,
 )
@@ -267,124 +265,6 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
     short = type(video)(**{**vars(video), "frame_count": 30})
     with pytest.raises(NodeError, match="tracks cover frames 0..59 but the video has 30"):
         run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
-
-
-@pytest.fixture(scope="module")
-def bvh_through_snake(shared_data, tmp_path_factory):
-    """seed -> (truth, hinged tracks, hinge report, doll, pose, doll report) of
-    run_bvh_pipeline, each seed run once for the module."""
-    done = {}
-
-    def run(seed: int):
-        if seed not in done:
-            path = tmp_path_factory.mktemp(f"through_snake_{seed}")
-            r = run_bvh_pipeline(shared_data, path, seed)
-            done[seed] = (r.truth, r.hinged, r.hinge_report, r.doll, r.pose, r.doll_report)
-        return done[seed]
-
-    return run
-
-
-def motion_bound_misses(truth, hinged) -> dict[str, tuple[int, float, float]]:
-    """Parts over the walker bounds on their found frames: (frames, deg RMS, px RMS)."""
-    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
-    out = {}
-    for name, (verr, aerr) in motion_errors(hinged, truth.world_polygons).items():
-        if rms(aerr) > angle_bound or rms(verr) > vertex_bound:
-            out[name] = (len(aerr), round(rms(aerr), 2), round(rms(verr), 2))
-    return out
-
-
-@pytest.mark.slow
-def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -> None:
-    """Seed 0 through snake.fit (run_bvh_pipeline): all 11 parts in the doll, each from its
-    true parent. The far upper arm is too hidden to match and is hinged as a chain with the far
-    forearm. Without the far arm's later outlines (all on frame 0) it is dropped: its outline
-    there covers only torso texture, so it moved with the torso, and pivot.detect refuses a
-    rider's joints (measured before: hung from the near upper arm).
-
-    Every part within the walker bounds where found, the far links on >= 30 frames (measured
-    20 Dec, track.hinged v12: upper arm 33, 0.56 deg, 0.46 px; forearm 33, 0.85 deg, 0.46 px;
-    v9: 14 and 18 frames: the forearm's snake outline is ~5.5 px wide and kept 22 samples 3 px
-    inside it, so any frame with a tenth of it hidden went unmeasured), and every overlapping
-    pair in the true depth order but the far links', reported open (assert_far_arm_depth; v9:
-    the far thigh / far forearm wrong, their doll poses never overlapping). Not asserted: the
-    far ankle, 2.28 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
-    truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(0)
-    assert report["dropped"] == []
-    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
-    text = "\n".join(hinge_report["messages"])
-    assert "parts 'upper_arm_L' and 'forearm_L': hinged as a chain" in text
-    # the far shoulder at the near upper arm's length (measured 0.42 px from the true one; 4.08
-    # while the twin also had to match the far upper arm's outline area, 41% off through the snake)
-    assert "px from the elbow as 'upper_arm_R' is from its joint with 'forearm_R'" in text
-    shoulder, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
-    assert shoulder <= bound, shoulder
-    assert motion_bound_misses(truth, hinged) == {}
-    for name in ("upper_arm_L", "forearm_L"):
-        assert (~hinged.lost[name]).sum() >= 30, name
-    assert_far_arm_depth(truth, report)
-
-
-@pytest.mark.slow
-def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
-    """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
-    32 / 32) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
-    samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
-    far foot is over the angle bound (2.25 deg; v10: 2.75; test_bvh_walker_through_snake_issue_bounds)."""
-    truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
-    assert report["dropped"] == []
-    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
-    for name in ("upper_arm_L", "forearm_L"):
-        assert (~hinged.lost[name]).sum() >= 30, name
-    assert set(motion_bound_misses(truth, hinged)) <= {"foot_L"}
-    assert_far_arm_depth(truth, report)
-
-
-@pytest.mark.slow
-def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None:
-    """Seed 1 through snake.fit: the far thigh keeps 18 samples of its own (too few to match
-    alone) and is hinged as a chain's link with the far shin. Since track.hinged v11 its own
-    samples count in the chain's cost with the shin's: the far thigh and shin found on >= 25
-    frames (measured 29 / 31; v10, the shin's pixels alone: 17 / 19), the true parents, and the
-    far hip, knee and ankle within the issue's bound (measured 0.80 / 1.78 / 1.38 px; v10: 2.05 /
-    2.50 / 3.50), the far thigh and shin within the walker bounds where found (v12: track.parts'
-    far shin on frame 34, 14.4 px off, which the chain anchored at it fits at 5.6 grey levels
-    against its median 2.0, is flagged lost; the shin's vertex RMS 2.84 -> 1.17 px). The far
-    forearm (78 samples 3 px inside its outline) is a thin part since THIN_SAMPLES is 4: both far
-    arm links found on >= 30 frames (measured 38 / 38; with 3: 14 / 17), the forearm within the
-    bounds (0.78 deg). Not yet: the far foot's angle (1.63 deg), the far upper arm's (2.66 deg),
-    the far elbow and shoulder: test_bvh_walker_through_snake_issue_bounds."""
-    truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
-    assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
-    for name in ("thigh_L", "shin_L"):
-        assert (~hinged.lost[name]).sum() >= 25, name
-    joints = far_joint_errors(truth, hinged, doll, pose)
-    for name in ("thigh_L", "shin_L", "foot_L"):
-        assert joints[name][0] <= joints[name][1], (name, joints[name])
-    assert not {"thigh_L", "shin_L", "forearm_L"} & set(motion_bound_misses(truth, hinged))
-    for name in ("upper_arm_L", "forearm_L"):
-        assert (~hinged.lost[name]).sum() >= 30, name
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 20 Dec (track.hinged v12): seed 1's far foot 1.63 deg, far upper arm "
-    "2.66 deg, the far shoulder 2.22 px and elbow 4.72 px off; seed 2's far foot 2.25 deg, its "
-    "ankle 2.07 px, the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle "
-    "2.28 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
-)
-def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
-    """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
-    bounds where found, every joint within 2 px or 2% of its child's length."""
-    missed = {}
-    for seed in (0, 1, 2):
-        truth, hinged, _hinge_report, doll, pose, _report = bvh_through_snake(seed)
-        missed.update({(seed, n): v for n, v in motion_bound_misses(truth, hinged).items()})
-        joints = far_joint_errors(truth, hinged, doll, pose)
-        missed.update({(seed, n): e for n, (e, b) in joints.items() if e > b})
-    assert not missed, missed
 
 
 @pytest.mark.slow

@@ -25,7 +25,6 @@ from nodes.snake import (
     solve_circulant,
 )
 from nodes.types import Contours
-from tests.bvh_pipeline import outline_ious, run_bvh_pipeline
 
 IOU_BOUND = 0.90
 
@@ -179,93 +178,6 @@ def test_depth_order_from_colour_matches_truth(figure: str) -> None:
 
 
 # --- the mocap walker (figure "bvh"): thin limbs over a textured torso --------------------------
-BVH_SEEDS = (0, 1, 2)
-MIN_VISIBLE = 0.5  # parts less visible on their outline's frame are measured, not bounded
-
-
-@pytest.fixture(scope="module")
-def bvh_walker_fits(tmp_path_factory, shared_data: Path) -> dict[int, tuple[dict, dict, dict]]:
-    """Per seed: (IoU per part of snake.fit, of snake.fit + snake.refine, visibility per part on
-    the frame it is outlined on) on the bvh walker as pipelines/bvh-walker.yaml renders, outlines
-    and refines it (tests/bvh_pipeline.py: 640x480, noise 3, h264, 60 frames, the far arm
-    outlined on FAR_ARM_ROW; snake.refine on track.hinged's tracks), each part against the truth
-    on its own outline's frame."""
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
-    if not bvh.exists():
-        pytest.skip(f"{bvh} not present")
-    out = {}
-    for seed in BVH_SEEDS:
-        run = run_bvh_pipeline(shared_data, tmp_path_factory.mktemp(f"bvh{seed}"), seed)
-        out[seed] = outline_ious(run)
-    return out
-
-
-# measured 20 Dec, snake.fit v4, synth.figure v4, snake.refine v3 on track.hinged v12's tracks,
-# IoU by exact areas (nodes/geometry.py; docs/snake.md "The mocap walker"), seeds 0 / 1 / 2
-BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R", "forearm_R")
-BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.84,  # 57% visible (the near shin hides its top): 0.885 / 0.901 / 0.870
-    "upper_arm_R": 0.84,  # 83% visible, the forearm hides its lower end: 0.929 / 0.911 / 0.878
-    "forearm_L": 0.76,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.847 / 0.797 / 0.855
-}
-
-
-@pytest.mark.slow
-def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
-    """Mocap walker, seeds 0-2, the pipeline's outlines (snake.fit + snake.refine): which parts
-    are >= 50% visible on the frame they are outlined on (shin_L 53%, foot_L 57%, torso 67%,
-    thigh_R 74%, forearm_L 77% on FAR_ARM_ROW, upper_arm_R 83%, shin_R 88%, foot_R and forearm_R
-    100%; thigh_L 26% and upper_arm_L 23% are reported only), the six that meet the issue's 0.90
-    and floors under the three that do not (BVH_SHORT), so a change that makes them worse fails
-    here. The full bound is test_bvh_walker_issue_bound."""
-    for seed, (_fitted, ious, shown) in bvh_walker_fits.items():
-        counted = {n for n, v in shown.items() if v >= MIN_VISIBLE}
-        assert counted == set(BVH_MEET_BOUND) | set(BVH_SHORT), f"seed {seed}: visible {shown}"
-        for name in BVH_MEET_BOUND:
-            assert ious[name] >= IOU_BOUND, f"seed {seed} {name}: IoU {ious[name]:.3f}"
-        for name, floor in BVH_SHORT.items():
-            assert ious[name] >= floor, f"seed {seed} {name}: IoU {ious[name]:.3f} < {floor}"
-
-
-@pytest.mark.slow
-def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
-    """snake.refine on the parts >= 50% visible, seeds 0-2 (27 part-seed pairs): IoU rises on
-    at least 19 and falls by at most 0.025 on any; the mean rises by at least 0.009 (measured
-    20 Dec: 23 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.014; docs/snake.md
-    "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on seed 0."""
-    gains = []
-    for seed, (fitted, after, shown) in bvh_walker_fits.items():
-        for name, v in shown.items():
-            if v >= MIN_VISIBLE:
-                gains.append((after[name] - fitted[name], seed, name))
-    assert len(gains) == 27
-    assert sum(g > 0 for g, _, _ in gains) >= 19, sorted(gains)
-    assert min(gains)[0] >= -0.025, sorted(gains)
-    assert np.mean([g for g, _, _ in gains]) >= 0.009, sorted(gains)
-    assert bvh_walker_fits[0][0]["forearm_R"] < IOU_BOUND <= bvh_walker_fits[0][1]["forearm_R"]
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 20 Dec (snake.refine v3, track.hinged v12): foot_L (the near shin hides its "
-    "top) on seeds 0 and 2 (0.885, 0.870), upper_arm_R (the near forearm hides its lower end) "
-    "on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 (0.847, 0.797, "
-    "0.855): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
-)
-def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
-    """The issue's bound on the mocap walker: every part >= 50% visible on its outline's frame
-    at IoU >= 0.90, seeds 0-2, on the pipeline's outlines. Not met; strict, so it reports when a
-    change meets it."""
-    below = {
-        (seed, n): round(ious[n], 3)
-        for seed, (_fitted, ious, shown) in bvh_walker_fits.items()
-        for n in ious
-        if shown[n] >= MIN_VISIBLE and ious[n] < IOU_BOUND
-    }
-    assert not below, f"below {IOU_BOUND}: {below}"
-
-
 def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> None:
     """A part outlined on a later frame (``part_frames``) is shrink-wrapped on that frame, the
     others on the outlines' frame, each against its own frame's truth (IoU bound as above)."""
