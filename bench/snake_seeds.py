@@ -10,6 +10,9 @@ The mocap walker (figure ``bvh``, dataset-1_walk_normal_001.bvh, 60 frames: the 
 relative to the clip's middle, so frame 0 depends on the clip length) is measured too, seeds
 ``--bvh-seeds`` (0-2), per part with its visibility on frame 0 (the part's truth polygon minus the
 polygons of nearer parts, ``Part.depth``); the bound counts the parts at least half visible.
+Every part is outlined and fitted on frame 0 here, the far arm too (hidden there); the pipeline
+(pipelines/bvh-walker.yaml) outlines the far arm on frame 8, and bench/bvh_pipeline.py measures
+the outlines as it fits and refines them.
 
     .venv/bin/python bench/snake_seeds.py [--seeds 0 1 2 3 4] [--figures walker ...]
         [--bvh-seeds 0 1 2] [--method snake] [--out bench/results/snake_seeds.json]
