@@ -35,9 +35,10 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 from doll_truth import overlapping_pairs  # noqa: E402
 from test_hinge import far_joint_errors  # noqa: E402
-from test_track import SYNTH_BOUNDS, motion_errors, rms  # noqa: E402
+from test_track import motion_errors, rms  # noqa: E402
 
 from tests.bvh_pipeline import outline_ious, run_bvh_pipeline  # noqa: E402
+from tests.test_bvh_pipeline import motion_bound_misses  # noqa: E402
 
 IOU_BOUND, MIN_VISIBLE = 0.90, 0.5
 
@@ -47,7 +48,6 @@ def measure(seed: int, workdir: Path) -> dict:
     started = time.perf_counter()
     run = run_bvh_pipeline(ROOT.parent / "shared" / "data", workdir, seed)
     fitted, refined, shown = outline_ious(run)
-    _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
     joints = far_joint_errors(run.truth, run.hinged, run.doll, run.pose)
     parts = {}
     for name, (verr, aerr) in motion_errors(run.hinged, run.truth.world_polygons).items():
@@ -70,11 +70,6 @@ def measure(seed: int, workdir: Path) -> dict:
         for a, b in pairs
         if np.sign(depth[a] - depth[b]) != np.sign(true_depth[a] - true_depth[b])
     ]
-    over = [
-        n
-        for n, p in parts.items()
-        if p["found"] and (p["angle_rms_deg"] > angle_bound or p["vertex_rms_px"] > vertex_bound)
-    ]
     return {
         "seed": seed,
         "parts": parts,
@@ -84,7 +79,7 @@ def measure(seed: int, workdir: Path) -> dict:
         "overlapping_pairs": len(pairs),
         "depth_wrong": wrong,
         "depth_reported_open": [list(p) for p in run.doll_report["depth_unordered"]],
-        "over_motion_bounds": over,
+        "over_motion_bounds": list(motion_bound_misses(run.truth, run.hinged)),
         "joints_over_bound": [
             n for n, p in parts.items() if p["joint_px"] and p["joint_px"] > p["joint_bound_px"]
         ],

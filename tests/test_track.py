@@ -27,22 +27,27 @@ from tests.track_clips import (
 )
 
 
+def true_motions(truth_polygon: np.ndarray, row: int) -> list[np.ndarray]:
+    """(2, 3) rigid motion of a part's true polygon (T, K, 2) from ``row`` to every frame."""
+    return [fit_similarity(truth_polygon[row], p, allow_scale=False) for p in truth_polygon]
+
+
+def angle_errors(tracks, name: str, motions: list[np.ndarray]) -> np.ndarray:
+    """(T,) tracked minus true rotation (deg) since the part's appearance row (its outline's
+    row, where the tracked transform is exact); ``motions`` from ``true_motions`` at that row."""
+    row = tracks.appearance_row(name)
+    ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
+    true = np.unwrap([rotation_angle(A) for A in motions])
+    return np.rad2deg((ang - ang[row]) - true)
+
+
 def errors(tracks, truth_polygons: dict[str, np.ndarray], use: str = "found"):
     """Per part: (vertex error per frame px, angle error per frame deg), over frames not lost."""
     out = {}
     for name in tracks.names:
-        tp = truth_polygons[name]
-        poly = tracks.polygons(name)
-        verr = np.sqrt(np.mean(np.sum((poly - tp) ** 2, -1), -1))
-        ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
-        true = np.unwrap(
-            [
-                rotation_angle(fit_similarity(tp[0], tp[t], allow_scale=False))
-                for t in range(len(tp))
-            ]
-        )
-        row = tracks.appearance_row(name)  # the row the part's outline holds (A there is exact)
-        aerr = np.rad2deg((ang - ang[row]) - (true - true[row]))
+        tp = np.asarray(truth_polygons[name])
+        verr = np.sqrt(np.mean(np.sum((tracks.polygons(name) - tp) ** 2, -1), -1))
+        aerr = angle_errors(tracks, name, true_motions(tp, tracks.appearance_row(name)))
         keep = ~tracks.lost[name] if use == "found" else np.ones(len(verr), bool)
         out[name] = (verr[keep], aerr[keep])
     return out
@@ -54,17 +59,13 @@ def motion_errors(tracks, truth_polygons: dict[str, np.ndarray]):
     its polygon on the appearance row carried by the true motion from that row."""
     out = {}
     for name in tracks.names:
-        tp = np.asarray(truth_polygons[name])
         poly = tracks.polygons(name)
         row = tracks.appearance_row(name)
-        true_A = [fit_similarity(tp[row], tp[t], allow_scale=False) for t in range(len(tp))]
-        carried = np.stack([apply(A, poly[row]) for A in true_A])
+        motions = true_motions(np.asarray(truth_polygons[name]), row)
+        carried = np.stack([apply(A, poly[row]) for A in motions])
         verr = np.sqrt(np.mean(np.sum((poly - carried) ** 2, -1), -1))
-        ang = np.unwrap([rotation_angle(A) for A in tracks.transforms[name]])
-        true = np.unwrap([rotation_angle(A) for A in true_A])
-        aerr = np.rad2deg((ang - ang[row]) - true)
         keep = ~tracks.lost[name]
-        out[name] = (verr[keep], aerr[keep])
+        out[name] = (verr[keep], angle_errors(tracks, name, motions)[keep])
     return out
 
 
