@@ -433,11 +433,15 @@ def part_samples(
     polygon = apply_transforms(A, np.asarray(tracks.reference[part], float))[0]
     hidden = (bits & nearer[part]) != 0
     pts, vals = reference_samples(grey, polygon, hidden, params.max_points, params.inset_px)
-    if params.min_points <= len(pts) < THIN_SAMPLES * params.min_points and params.inset_px > 1:
-        # a thin part that shows (the bvh far forearm through snake.fit, ~5.5 px wide: 22 samples
-        # 3 px in) would go unmeasured on any frame a tenth of it is hidden; 1 px nearer its edge
-        # it has 161. Parts with fewer than min_points are too hidden to match, as they were.
-        pts, vals = reference_samples(grey, polygon, hidden, params.max_points, params.inset_px - 1)
+    few = THIN_SAMPLES * params.min_points
+    if len(pts) < few and params.inset_px > 1:
+        # a thin part that shows (the bvh far forearm through snake.fit, ~5.5 px wide: 13-22
+        # samples 3 px in) would go unmeasured on any frame a tenth of it is hidden; 1 px nearer
+        # its edge it has 152-161. A part with fewer than min_points 3 px in and few 2 px in is
+        # too hidden to match, as it was (the far upper arm: 0 and 0-3).
+        thin = reference_samples(grey, polygon, hidden, params.max_points, params.inset_px - 1)
+        if len(pts) >= params.min_points or len(thin[0]) >= few:
+            pts, vals = thin
     if row and len(pts):
         pts = apply_transforms(invert_transforms(A), pts)[0]
     return pts, vals
@@ -1465,7 +1469,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=12,
+    version=13,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

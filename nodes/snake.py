@@ -785,7 +785,11 @@ def looseness_prior(state: dict[str, _Outline], params: SnakeParams) -> float:
 
 
 def fit_outlines_jointly(
-    image: np.ndarray, outlines: dict[str, np.ndarray], params: SnakeParams, passes: int = 3
+    image: np.ndarray,
+    outlines: dict[str, np.ndarray],
+    params: SnakeParams,
+    passes: int = 3,
+    placed: dict[str, np.ndarray] | None = None,
 ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """Method "snake": every part's polygon (image coords) from all the outlines together.
 
@@ -794,8 +798,10 @@ def fit_outlines_jointly(
     pairs (``depth_order``), re-measure (first two passes, ``colour`` on) on the first edge into
     the part's own colours (histogram of the pixels only it covers against what lies around its
     outline), and drop the points whose boundary lies on (within OCCLUSION_REACH of) a nearer
-    part: those stretches are hidden and interpolated. Returns the polygons and, per part, the
-    fraction of outline points whose boundary edge was seen (strength >= edge_threshold / 3).
+    part: those stretches are hidden and interpolated. ``placed``: polygons of other parts on
+    this image (fitted elsewhere and carried here), which take part in the depth order and hide
+    boundaries but are not refitted. Returns the polygons and, per part, the fraction of outline
+    points whose boundary edge was seen (strength >= edge_threshold / 3).
     """
     import cv2
 
@@ -806,11 +812,12 @@ def fit_outlines_jointly(
     seen = {n: float(np.mean(s.strength >= params.edge_threshold / 3)) for n, s in state.items()}
     prior = looseness_prior(state, params)
     polygons = {n: s.polygon(params, prior) for n, s in state.items()}
-    if len(state) == 1 and not params.colour:
+    placed = placed or {}
+    if len(state) + len(placed) == 1 and not params.colour:
         return polygons, seen
     grow = np.ones((3, 3), np.uint8)
     for k in range(passes):
-        masks = {n: rasterise(p, (w, h)) for n, p in polygons.items()}
+        masks = {n: rasterise(p, (w, h)) for n, p in (placed | polygons).items()}
         front = depth_order(masks, index)
         count = sum(m.astype(np.uint8) for m in masks.values())
         if params.colour and k < 2:
@@ -835,7 +842,7 @@ def fit_outlines_jointly(
             col = np.clip(np.round(foot[:, 0]).astype(int), 0, w - 1)
             row = np.clip(np.round(foot[:, 1]).astype(int), 0, h - 1)
             s.valid = np.ones(len(s.points), bool)
-            for other in state:
+            for other in masks:
                 if other != n and front.get((other, n)):
                     s.valid &= distance[other][row, col] > OCCLUSION_REACH
         prior = looseness_prior(state, params)
@@ -844,7 +851,10 @@ def fit_outlines_jointly(
 
 
 def fit_contours(
-    image: np.ndarray, contours: Contours, params: SnakeParams
+    image: np.ndarray,
+    contours: Contours,
+    params: SnakeParams,
+    placed: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """Fit every part's outline on ``image``; part name -> polygon (image coords).
 
@@ -857,7 +867,7 @@ def fit_contours(
     import cv2
 
     if params.method == "snake":
-        return _fit_jointly_checked(image, contours, params)
+        return _fit_jointly_checked(image, contours, params, placed)
     h, w = image.shape[:2]
     first = {}
     for name, outline in contours.parts.items():
@@ -900,9 +910,12 @@ MIN_SEEN = 0.2  # method snake: a part whose outline sees its boundary on fewer 
 
 
 def _fit_jointly_checked(
-    image: np.ndarray, contours: Contours, params: SnakeParams
+    image: np.ndarray,
+    contours: Contours,
+    params: SnakeParams,
+    placed: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
-    polygons, seen = fit_outlines_jointly(image, dict(contours.parts), params)
+    polygons, seen = fit_outlines_jointly(image, dict(contours.parts), params, placed=placed)
     out = {}
     for name, polygon in polygons.items():
         outline_area = abs(polygon_area(contours.parts[name]))
@@ -940,9 +953,32 @@ def _checked_fit(
     return polygon
 
 
+def carried_polygons(
+    video, polygons: dict[str, np.ndarray], fitted_on: dict[str, int], frame: int
+) -> tuple[dict[str, np.ndarray], str]:
+    """``polygons`` (image px, each on its frame ``fitted_on``, all before ``frame``) carried to
+    ``frame`` by track.parts' tracker (default parameters) from the first of those frames, and
+    what was left out: parts it loses on the way, or all of them where it cannot track them
+    (its message)."""
+    from nodes.track import TrackParams, track_parts
+
+    start = min(fitted_on.values())
+    rows = {n: f - start for n, f in fitted_on.items() if f > start}
+    try:
+        tracks = track_parts(
+            video.frames(start, frame + 1), polygons, TrackParams(), part_rows=rows
+        )
+    except NodeError as error:
+        return {}, f" (not tracked: {error})"
+    row = frame - start
+    carried = {n: tracks.polygons(n)[row] for n in polygons if not tracks.lost[n][row]}
+    lost = [n for n in polygons if n not in carried]
+    return carried, (f"; lost on the way: {', '.join(lost)}" if lost else "")
+
+
 @node(
     "snake.fit",
-    version=4,
+    version=5,
     params=SnakeParams,
     inputs={"video": "Video", "contours": "Contours"},
     outputs={"polygons": "Contours"},
@@ -965,10 +1001,22 @@ def run_snake_fit(ctx, params: SnakeParams, video, contours: Contours):
             )
     ctx.progress(0, len(contours.parts), "fitting outlines")
     polygons: dict[str, np.ndarray] = {}
+    fitted_on: dict[str, int] = {}
     # parts outlined on a later frame are fitted on that frame, with the others outlined there
+    # and the parts fitted on earlier frames carried there (they hide those parts' boundaries)
     for frame, parts in sorted(by_frame.items()):
-        fitted = fit_contours(video.frame(frame), Contours(parts=parts, frame=frame), params)
+        placed = {}
+        if polygons and params.method == "snake":
+            placed, why = carried_polygons(video, polygons, fitted_on, frame)
+            ctx.log(
+                f"frame {frame}: {', '.join(placed) or 'no part'} of the parts fitted before "
+                f"carried there by tracking{why}"
+            )
+        fitted = fit_contours(
+            video.frame(frame), Contours(parts=parts, frame=frame), params, placed
+        )
         polygons.update(fitted)
+        fitted_on.update(dict.fromkeys(fitted, frame))
     polygons = {name: polygons[name] for name in contours.parts}
     for name, polygon in polygons.items():
         ctx.log(

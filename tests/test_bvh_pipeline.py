@@ -62,12 +62,14 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     rider's joints (measured before: hung from the near upper arm).
 
     Every part within the walker bounds where found, the far links on >= 30 frames (measured
-    20 Dec, track.hinged v12: upper arm 33, 0.56 deg, 0.46 px; forearm 33, 0.85 deg, 0.46 px;
+    20 Dec, track.hinged v13: upper arm 34, 0.50 deg, 0.50 px; forearm 34, 0.77 deg, 0.43 px;
     v9: 14 and 18 frames: the forearm's snake outline is ~5.5 px wide and kept 22 samples 3 px
-    inside it, so any frame with a tenth of it hidden went unmeasured), and every overlapping
-    pair in the true depth order but the far links', reported open (assert_far_arm_depth; v9:
+    inside it, so any frame with a tenth of it hidden went unmeasured; snake.fit v5's fit, with
+    the torso carried to frame 8, keeps 13 3 px in and 152 2 px in, which v12 did not take: both
+    far links dropped), and every overlapping pair in the true depth order but the far links',
+    reported open (assert_far_arm_depth; v9:
     the far thigh / far forearm wrong, their doll poses never overlapping). Not asserted: the
-    far ankle, 2.28 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
+    far ankle, 2.29 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
     truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(0)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -87,9 +89,10 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
 @pytest.mark.slow
 def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
-    32 / 32) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
+    34 / 34) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
     samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
-    far foot is over the angle bound (2.25 deg; v10: 2.75; test_bvh_walker_through_snake_issue_bounds)."""
+    far foot is over the angle bound (2.25 deg; v10: 2.75;
+    test_bvh_walker_through_snake_issue_bounds)."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -111,16 +114,19 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     against its median 2.0, is flagged lost; the shin's vertex RMS 2.84 -> 1.17 px). The far
     forearm (78 samples 3 px inside its outline) is a thin part since THIN_SAMPLES is 4: both far
     arm links found on >= 30 frames (measured 38 / 38; with 3: 14 / 17), the forearm within the
-    bounds (0.78 deg). Not yet: the far foot's angle (1.63 deg), the far upper arm's (2.66 deg),
-    the far elbow and shoulder: test_bvh_walker_through_snake_issue_bounds."""
+    bounds (0.78 deg). Since snake.fit v5 fits the far arm (outlined on frame 8) with the torso
+    carried there, the far upper arm is within the bounds too (0.58 deg; v4: 2.66) and the far
+    shoulder within 2 px (0.49; v4: 2.22). Not yet: the far foot's angle (1.63 deg) and the far
+    elbow (2.13 px; v4: 4.72): test_bvh_walker_through_snake_issue_bounds."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     for name in ("thigh_L", "shin_L"):
         assert (~hinged.lost[name]).sum() >= 25, name
     joints = far_joint_errors(truth, hinged, doll, pose)
-    for name in ("thigh_L", "shin_L", "foot_L"):
+    for name in ("thigh_L", "shin_L", "foot_L", "upper_arm_L"):
         assert joints[name][0] <= joints[name][1], (name, joints[name])
-    assert not {"thigh_L", "shin_L", "forearm_L"} & set(motion_bound_misses(truth, hinged))
+    misses = set(motion_bound_misses(truth, hinged))
+    assert not {"thigh_L", "shin_L", "upper_arm_L", "forearm_L"} & misses
     for name in ("upper_arm_L", "forearm_L"):
         assert (~hinged.lost[name]).sum() >= 30, name
 
@@ -128,10 +134,9 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (track.hinged v12): seed 1's far foot 1.63 deg, far upper arm "
-    "2.66 deg, the far shoulder 2.22 px and elbow 4.72 px off; seed 2's far foot 2.25 deg, its "
-    "ankle 2.07 px, the far elbow 2.17 px and the near ankle 2.09 px off; seed 0's far ankle "
-    "2.28 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
+    reason="measured 20 Dec (snake.fit v5, track.hinged v13): seed 1's far foot 1.63 deg and "
+    "the far elbow 2.13 px off; seed 2's far foot 2.25 deg, its ankle 2.07 px and the near "
+    "ankle 2.09 px off; seed 0's far ankle 2.29 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
@@ -160,13 +165,13 @@ def bvh_walker_fits(bvh_runs) -> dict[int, tuple[dict, dict, dict]]:
     return {seed: outline_ious(bvh_runs(seed)) for seed in BVH_SEEDS}
 
 
-# measured 20 Dec, snake.fit v4, synth.figure v4, snake.refine v3 on track.hinged v12's tracks,
+# measured 20 Dec, snake.fit v5, synth.figure v4, snake.refine v3 on track.hinged v13's tracks,
 # IoU by exact areas (nodes/geometry.py; docs/snake.md "The mocap walker"), seeds 0 / 1 / 2
 BVH_MEET_BOUND = ("torso", "shin_L", "thigh_R", "shin_R", "foot_R", "forearm_R")
 BVH_SHORT = {  # the parts >= 50% visible that miss 0.90: floor = worst measured - 0.03
-    "foot_L": 0.84,  # 57% visible (the near shin hides its top): 0.885 / 0.901 / 0.870
-    "upper_arm_R": 0.84,  # 83% visible, the forearm hides its lower end: 0.929 / 0.911 / 0.878
-    "forearm_L": 0.76,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.847 / 0.797 / 0.855
+    "foot_L": 0.84,  # 57% visible (the near shin hides its top): 0.885 / 0.900 / 0.870
+    "upper_arm_R": 0.84,  # 83% visible, the forearm hides its lower end: 0.908 / 0.911 / 0.878
+    "forearm_L": 0.81,  # 77% visible on FAR_ARM_ROW, ~5.5 px wide: 0.847 / 0.842 / 0.857
 }
 
 
@@ -191,7 +196,7 @@ def test_bvh_walker_snake_iou(bvh_walker_fits) -> None:
 def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
     """snake.refine on the parts >= 50% visible, seeds 0-2 (27 part-seed pairs): IoU rises on
     at least 19 and falls by at most 0.025 on any; the mean rises by at least 0.009 (measured
-    20 Dec: 23 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.014; docs/snake.md
+    20 Dec: 23 rise, the worst change -0.020 (upper_arm_R seed 1), mean +0.013; docs/snake.md
     "Refined by motion"). Snake.fit alone leaves forearm_R below 0.90 on seed 0."""
     gains = []
     for seed, (fitted, after, shown) in bvh_walker_fits.items():
@@ -208,10 +213,10 @@ def test_bvh_walker_refined_by_motion(bvh_walker_fits) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (snake.refine v3, track.hinged v12): foot_L (the near shin hides its "
-    "top) on seeds 0 and 2 (0.885, 0.870), upper_arm_R (the near forearm hides its lower end) "
-    "on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 (0.847, 0.797, "
-    "0.855): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
+    reason="measured 20 Dec (snake.fit v5, snake.refine v3, track.hinged v13): foot_L (the near "
+    "shin hides its top) on seeds 0 and 2 (0.885, 0.870), upper_arm_R (the near forearm hides "
+    "its lower end) on seed 2 (0.878), the ~5.5 px wide far forearm on frame 8 on seeds 0-2 "
+    "(0.847, 0.842, 0.857): hidden boundaries are a guess; docs/snake.md 'The mocap walker'",
 )
 def test_bvh_walker_issue_bound(bvh_walker_fits) -> None:
     """The issue's bound on the mocap walker: every part >= 50% visible on its outline's frame

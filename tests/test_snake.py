@@ -16,6 +16,7 @@ from nodes.snake import (
     colour_index,
     depth_order,
     fit_contours,
+    fit_outlines_jointly,
     fit_part,
     internal_row,
     rasterise,
@@ -175,6 +176,50 @@ def test_depth_order_from_colour_matches_truth(figure: str) -> None:
     judged = {(p, q): f for (p, q), f in front.items() if f is not None}
     wrong = [(p, q) for (p, q), f in judged.items() if f != (depth[p] < depth[q])]
     assert len(judged) >= 6 and not wrong, f"{figure}: {len(judged)} judged, wrong {wrong}"
+
+
+def bar_behind_block(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 240x180 frame: a blue textured bar (110 x 22 px) whose right end (30 px) an orange
+    textured block hides, over a cluttered grey wall; (image, bar, block)."""
+    rng = np.random.default_rng(seed)
+    img = np.full((180, 240, 3), 150, np.float32)
+    for _ in range(25):
+        x, y = rng.integers(0, 240), rng.integers(0, 180)
+        cv2.rectangle(img, (int(x), int(y)), (int(x + 12), int(y + 8)), rng.uniform(100, 190), -1)
+    bar = np.array([[60, 80], [170, 80], [170, 102], [60, 102]], float)
+    block = np.array([[140, 55], [195, 55], [195, 130], [140, 130]], float)
+    for polygon, colour in ((bar, (200, 90, 40)), (block, (40, 130, 220))):
+        part = np.zeros_like(img)
+        part[:] = colour
+        lo, hi = polygon.min(0), polygon.max(0)
+        for _ in range(40):
+            centre = (int(rng.uniform(lo[0], hi[0])), int(rng.uniform(lo[1], hi[1])))
+            spot = (np.array(colour) + rng.uniform(-40, 40, 3)).tolist()
+            cv2.circle(part, centre, int(rng.uniform(2, 4)), spot, -1)
+        mask = np.zeros((180, 240), np.uint8)
+        cv2.fillPoly(mask, [np.round(polygon * 16).astype(np.int32)], 1, cv2.LINE_AA, shift=4)
+        img = np.where(mask[..., None] > 0, part, img)
+    img += rng.normal(0, 3, img.shape)
+    return np.clip(img, 0, 255).astype(np.uint8), bar, block
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_placed_nearer_part_hides_the_boundary_it_covers(seed: int) -> None:
+    """A part fitted alone on a frame (outlined on a later frame than the rest) with a nearer
+    part's polygon ``placed`` there: the stretch the nearer part covers is bridged as hidden, not
+    cut along the nearer part's texture (measured: IoU 0.962-0.972 against the whole bar with
+    the block placed, 0.928-0.937 without, seeds 0-3)."""
+    import shapely
+
+    image, bar, block = bar_behind_block(seed)
+    outline = np.asarray(shapely.Polygon(bar).buffer(8.0 + seed, quad_segs=4).exterior.coords)
+    outlines = {"bar": outline[:-1]}
+    alone, _ = fit_outlines_jointly(image, outlines, SnakeParams())
+    placed, _ = fit_outlines_jointly(image, outlines, SnakeParams(), placed={"block": block})
+    iou_alone = polygon_iou(alone["bar"], bar)
+    iou_placed = polygon_iou(placed["bar"], bar)
+    assert iou_placed >= 0.95 and iou_placed >= iou_alone + 0.02, (iou_alone, iou_placed)
+    assert set(placed) == {"bar"}
 
 
 # --- the mocap walker (figure "bvh"): thin limbs over a textured torso --------------------------
