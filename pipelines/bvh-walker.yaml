@@ -3,10 +3,11 @@
 # almost every frame; track.hinged finds it again as a rotation about the hip it shares with the
 # near thigh, and the far shin and foot about their knee and ankle (docs/hinge.md). The far arm
 # shows no pixel on the first frame, so it is outlined on frame 8, where the forearm shows
-# (outline_frames; a contours file says part_frames). The far upper arm is still too hidden to
-# match, and track.hinged hinges it and the forearm as a chain on the torso: the forearm's pixels
-# pin both angles, and the far shoulder lies the near upper arm's length from the elbow (0.45 px
-# from the true one here; docs/hinge.md "Chains").
+# (outline_frames; a contours file says part_frames); snake.fit fits it there with the parts
+# fitted on frame 0 carried to frame 8 by tracking (the torso hides its shoulder end). The far
+# upper arm is still too hidden to match, and track.hinged hinges it and the forearm as a chain
+# on the torso: the forearm's pixels pin both angles, and the far shoulder lies the near upper
+# arm's length from the elbow (0.65 px from the true one here; docs/hinge.md "Chains").
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-walker
 nodes:
