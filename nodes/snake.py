@@ -862,7 +862,8 @@ def fit_contours(
     of its area) inside part P's outline, and is smaller than P's, is taken to be drawn over P (a
     beater over its base): when P is refitted, edges inside Q's first fit (grown by 2 px) are
     ignored, so P's snake runs through Q and closes over it with its own tension instead of wrapping
-    around Q. Raises NodeError naming the part when a fit collapses.
+    around Q. ``placed``: other parts' polygons on ``image`` (method snake only; see
+    fit_outlines_jointly). Raises NodeError naming the part when a fit collapses.
     """
     import cv2
 

@@ -222,6 +222,23 @@ def test_placed_nearer_part_hides_the_boundary_it_covers(seed: int) -> None:
     assert set(placed) == {"bar"}
 
 
+def test_later_frame_fit_without_carried_parts_when_they_cannot_be_tracked(
+    tmp_path: Path, ctx
+) -> None:
+    """Flat-coloured parts give the tracker no texture to carry them to the later frame: the
+    part outlined there is fitted without them (measured 0.948 IoU for link2, flat lamp) and
+    the log says why, with the tracker's message naming the part."""
+    params = synth.SynthParams(
+        figure="lamp", frames=12, noise_sigma=3.0, texture="flat", outline_frames={"link2": 9}
+    )
+    video, contours, truth = synth.synthesize(params, tmp_path)
+    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
+    assert polygon_iou(polygons.parts["link2"], truth.world_polygons["link2"][9]) >= IOU_BOUND
+    (line,) = [m for m in ctx.logs if m.startswith("frame 9: ")]
+    assert line.startswith("frame 9: no part of the parts fitted before carried there")
+    assert "not tracked: part 'base', frame 0" in line
+
+
 # --- the mocap walker (figure "bvh"): thin limbs over a textured torso --------------------------
 def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> None:
     """A part outlined on a later frame (``part_frames``) is shrink-wrapped on that frame, the
@@ -233,6 +250,11 @@ def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> 
     assert contours.part_frames == {"link2": 9}
     polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
     assert polygons.part_frames == {"link2": 9} and list(polygons.parts) == list(contours.parts)
+    # the parts fitted on frame 0 are carried to frame 9 to hide what they cover of link2 there
+    carried = [m for m in ctx.logs if m.startswith("frame 9: ")]
+    assert carried == [
+        "frame 9: base, link1, shade of the parts fitted before carried there by tracking"
+    ]
     for name, polygon in polygons.parts.items():
         frame = contours.frame_of(name)
         iou = polygon_iou(polygon, truth.world_polygons[name][frame])
