@@ -228,7 +228,15 @@ def joint_candidates(
     ref = np.asarray(tracks.reference[part], float)
     for e in edges:
         if e["accepted"] and {e["a"], e["b"]} == {part, parent}:
-            out.append(Candidate(part, parent, np.asarray(e["pivot_in"][parent], float), "pivot"))
+            out.append(
+                Candidate(
+                    part,
+                    parent,
+                    np.asarray(e["pivot_in"][parent], float),
+                    "pivot",
+                    extra={"motion_frames": int(e.get("frames_used") or 0)},
+                )
+            )
     both = known[part] & known[parent]
     if both.sum() >= params.min_frames:
         rel = transform_angles(transforms[part][both]) - transform_angles(transforms[parent][both])
@@ -241,7 +249,15 @@ def joint_candidates(
                 axis=-1,
             )
             if float(np.median(sep)) <= params.joint_tolerance_px:
-                out.append(Candidate(part, parent, f_parent, "least squares"))
+                out.append(
+                    Candidate(
+                        part,
+                        parent,
+                        f_parent,
+                        "least squares",
+                        extra={"motion_frames": int(both.sum())},
+                    )
+                )
     for e in edges:
         if not e["accepted"] or parent not in (e["a"], e["b"]) or part in (e["a"], e["b"]):
             continue
@@ -693,6 +709,9 @@ def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
     return np.clip(np.linalg.solve(H, [-e, -f]), -1.0, 1.0)
 
 
+MOTION_OVER_IMAGES = 4  # refine_joints leaves a motion-fitted joint with this x the frames
+
+
 def refine_joints(
     video_frames,
     chosen: dict[str, Candidate],
@@ -732,7 +751,20 @@ def refine_joints(
         vals = c.path_cost[frames]
         return float(np.nanmean(vals)) if np.isfinite(vals).any() else np.inf
 
-    grid = evaluate({p: [c.joint + step * np.array(o) for o in offsets] for p, c in chosen.items()})
+    # a joint fitted to both parts' tracked motions on MOTION_OVER_IMAGES x the frames the images
+    # measure it on, or more, stays where the motions put it (docs/hinge.md "Joints the motions
+    # fix"): the bvh near foot, lost on 2 frames, had its pivot (58 frames, 0.12 px from the
+    # truth) moved 2.1 px by those 2 frames' costs
+    movable = {
+        p: c
+        for p, c in chosen.items()
+        if c.extra.get("motion_frames", 0) < MOTION_OVER_IMAGES * int(np.sum(c.extra["measured"]))
+    }
+    if not movable:
+        return dict(chosen)
+    grid = evaluate(
+        {p: [c.joint + step * np.array(o) for o in offsets] for p, c in movable.items()}
+    )
     moved = {}
     for p, cands in grid.items():
         frames = chosen[p].extra["measured"]
@@ -1469,7 +1501,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=13,
+    version=14,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

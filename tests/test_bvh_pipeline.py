@@ -84,6 +84,7 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     for name in ("upper_arm_L", "forearm_L"):
         assert (~hinged.lost[name]).sum() >= 30, name
     assert_far_arm_depth(truth, report)
+    assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose)
 
 
 @pytest.mark.slow
@@ -100,6 +101,17 @@ def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
         assert (~hinged.lost[name]).sum() >= 30, name
     assert set(motion_bound_misses(truth, hinged)) <= {"foot_L"}
     assert_far_arm_depth(truth, report)
+    assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose)
+
+
+def assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose) -> None:
+    """The near foot, lost by track.parts on 2 frames (seeds 0 and 2) and hinged there, keeps the
+    ankle pivot.detect fitted to the tracked motions of 58 frames (0.06 / 0.12 px from the true
+    one): the doll's near ankle within the issue's bound (measured 0.23 / 0.35 px). track.hinged
+    before v14 moved it to where those 2 frames' images fit best, 1.9 / 2.1 px off, and the doll's
+    ankle came out 1.86 / 2.09 px off (track.hinged MOTION_OVER_IMAGES)."""
+    error, bound = far_joint_errors(truth, hinged, doll, pose)["foot_R"]
+    assert error <= 0.5 * bound, error
 
 
 @pytest.mark.slow
@@ -134,9 +146,9 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (snake.fit v5, track.hinged v13): seed 1's far foot 1.63 deg and "
-    "the far elbow 2.13 px off; seed 2's far foot 2.25 deg, its ankle 2.07 px and the near "
-    "ankle 2.09 px off; seed 0's far ankle 2.29 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
+    reason="measured 20 Dec (snake.fit v5, track.hinged v14): seed 1's far foot 1.63 deg and "
+    "the far elbow 2.13 px off; seed 2's far foot 2.25 deg and its ankle 2.07 px off; seed 0's "
+    "far ankle 2.29 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
