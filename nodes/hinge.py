@@ -709,7 +709,8 @@ def quadratic_minimum(scores: np.ndarray) -> np.ndarray | None:
     return np.clip(np.linalg.solve(H, [-e, -f]), -1.0, 1.0)
 
 
-MOTION_OVER_IMAGES = 4  # refine_joints leaves a motion-fitted joint with this x the frames
+# refine_joints leaves alone a joint fitted to the tracked motions on this x the image frames
+MOTION_OVER_IMAGES = 4
 
 
 def refine_joints(
@@ -723,7 +724,9 @@ def refine_joints(
 ) -> dict[str, Candidate]:
     """Each chosen joint moved to where the images fit best: costs on a 3x3 grid of joints
     (``refine_joint_px`` apart; scored over the frames the chosen joint measured), a quadratic's
-    minimum, and that joint kept if it scores better than the chosen one."""
+    minimum, and that joint kept if it scores better than the chosen one. A joint fitted to the
+    two parts' tracked motions (``pivot``, ``least squares``) on at least MOTION_OVER_IMAGES x the
+    frames it is scored on is not moved."""
     T = len(tracks)
     step = params.refine_joint_px
     offsets = [(i - 1, j - 1) for i in range(3) for j in range(3)]
