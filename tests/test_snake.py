@@ -222,6 +222,24 @@ def test_placed_nearer_part_hides_the_boundary_it_covers(seed: int) -> None:
     assert set(placed) == {"bar"}
 
 
+def test_parts_outlined_on_two_later_frames(tmp_path: Path, ctx) -> None:
+    """The shade outlined on frame 5 and link2 on frame 9: frame 5's fit has the frame-0 parts
+    carried there, frame 9's those and the shade (track.parts starts it on its own row), and every
+    part meets the bound on its own frame (measured 0.945-0.973)."""
+    params = synth.SynthParams(
+        figure="lamp", frames=12, noise_sigma=3.0, outline_frames={"link2": 9, "shade": 5}
+    )
+    video, contours, truth = synth.synthesize(params, tmp_path)
+    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
+    assert [m for m in ctx.logs if m.startswith("frame ")] == [
+        "frame 5: base, link1 of the parts fitted before carried there by tracking",
+        "frame 9: base, link1, shade of the parts fitted before carried there by tracking",
+    ]
+    for name, polygon in polygons.parts.items():
+        frame = contours.frame_of(name)
+        assert polygon_iou(polygon, truth.world_polygons[name][frame]) >= IOU_BOUND, name
+
+
 def test_later_frame_fit_without_carried_parts_when_they_cannot_be_tracked(
     tmp_path: Path, ctx
 ) -> None:
