@@ -1189,9 +1189,8 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             # ... and so is one the chain, anchored at it, fits worse than its own frames may
             # (bvh seed 1 through snake.fit frame 34: the far shin 14.4 px off, the chain there
             # bent 11 deg both ways to meet it at 5.6 grey levels, its median 2.0)
-            limit = min(refit.limit, params.footage_cost * chain.score)
             with np.errstate(invalid="ignore"):
-                poor = known[part] & (chain.path_cost > limit)
+                poor = known[part] & (chain.path_cost > chain.extra["frame_limit"])
             poor[row] = False
             broken |= poor
             corrected, demoted = broken & chain.found, broken & ~chain.found

@@ -320,6 +320,7 @@ def solve_chain(
     # a frame costing well above the chain's own median fits worse than the chain does elsewhere:
     # on the bvh far arm those are the frames at the ends of runs, 3-6 deg off (docs/hinge.md)
     frame_limit = min(limit, params.footage_cost * chain.score)
+    chain.extra["frame_limit"] = frame_limit
     found = ok & (chain.path_cost <= frame_limit) & distinct
     chain.found = without_short_runs(found, MIN_RUN)
     chain.extra["measured"] = int(ok.sum())

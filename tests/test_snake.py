@@ -42,15 +42,21 @@ def offset_outline(polygon: np.ndarray, offset: float, wobble: float, seed: int)
     return dense + radial * amount[:, None]
 
 
-def textured_scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """A 240x180 frame: a textured hexagon over a cluttered grey wall; (image, hexagon)."""
-    rng = np.random.default_rng(seed)
+def cluttered_wall(rng: np.random.Generator) -> np.ndarray:
+    """A 240x180 grey wall (float32 BGR) with 25 rectangles of other greys on it."""
     img = np.full((180, 240, 3), 150, np.float32)
-    for _ in range(25):  # wall clutter
+    for _ in range(25):
         x, y = rng.integers(0, 240), rng.integers(0, 180)
         cv2.rectangle(
             img, (int(x), int(y)), (int(x + 12), int(y + 8)), float(rng.uniform(100, 190)), -1
         )
+    return img
+
+
+def textured_scene(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A 240x180 frame: a textured hexagon over a cluttered grey wall; (image, hexagon)."""
+    rng = np.random.default_rng(seed)
+    img = cluttered_wall(rng)
     angles = np.linspace(0, 2 * np.pi, 6, endpoint=False)
     hexagon = np.stack([120 + 55 * np.cos(angles), 90 + 45 * np.sin(angles)], 1)
     part = np.zeros_like(img)
@@ -182,10 +188,7 @@ def bar_behind_block(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A 240x180 frame: a blue textured bar (110 x 22 px) whose right end (30 px) an orange
     textured block hides, over a cluttered grey wall; (image, bar, block)."""
     rng = np.random.default_rng(seed)
-    img = np.full((180, 240, 3), 150, np.float32)
-    for _ in range(25):
-        x, y = rng.integers(0, 240), rng.integers(0, 180)
-        cv2.rectangle(img, (int(x), int(y)), (int(x + 12), int(y + 8)), rng.uniform(100, 190), -1)
+    img = cluttered_wall(rng)
     bar = np.array([[60, 80], [170, 80], [170, 102], [60, 102]], float)
     block = np.array([[140, 55], [195, 55], [195, 130], [140, 130]], float)
     for polygon, colour in ((bar, (200, 90, 40)), (block, (40, 130, 220))):
@@ -222,15 +225,22 @@ def test_placed_nearer_part_hides_the_boundary_it_covers(seed: int) -> None:
     assert set(placed) == {"bar"}
 
 
+def lamp_fitted_on_later_frames(tmp_path: Path, ctx, outline_frames: dict, **extra):
+    """The 12-frame lamp (noise 3) with ``outline_frames``, through run_snake_fit: (contours,
+    truth, fitted polygons)."""
+    params = synth.SynthParams(
+        figure="lamp", frames=12, noise_sigma=3.0, outline_frames=outline_frames, **extra
+    )
+    video, contours, truth = synth.synthesize(params, tmp_path)
+    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
+    return contours, truth, polygons
+
+
 def test_parts_outlined_on_two_later_frames(tmp_path: Path, ctx) -> None:
     """The shade outlined on frame 5 and link2 on frame 9: frame 5's fit has the frame-0 parts
     carried there, frame 9's those and the shade (track.parts starts it on its own row), and every
     part meets the bound on its own frame (measured 0.945-0.973)."""
-    params = synth.SynthParams(
-        figure="lamp", frames=12, noise_sigma=3.0, outline_frames={"link2": 9, "shade": 5}
-    )
-    video, contours, truth = synth.synthesize(params, tmp_path)
-    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
+    contours, truth, polygons = lamp_fitted_on_later_frames(tmp_path, ctx, {"link2": 9, "shade": 5})
     assert [m for m in ctx.logs if m.startswith("frame ")] == [
         "frame 5: base, link1 of the parts fitted before carried there by tracking",
         "frame 9: base, link1, shade of the parts fitted before carried there by tracking",
@@ -246,11 +256,9 @@ def test_later_frame_fit_without_carried_parts_when_they_cannot_be_tracked(
     """Flat-coloured parts give the tracker no texture to carry them to the later frame: the
     part outlined there is fitted without them (measured 0.948 IoU for link2, flat lamp) and
     the log says why, with the tracker's message naming the part."""
-    params = synth.SynthParams(
-        figure="lamp", frames=12, noise_sigma=3.0, texture="flat", outline_frames={"link2": 9}
+    _contours, truth, polygons = lamp_fitted_on_later_frames(
+        tmp_path, ctx, {"link2": 9}, texture="flat"
     )
-    video, contours, truth = synth.synthesize(params, tmp_path)
-    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
     assert polygon_iou(polygons.parts["link2"], truth.world_polygons["link2"][9]) >= IOU_BOUND
     (line,) = [m for m in ctx.logs if m.startswith("frame 9: ")]
     assert line.startswith("frame 9: no part of the parts fitted before carried there")
@@ -261,12 +269,8 @@ def test_later_frame_fit_without_carried_parts_when_they_cannot_be_tracked(
 def test_part_outlined_on_a_later_frame_is_fitted_there(tmp_path: Path, ctx) -> None:
     """A part outlined on a later frame (``part_frames``) is shrink-wrapped on that frame, the
     others on the outlines' frame, each against its own frame's truth (IoU bound as above)."""
-    params = synth.SynthParams(
-        figure="lamp", frames=12, noise_sigma=3.0, outline_frames={"link2": 9}
-    )
-    video, contours, truth = synth.synthesize(params, tmp_path)
+    contours, truth, polygons = lamp_fitted_on_later_frames(tmp_path, ctx, {"link2": 9})
     assert contours.part_frames == {"link2": 9}
-    polygons = run_snake_fit(ctx, SnakeParams(), video=video, contours=contours)["polygons"]
     assert polygons.part_frames == {"link2": 9} and list(polygons.parts) == list(contours.parts)
     # the parts fitted on frame 0 are carried to frame 9 to hide what they cover of link2 there
     carried = [m for m in ctx.logs if m.startswith("frame 9: ")]
