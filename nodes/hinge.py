@@ -114,6 +114,13 @@ class HingeParams(BaseModel):
         description="after choosing a joint, fit the images with it moved on a 3x3 grid of this "
         "step (px) and move it to the quadratic's minimum (0 = off)",
     )
+    joint_slack_px: float = Field(
+        1.5,
+        ge=0,
+        description="a part hinged on a part that is itself hinged re-fits its hinged frames "
+        "with the joint free within this distance (px) of where the parent carries it: the "
+        "parent's pose is a hinge's guess too (0 = off)",
+    )
 
 
 @dataclass
@@ -786,6 +793,119 @@ def refine_joints(
     return out
 
 
+SLACK_STEP_PX = 0.5  # joint offsets tried, per axis (px)
+SLACK_SPAN_DEG, SLACK_STEP_DEG = 4.0, 0.25  # angles tried about the hinge's own (deg)
+SLACK_INSET_PX = 1  # samples this far in: near the silhouette, where a smooth part's pose shows
+
+
+def slack_pose(
+    grey: np.ndarray,
+    hidden: np.ndarray,
+    points: np.ndarray,
+    values: np.ndarray,
+    joint: np.ndarray,
+    joint_t: np.ndarray,
+    angle: float,
+    scale: float,
+    slack: float,
+    params: HingeParams,
+) -> tuple[np.ndarray, float]:
+    """The (2, 3) similarity of least cost turning ``points`` (first-frame px, grey ``values``)
+    about ``joint`` by ``angle`` +- SLACK_SPAN_DEG, with the joint carried to ``joint_t`` moved by
+    up to ``slack`` px along each axis (on a SLACK_STEP_PX grid), and the joint's move (px)."""
+    steps = np.arange(-slack, slack + 1e-9, SLACK_STEP_PX)
+    offsets = np.stack(np.meshgrid(steps, steps), -1).reshape(-1, 2)
+    span = np.radians(np.arange(-SLACK_SPAN_DEG, SLACK_SPAN_DEG + 1e-9, SLACK_STEP_DEG))
+    cost, _, _ = angle_costs(
+        grey,
+        hidden,
+        points - joint,
+        values,
+        joint_t[None] + offsets,
+        scale,
+        angle + span,
+        params.truncate,
+        params.hidden_cost,
+    )
+    k, i = np.unravel_index(int(np.nanargmin(cost)), cost.shape)
+    a = angle + span[i]
+    L = scale * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    centre = joint_t + offsets[k]
+    return np.concatenate([L, (centre - L @ joint)[:, None]], 1), float(np.hypot(*offsets[k]))
+
+
+def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: HingeParams) -> None:
+    """Re-fit the hinged frames of every end part hinged on a hinged part (not a chain's hidden
+    link) by ``slack_pose``, with its samples SLACK_INSET_PX in. Down a chain of hinges (far
+    thigh, shin, foot) each parent's pose carries its own error to the joint, and a foot ~25 px
+    long turns ~2 deg to meet a joint 1 px off. Only end parts (no other accepted joint): a part
+    others hang from keeps its hinge's pose, so their joints stay where it carries them (the bvh
+    far shin re-fitted too put the doll's far ankle 1.55 -> 2.15 px off, seed 1)."""
+    hidden_links = {h for h, _ in refit.chained}
+
+    def is_end(p: str, parent: str) -> bool:
+        return all(
+            {e["a"], e["b"]} == {p, parent}
+            for e in refit.edges
+            if e["accepted"] and p in (e["a"], e["b"])
+        )
+
+    todo = {
+        p: h
+        for p, h in refit.report["hinged"].items()
+        if p not in hidden_links
+        and h["parent"] in refit.report["hinged"]
+        and is_end(p, h["parent"])
+        and refit.hinged_frames.get(p, np.zeros(0, bool)).any()
+    }
+    if not todo or params.joint_slack_px <= 0:
+        return
+    names = list(tracks.names)
+    nearer = possibly_nearer(names, tracks.occlusion)
+    near_edge = params.model_copy(update={"inset_px": SLACK_INSET_PX})
+    samples = {
+        p: part_samples(p, tracks, refit.known, refit.transforms, greys, nearer, near_edge)
+        for p in todo
+    }
+    moved: dict[str, list[float]] = {p: [] for p in todo}
+    # every frame is re-fitted against the poses as hinged (masks, parents), not as re-fitted
+    before = {n: A.copy() for n, A in refit.transforms.items()}
+
+    def measure(t: int, frame: np.ndarray) -> None:
+        parts = [p for p in todo if refit.hinged_frames[p][t] and len(samples[p][0])]
+        if not parts:
+            return
+        grey = blurred_grey(frame, params)
+        bits = covered(tracks, before, refit.known, t)
+        for p in parts:
+            q, joint = todo[p]["parent"], np.asarray(todo[p]["joint"], float)
+            A_par = before[q][t : t + 1]
+            A = before[p][t]
+            pts, vals = samples[p]
+            refit.transforms[p][t], move = slack_pose(
+                grey,
+                (bits & nearer[p]) != 0,
+                pts,
+                vals,
+                joint,
+                apply_transforms(A_par, joint)[0, 0],
+                float(np.arctan2(A[1, 0], A[0, 0])),
+                float(transform_scales(A_par)[0]),
+                params.joint_slack_px,
+                params,
+            )
+            moved[p].append(move)
+
+    each_frame(video_frames(tracks.start_frame, tracks.start_frame + refit.T), refit.T, measure)
+    for p, h in todo.items():
+        if moved[p]:
+            refit.report["messages"].append(
+                f"part {p!r}: {len(moved[p])} hinged frames re-fitted with the joint free within "
+                f"{params.joint_slack_px:g} px of where {h['parent']!r} (itself hinged) carries "
+                f"it: moved {np.median(moved[p]):.2f} px (median)"
+            )
+
+
 def depth_votes(
     frames,
     tracks: PartTracks,
@@ -1360,6 +1480,7 @@ def hinge_parts(
             progressed = True
         if not progressed:
             break
+    slack_refit(video_frames, refit, tracks, greys, params)
     edges = refit.edges
     # a part with nothing of its own to match: what track.parts found for it after its appearance
     # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
@@ -1503,7 +1624,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=14,
+    version=15,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

@@ -91,15 +91,19 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
 def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     """Seed 2 through snake.fit: the true parents, the far links found on >= 30 frames (measured
     34 / 34) and the depth order as on seed 0. Before track.hinged v10 the far forearm (52
-    samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped. The
-    far foot is over the angle bound (2.25 deg; v10: 2.75;
-    test_bvh_walker_through_snake_issue_bounds)."""
-    truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(2)
+    samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped.
+    Every part within the walker bounds: the far foot, hinged on the far shin (itself hinged),
+    re-fits its hinged frames with the ankle free within 1.5 px of where the shin carries it
+    (track.hinged v15): 2.25 -> 1.43 deg (v10: 2.75). Not asserted: its ankle, 2.04 px off
+    (test_bvh_walker_through_snake_issue_bounds)."""
+    truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(2)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     for name in ("upper_arm_L", "forearm_L"):
         assert (~hinged.lost[name]).sum() >= 30, name
-    assert set(motion_bound_misses(truth, hinged)) <= {"foot_L"}
+    assert motion_bound_misses(truth, hinged) == {}
+    text = "\n".join(hinge_report["messages"])
+    assert "hinged frames re-fitted with the joint free within 1.5 px of where 'shin_L'" in text
     assert_far_arm_depth(truth, report)
     assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose)
 
@@ -128,8 +132,9 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     arm links found on >= 30 frames (measured 38 / 38; with 3: 14 / 17), the forearm within the
     bounds (0.78 deg). Since snake.fit v5 fits the far arm (outlined on frame 8) with the torso
     carried there, the far upper arm is within the bounds too (0.58 deg; v4: 2.66) and the far
-    shoulder within 2 px (0.49; v4: 2.22). Not yet: the far foot's angle (1.63 deg) and the far
-    elbow (2.13 px; v4: 4.72): test_bvh_walker_through_snake_issue_bounds."""
+    shoulder within 2 px (0.49; v4: 2.22). Every part within the walker bounds: the far foot
+    since track.hinged v15's joint slack (1.63 -> 1.20 deg). Not yet: the far elbow (2.13 px;
+    v4: 4.72): test_bvh_walker_through_snake_issue_bounds."""
     truth, hinged, _hinge_report, doll, pose, report = bvh_through_snake(1)
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
     for name in ("thigh_L", "shin_L"):
@@ -137,8 +142,7 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
     joints = far_joint_errors(truth, hinged, doll, pose)
     for name in ("thigh_L", "shin_L", "foot_L", "upper_arm_L"):
         assert joints[name][0] <= joints[name][1], (name, joints[name])
-    misses = set(motion_bound_misses(truth, hinged))
-    assert not {"thigh_L", "shin_L", "upper_arm_L", "forearm_L"} & misses
+    assert motion_bound_misses(truth, hinged) == {}
     for name in ("upper_arm_L", "forearm_L"):
         assert (~hinged.lost[name]).sum() >= 30, name
 
@@ -146,9 +150,9 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 20 Dec (snake.fit v5, track.hinged v14): seed 1's far foot 1.63 deg and "
-    "the far elbow 2.13 px off; seed 2's far foot 2.25 deg and its ankle 2.07 px off; seed 0's "
-    "far ankle 2.29 px (bounds 1.5 deg, 2.5 px RMS, 2 px)",
+    reason="measured 21 Dec (snake.fit v5, track.hinged v15): seed 0's far ankle 2.24 px, seed "
+    "1's far elbow 2.13 px, seed 2's far ankle 2.04 px (bound 2 px); every part within the "
+    "walker bounds (the far foot 0.91 / 1.20 / 1.43 deg since v15's joint slack)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker

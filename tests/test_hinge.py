@@ -14,7 +14,9 @@ from nodes.hinge import (
     hinge_parts,
     hinge_transforms,
     overlap_centre,
+    reference_samples,
     run_track_hinged,
+    slack_pose,
     smooth_path,
 )
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
@@ -625,6 +627,49 @@ def test_angle_costs_of_many_joints_are_those_of_one_joint_each() -> None:
         for a, b in zip(many, one, strict=True):
             assert a.shape == (len(joints), len(grid)) and b.shape == (len(grid),)
             assert np.array_equal(a[u], b, equal_nan=True)
+
+
+def test_slack_pose_finds_a_smooth_part_about_a_joint_its_parent_carries_off() -> None:
+    """A flat grey foot on a wall (its silhouette is all that shows), turned 20 deg about an
+    ankle 1.1 px from where its parent carries it: with the joint free within 1.5 px the pose's
+    angle comes out within 0.3 deg and the joint within 0.5 px of the truth; pinned where the
+    parent carries it, the best angle is >= 1 deg off (measured: 19.75 deg, the joint 0.00 px
+    off; pinned: 22.00 deg, where the search started)."""
+    from nodes.pivots import transform_angles
+
+    size = (120, 100)
+
+    def frame(pose: np.ndarray) -> np.ndarray:
+        foot = np.array([[-6.0, -4.0], [6.0, -4.0], [9.0, 22.0], [30.0, 30.0], [-7.0, 30.0]])
+        img = np.full(size[::-1], 150, np.uint8)
+        pts = apply_transforms(pose[None], foot + [50.0, 30.0])[0]
+        cv2.fillPoly(img, [np.round(pts * 16).astype(np.int32)], 60, cv2.LINE_AA, shift=4)
+        return cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)
+
+    joint = np.array([50.0, 30.0])
+    rest = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    grey0 = frame(rest)
+    polygon = np.array([[44.0, 26.0], [56.0, 26.0], [59.0, 52.0], [80.0, 60.0], [43.0, 60.0]])
+    points, values = reference_samples(grey0, polygon, np.zeros_like(grey0, bool), 400, 1)
+    angle = np.radians(20.0)
+    true_joint = joint + [14.0, 6.0]
+    L = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    truth = np.concatenate([L, (true_joint - L @ joint)[:, None]], 1)
+    carried = true_joint + [1.0, -0.5]  # where the parent holds the ankle: 1.1 px off
+    hidden = np.zeros_like(grey0, bool)
+    params = HingeParams()
+    guess = angle + np.radians(2.0)
+    free, move = slack_pose(
+        frame(truth), hidden, points, values, joint, carried, guess, 1.0, 1.5, params
+    )
+    pinned, _ = slack_pose(
+        frame(truth), hidden, points, values, joint, carried, guess, 1.0, 0.0, params
+    )
+    turned = np.degrees(transform_angles(np.stack([free, pinned])))
+    assert abs(turned[0] - 20.0) <= 0.3, turned
+    assert np.linalg.norm(apply_transforms(free[None], joint)[0, 0] - true_joint) <= 0.5
+    assert abs(move - np.hypot(1.0, 0.5)) <= 0.5, move
+    assert abs(turned[1] - 20.0) >= 1.0, turned
 
 
 def test_cached_greys_decode_each_frame_once_within_the_budget() -> None:
