@@ -117,9 +117,9 @@ class HingeParams(BaseModel):
     joint_slack_px: float = Field(
         1.5,
         ge=0,
-        description="a part hinged on a part that is itself hinged re-fits its hinged frames "
-        "with the joint free within this distance (px) of where the parent carries it: the "
-        "parent's pose is a hinge's guess too (0 = off)",
+        description="an end part (no other joint) hinged on a part that is itself hinged "
+        "re-fits its hinged frames with the joint free within this distance (px) of where the "
+        "parent carries it: the parent's pose is a hinge's guess too (0 = off)",
     )
 
 
