@@ -841,6 +841,8 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
     long turns ~2 deg to meet a joint 1 px off. Only end parts (no other accepted joint): a part
     others hang from keeps its hinge's pose, so their joints stay where it carries them (the bvh
     far shin re-fitted too put the doll's far ankle 1.55 -> 2.15 px off, seed 1)."""
+    if params.joint_slack_px <= 0:
+        return
     hidden_links = {h for h, _ in refit.chained}
 
     def is_end(p: str, parent: str) -> bool:
@@ -858,7 +860,7 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
         and is_end(p, h["parent"])
         and refit.hinged_frames.get(p, np.zeros(0, bool)).any()
     }
-    if not todo or params.joint_slack_px <= 0:
+    if not todo:
         return
     names = list(tracks.names)
     nearer = possibly_nearer(names, tracks.occlusion)
@@ -868,19 +870,18 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
         for p in todo
     }
     moved: dict[str, list[float]] = {p: [] for p in todo}
-    # every frame is re-fitted against the poses as hinged (masks, parents), not as re-fitted
-    before = {n: A.copy() for n, A in refit.transforms.items()}
 
     def measure(t: int, frame: np.ndarray) -> None:
         parts = [p for p in todo if refit.hinged_frames[p][t] and len(samples[p][0])]
         if not parts:
             return
         grey = blurred_grey(frame, params)
-        bits = covered(tracks, before, refit.known, t)
+        # frame t's masks as hinged: taken before any of its parts is re-fitted (an end part is
+        # no other's parent, and each call writes only its own frame)
+        bits = covered(tracks, refit.transforms, refit.known, t)
         for p in parts:
             q, joint = todo[p]["parent"], np.asarray(todo[p]["joint"], float)
-            A_par = before[q][t : t + 1]
-            A = before[p][t]
+            A_par = refit.transforms[q][t : t + 1]
             pts, vals = samples[p]
             refit.transforms[p][t], move = slack_pose(
                 grey,
@@ -889,7 +890,7 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
                 vals,
                 joint,
                 apply_transforms(A_par, joint)[0, 0],
-                float(np.arctan2(A[1, 0], A[0, 0])),
+                float(transform_angles(refit.transforms[p][t : t + 1])[0]),
                 float(transform_scales(A_par)[0]),
                 params.joint_slack_px,
                 params,

@@ -635,8 +635,6 @@ def test_slack_pose_finds_a_smooth_part_about_a_joint_its_parent_carries_off() -
     angle comes out within 0.3 deg and the joint within 0.5 px of the truth; pinned where the
     parent carries it, the best angle is >= 1 deg off (measured: 19.75 deg, the joint 0.00 px
     off; pinned: 22.00 deg, where the search started)."""
-    from nodes.pivots import transform_angles
-
     size = (120, 100)
 
     def frame(pose: np.ndarray) -> np.ndarray:
