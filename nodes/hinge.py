@@ -64,7 +64,7 @@ class HingeParams(BaseModel):
     inset_px: int = Field(
         3, ge=0, le=10, description="reference points keep this far inside the outline (px)"
     )
-    max_points: int = Field(400, ge=20, description="reference points per part, at most")
+    max_points: int = Field(400, ge=20, le=10000, description="reference points per part, at most")
     min_visible: float = Field(
         0.15, gt=0, le=1, description="a frame is measured when this fraction of points shows"
     )

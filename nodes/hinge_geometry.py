@@ -7,6 +7,8 @@ angles are world angles since the first frame (rad).
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from nodes.pivots import apply_transforms
@@ -49,31 +51,81 @@ def angle_costs(
     ``points`` are relative to the frame-0 joint. A point is hidden where ``hidden`` (bool image)
     is set, or off the frame.
     """
+    # float32 throughout and a block of joints at a time: the (joints x angles, points) arrays
+    # are most of track.hinged's time, and remap samples at 1/32 px anyway
+    joints = np.asarray(joint_t, float).reshape(-1, 2).astype(np.float32)
+    ca, sa = np.cos(grid) * scale, np.sin(grid) * scale
+    px, py = points[:, 0], points[:, 1]
+    rx = (ca[:, None] * px - sa[:, None] * py).astype(np.float32)
+    ry = (sa[:, None] * px + ca[:, None] * py).astype(np.float32)
+    covered = np.asarray(hidden, np.uint8)
+    values32 = values.astype(np.float32)
+    n = len(points)
+    seen = np.empty((len(joints), len(grid)), np.int64)
+    visible_sum = np.empty((len(joints), len(grid)), np.float32)
+    # at least one joint a block; fewer than 32767 rows (OpenCV's remap takes no more)
+    block = max(1, min(BLOCK_POINTS // max(1, len(grid) * n), (2**15 - 1) // len(grid)))
+    for i in range(0, len(joints), block):
+        rows = slice(i, i + block)
+        shown, diffs = _visible_sums(grey, covered, joints[rows], rx, ry, values32, truncate)
+        seen[rows], visible_sum[rows] = (v.reshape(-1, len(grid)) for v in (shown, diffs))
+    total = visible_sum + hidden_cost * (n - seen)
+    shape = (len(grid),) if np.ndim(joint_t) == 1 else (len(joint_t), len(grid))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = total / n, seen / n, visible_sum / seen
+    return tuple(v.reshape(shape) for v in out)
+
+
+BLOCK_POINTS = 1 << 17  # sample points in a block of angle_costs' joints (cache-sized arrays)
+_scratch = threading.local()
+
+
+def _buffers(rows: int, cols: int) -> tuple[np.ndarray, ...]:
+    """This thread's work arrays (rows, cols): x, y, grey float32; on-frame, shown bool; nearest
+    cover uint8. Kept between calls: allocating and freeing arrays this size on every call, on
+    2 threads, cost as much kernel time (page faults) as the work itself (bvh walker)."""
+    size = rows * cols
+    held = getattr(_scratch, "arrays", None)
+    if held is None or held[0].size < size:
+        held = tuple(
+            np.empty(max(size, BLOCK_POINTS), dtype)
+            for dtype in (np.float32, np.float32, np.float32, bool, bool, np.uint8)
+        )
+        _scratch.arrays = held
+    return tuple(a[:size].reshape(rows, cols) for a in held)
+
+
+def _visible_sums(
+    grey: np.ndarray,
+    covered: np.ndarray,
+    joints: np.ndarray,
+    rx: np.ndarray,
+    ry: np.ndarray,
+    values: np.ndarray,
+    truncate: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint (J, 2) and angle: how many of the sample points at joint + (rx, ry) (A, K)
+    show (on the frame, the nearest pixel of ``covered`` (uint8) 0), and the sum of their
+    truncated absolute grey differences from ``values`` (K,); each (J * A,)."""
     import cv2
 
     h, w = grey.shape
-    joints = np.asarray(joint_t, float).reshape(-1, 1, 1, 2)
-    ca, sa = np.cos(grid) * scale, np.sin(grid) * scale
-    x = joints[..., 0] + ca[:, None] * points[None, :, 0] - sa[:, None] * points[None, :, 1]
-    y = joints[..., 1] + sa[:, None] * points[None, :, 0] + ca[:, None] * points[None, :, 1]
-    x, y = x.reshape(-1, len(points)), y.reshape(-1, len(points))
-    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
-    xi = np.clip(np.round(x).astype(np.int32), 0, w - 1)
-    yi = np.clip(np.round(y).astype(np.int32), 0, h - 1)
-    shown = inside & ~hidden[yi, xi]
-    sampled = cv2.remap(
-        grey,
-        x.astype(np.float32),
-        y.astype(np.float32),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_REPLICATE,
+    A, K = rx.shape
+    x, y, diff, on_frame, shown, cover = _buffers(len(joints) * A, K)
+    np.add(joints[:, 0, None, None], rx, out=x.reshape(-1, A, K))
+    np.add(joints[:, 1, None, None], ry, out=y.reshape(-1, A, K))
+    np.greater_equal(x, 0, out=on_frame)
+    on_frame &= np.less_equal(x, w - 1, out=shown)
+    on_frame &= np.greater_equal(y, 0, out=shown)
+    on_frame &= np.less_equal(y, h - 1, out=shown)
+    cv2.remap(
+        covered, x, y, cv2.INTER_NEAREST, dst=cover, borderMode=cv2.BORDER_CONSTANT, borderValue=1
     )
-    diff = np.minimum(np.abs(sampled - values[None, :].astype(np.float32)), truncate)
-    n = points.shape[0]
-    seen = shown.sum(1)
-    visible_sum = np.where(shown, diff, 0.0).sum(1)
-    total = visible_sum + hidden_cost * (n - seen)
-    shape = (len(grid),) if np.ndim(joint_t) == 1 else (len(joints), len(grid))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = total / n, shown.mean(1), visible_sum / seen
-    return tuple(v.reshape(shape) for v in out)
+    np.equal(cover, 0, out=shown)
+    shown &= on_frame
+    cv2.remap(grey, x, y, cv2.INTER_LINEAR, dst=diff, borderMode=cv2.BORDER_REPLICATE)
+    np.subtract(diff, values, out=diff)
+    np.abs(diff, out=diff)
+    np.minimum(diff, np.float32(truncate), out=diff)
+    np.multiply(diff, shown, out=diff)
+    return shown.sum(1), diff.sum(1)
