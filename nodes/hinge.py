@@ -221,6 +221,34 @@ def distinct_minimum(
         return np.nan_to_num(around - here, nan=-1.0, posinf=-1.0) >= params.contrast
 
 
+def motion_joint(
+    transforms: dict[str, np.ndarray],
+    known: dict[str, np.ndarray],
+    part: str,
+    parent: str,
+    params: HingeParams,
+) -> np.ndarray | None:
+    """The least-squares joint (first-frame px, as ``parent`` carries it; ``pivot_global``) of
+    the two parts' motions over the frames both are known on, or None: fewer than
+    ``min_frames``, a relative turn under ``min_rotation_deg``, or the joint holding them
+    further apart than ``joint_tolerance_px`` (median)."""
+    both = known[part] & known[parent]
+    if both.sum() < params.min_frames:
+        return None
+    rel = np.unwrap(
+        transform_angles(transforms[part][both]) - transform_angles(transforms[parent][both])
+    )
+    if np.degrees(rel.max() - rel.min()) < params.min_rotation_deg:
+        return None
+    f_parent, f_part = pivot_global(transforms[parent], transforms[part], both)
+    sep = np.linalg.norm(
+        apply_transforms(transforms[parent][both], f_parent)
+        - apply_transforms(transforms[part][both], f_part),
+        axis=-1,
+    )
+    return f_parent if float(np.median(sep)) <= params.joint_tolerance_px else None
+
+
 def joint_candidates(
     part: str,
     parent: str,
@@ -244,27 +272,10 @@ def joint_candidates(
                     extra={"motion_frames": int(e.get("frames_used") or 0)},
                 )
             )
-    both = known[part] & known[parent]
-    if both.sum() >= params.min_frames:
-        rel = transform_angles(transforms[part][both]) - transform_angles(transforms[parent][both])
-        rel = np.unwrap(rel)
-        if np.degrees(rel.max() - rel.min()) >= params.min_rotation_deg:
-            f_parent, f_part = pivot_global(transforms[parent], transforms[part], both)
-            sep = np.linalg.norm(
-                apply_transforms(transforms[parent][both], f_parent)
-                - apply_transforms(transforms[part][both], f_part),
-                axis=-1,
-            )
-            if float(np.median(sep)) <= params.joint_tolerance_px:
-                out.append(
-                    Candidate(
-                        part,
-                        parent,
-                        f_parent,
-                        "least squares",
-                        extra={"motion_frames": int(both.sum())},
-                    )
-                )
+    joint = motion_joint(transforms, known, part, parent, params)
+    if joint is not None:
+        frames = int((known[part] & known[parent]).sum())
+        out.append(Candidate(part, parent, joint, "least squares", extra={"motion_frames": frames}))
     for e in edges:
         if not e["accepted"] or parent not in (e["a"], e["b"]) or part in (e["a"], e["b"]):
             continue
@@ -795,6 +806,8 @@ def refine_joints(
 
 SLACK_STEP_PX = 0.5  # joint offsets tried, per axis (px)
 SLACK_SPAN_DEG, SLACK_STEP_DEG = 4.0, 0.25  # angles tried about the hinge's own (deg)
+SLACK_JOINT_SHIFT = 3.0  # x joint_slack_px: the most the re-fitted motions may move the joint
+SLACK_JOINT_FRAMES = 2.0  # x the frames the joint was fitted on: what the re-fitted ones must be
 SLACK_INSET_PX = 1  # samples this far in: near the silhouette, where a smooth part's pose shows
 
 
@@ -844,6 +857,7 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
     if params.joint_slack_px <= 0:
         return
     hidden_links = {h for h, _ in refit.chained}
+    chain_children = {c for _, c in refit.chained}
 
     def is_end(p: str, parent: str) -> bool:
         return all(
@@ -899,12 +913,46 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
 
     each_frame(video_frames(tracks.start_frame, tracks.start_frame + refit.T), refit.T, measure)
     for p, h in todo.items():
-        if moved[p]:
-            refit.report["messages"].append(
-                f"part {p!r}: {len(moved[p])} hinged frames re-fitted with the joint free within "
-                f"{params.joint_slack_px:g} px of where {h['parent']!r} (itself hinged) carries "
-                f"it: moved {np.median(moved[p]):.2f} px (median)"
-            )
+        if not moved[p]:
+            continue
+        refit.report["messages"].append(
+            f"part {p!r}: {len(moved[p])} hinged frames re-fitted with the joint free within "
+            f"{params.joint_slack_px:g} px of where {h['parent']!r} (itself hinged) carries "
+            f"it: moved {np.median(moved[p]):.2f} px (median)"
+        )
+        # the re-fitted poses meet the parent's where the images put the joint: the joint the
+        # two motions fix is where the doll hangs the part (bvh seed 0's far ankle, pivot.detect's
+        # from 15 frames, was 2.2 px off; this 0.2 px)
+        # not on a chain's links: the chain placed that joint from this part's pixels (the far
+        # elbow: 0.9 -> 1.7 px, seed 0), or the parent's pose is a chain's with its hidden link
+        # (seed 1's far shin, its knee 1.8 px off: the far ankle 1.55 -> 2.07 px)
+        if h["parent"] in hidden_links | chain_children:
+            continue
+        frames = int((refit.known[p] & refit.known[h["parent"]]).sum())
+        if frames < SLACK_JOINT_FRAMES * h.get("motion_frames", 0):
+            continue  # the joint's own motion fit holds about as many frames
+        joint = motion_joint(refit.transforms, refit.known, p, h["parent"], params)
+        if joint is None:
+            continue
+        shift = float(np.linalg.norm(joint - np.asarray(h["joint"], float)))
+        if shift > SLACK_JOINT_SHIFT * params.joint_slack_px:
+            continue
+        h["joint"] = [float(joint[0]), float(joint[1])]
+        for e in refit.edges:
+            if (
+                e["accepted"]
+                and e.get("source") == "hinge"
+                and {e["a"], e["b"]} == {p, h["parent"]}
+            ):
+                e["pivot"] = h["joint"]
+                e["pivot_in"] = {h["parent"]: h["joint"], p: h["joint"]}
+                e["why"] += f"; moved {shift:.2f} px to where the re-fitted motions fix it"
+        refit.report["messages"].append(
+            f"part {p!r}: joint on {h['parent']!r} moved {shift:.2f} px to "
+            f"({joint[0]:.1f}, {joint[1]:.1f}) px, where its re-fitted motion and the parent's "
+            f"fix it (least squares over {frames} frames; the joint's own fit: "
+            f"{h.get('motion_frames', 0)})"
+        )
 
 
 def depth_votes(
@@ -1140,6 +1188,7 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
         "still_lost": int(lost[p].sum()),
         "cost": float(best.score),
         "candidates": best.extra["candidates"],
+        "motion_frames": int(best.extra.get("motion_frames", 0)),
     }
     refit.report["messages"].append(
         f"part {p!r}: hinged on {best.parent!r} at ({best.joint[0]:.1f}, "
@@ -1625,7 +1674,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=15,
+    version=16,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

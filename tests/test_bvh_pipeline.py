@@ -68,8 +68,10 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     the torso carried to frame 8, keeps 13 3 px in and 152 2 px in, which v12 did not take: both
     far links dropped), and every overlapping pair in the true depth order but the far links',
     reported open (assert_far_arm_depth; v9:
-    the far thigh / far forearm wrong, their doll poses never overlapping). Not asserted: the
-    far ankle, 2.29 px off (bound 2; test_bvh_walker_through_snake_issue_bounds)."""
+    the far thigh / far forearm wrong, their doll poses never overlapping). Every joint within
+    the issue's bound: the far ankle since track.hinged v16 moves it to where the far foot's
+    re-fitted motion and the far shin's fix it (2.24 -> 0.54 px; pivot.detect's, from the 15
+    frames track.parts found both on, stayed 2.24 px off)."""
     truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(0)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -78,8 +80,8 @@ def test_bvh_walker_doll_through_snake_has_the_true_parents(bvh_through_snake) -
     # the far shoulder at the near upper arm's length (measured 0.42 px from the true one; 4.08
     # while the twin also had to match the far upper arm's outline area, 41% off through the snake)
     assert "px from the elbow as 'upper_arm_R' is from its joint with 'forearm_R'" in text
-    shoulder, bound = far_joint_errors(truth, hinged, doll, pose)["upper_arm_L"]
-    assert shoulder <= bound, shoulder
+    assert joints_over_the_bound(truth, hinged, doll, pose) == {}
+    assert "part 'foot_L': joint on 'shin_L' moved" in text
     assert motion_bound_misses(truth, hinged) == {}
     for name in ("upper_arm_L", "forearm_L"):
         assert (~hinged.lost[name]).sum() >= 30, name
@@ -94,8 +96,9 @@ def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     samples 3 px inside its outline) was hinged on the torso and the far upper arm dropped.
     Every part within the walker bounds: the far foot, hinged on the far shin (itself hinged),
     re-fits its hinged frames with the ankle free within 1.5 px of where the shin carries it
-    (track.hinged v15): 2.25 -> 1.43 deg (v10: 2.75). Not asserted: its ankle, 2.04 px off
-    (test_bvh_walker_through_snake_issue_bounds)."""
+    (track.hinged v15): 2.25 -> 1.43 deg (v10: 2.75). Every joint within the issue's bound:
+    the far ankle, moved to where the far foot's re-fitted motion and the far shin's fix it
+    (v16), 2.04 -> 1.13 px."""
     truth, hinged, hinge_report, doll, pose, report = bvh_through_snake(2)
     assert report["dropped"] == []
     assert {p.name: p.parent for p in doll.parts} == {p.name: p.parent for p in truth.doll.parts}
@@ -104,8 +107,17 @@ def test_bvh_walker_doll_through_snake_seed_2(bvh_through_snake) -> None:
     assert motion_bound_misses(truth, hinged) == {}
     text = "\n".join(hinge_report["messages"])
     assert "hinged frames re-fitted with the joint free within 1.5 px of where 'shin_L'" in text
+    assert joints_over_the_bound(truth, hinged, doll, pose) == {}
     assert_far_arm_depth(truth, report)
     assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose)
+
+
+def joints_over_the_bound(truth, hinged, doll, pose) -> dict[str, float]:
+    """The doll's joints further from the truth than the issue's bound (far_joint_errors): child
+    -> median px."""
+    return {
+        n: round(e, 2) for n, (e, b) in far_joint_errors(truth, hinged, doll, pose).items() if e > b
+    }
 
 
 def assert_near_ankle_where_the_motions_put_it(truth, hinged, doll, pose) -> None:
@@ -150,9 +162,9 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 21 Dec (snake.fit v5, track.hinged v15): seed 0's far ankle 2.24 px, seed "
-    "1's far elbow 2.13 px, seed 2's far ankle 2.04 px (bound 2 px); every part within the "
-    "walker bounds (the far foot 0.91 / 1.20 / 1.43 deg since v15's joint slack)",
+    reason="measured 22 Dec (snake.fit v5, track.hinged v16): seed 1's far elbow 2.13 px "
+    "(bound 2 px; seeds 0 and 2: every joint within it since v16); every part within the walker "
+    "bounds (the far foot 0.91 / 1.20 / 1.43 deg since v15's joint slack)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
@@ -161,8 +173,8 @@ def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     for seed in (0, 1, 2):
         truth, hinged, _hinge_report, doll, pose, _report = bvh_through_snake(seed)
         missed.update({(seed, n): v for n, v in motion_bound_misses(truth, hinged).items()})
-        joints = far_joint_errors(truth, hinged, doll, pose)
-        missed.update({(seed, n): e for n, (e, b) in joints.items() if e > b})
+        joints = joints_over_the_bound(truth, hinged, doll, pose)
+        missed.update({(seed, n): e for n, e in joints.items()})
     assert not missed, missed
 
 
