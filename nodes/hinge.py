@@ -853,7 +853,8 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
     thigh, shin, foot) each parent's pose carries its own error to the joint, and a foot ~25 px
     long turns ~2 deg to meet a joint 1 px off. Only end parts (no other accepted joint): a part
     others hang from keeps its hinge's pose, so their joints stay where it carries them (the bvh
-    far shin re-fitted too put the doll's far ankle 1.55 -> 2.15 px off, seed 1)."""
+    far shin re-fitted too put the doll's far ankle 1.55 -> 2.15 px off, seed 1). Then the joint
+    moves to where the re-fitted motions fix it (``joint_from_motions``)."""
     if params.joint_slack_px <= 0:
         return
     hidden_links = {h for h, _ in refit.chained}
@@ -920,39 +921,41 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
             f"{params.joint_slack_px:g} px of where {h['parent']!r} (itself hinged) carries "
             f"it: moved {np.median(moved[p]):.2f} px (median)"
         )
-        # the re-fitted poses meet the parent's where the images put the joint: the joint the
-        # two motions fix is where the doll hangs the part (bvh seed 0's far ankle, pivot.detect's
-        # from 15 frames, was 2.2 px off; this 0.2 px)
         # not on a chain's links: the chain placed that joint from this part's pixels (the far
         # elbow: 0.9 -> 1.7 px, seed 0), or the parent's pose is a chain's with its hidden link
         # (seed 1's far shin, its knee 1.8 px off: the far ankle 1.55 -> 2.07 px)
-        if h["parent"] in hidden_links | chain_children:
-            continue
-        frames = int((refit.known[p] & refit.known[h["parent"]]).sum())
-        if frames < SLACK_JOINT_FRAMES * h.get("motion_frames", 0):
-            continue  # the joint's own motion fit holds about as many frames
-        joint = motion_joint(refit.transforms, refit.known, p, h["parent"], params)
-        if joint is None:
-            continue
-        shift = float(np.linalg.norm(joint - np.asarray(h["joint"], float)))
-        if shift > SLACK_JOINT_SHIFT * params.joint_slack_px:
-            continue
-        h["joint"] = [float(joint[0]), float(joint[1])]
-        for e in refit.edges:
-            if (
-                e["accepted"]
-                and e.get("source") == "hinge"
-                and {e["a"], e["b"]} == {p, h["parent"]}
-            ):
-                e["pivot"] = h["joint"]
-                e["pivot_in"] = {h["parent"]: h["joint"], p: h["joint"]}
-                e["why"] += f"; moved {shift:.2f} px to where the re-fitted motions fix it"
-        refit.report["messages"].append(
-            f"part {p!r}: joint on {h['parent']!r} moved {shift:.2f} px to "
-            f"({joint[0]:.1f}, {joint[1]:.1f}) px, where its re-fitted motion and the parent's "
-            f"fix it (least squares over {frames} frames; the joint's own fit: "
-            f"{h.get('motion_frames', 0)})"
-        )
+        if h["parent"] not in hidden_links | chain_children:
+            joint_from_motions(refit, p, h, params)
+
+
+def joint_from_motions(refit: Refit, part: str, hinge: dict, params: HingeParams) -> None:
+    """Move ``part``'s hinge joint (``hinge``: its entry in the report, updated in place with the
+    hinge edge) to the least-squares joint of its re-fitted motion and its parent's
+    (``motion_joint``), where those frames are at least SLACK_JOINT_FRAMES x the ones the joint
+    was fitted on and the move is at most SLACK_JOINT_SHIFT x ``joint_slack_px``. The re-fitted
+    poses meet the parent's where the images put the joint: bvh seed 0's far ankle, pivot.detect's
+    from the 15 frames track.parts found both parts on, was 2.2 px off; this is 0.5."""
+    parent = hinge["parent"]
+    frames = int((refit.known[part] & refit.known[parent]).sum())
+    if frames < SLACK_JOINT_FRAMES * hinge.get("motion_frames", 0):
+        return
+    joint = motion_joint(refit.transforms, refit.known, part, parent, params)
+    if joint is None:
+        return
+    shift = float(np.linalg.norm(joint - np.asarray(hinge["joint"], float)))
+    if shift > SLACK_JOINT_SHIFT * params.joint_slack_px:
+        return
+    hinge["joint"] = [float(joint[0]), float(joint[1])]
+    for e in refit.edges:
+        if e["accepted"] and e.get("source") == "hinge" and {e["a"], e["b"]} == {part, parent}:
+            e["pivot"] = hinge["joint"]
+            e["pivot_in"] = {parent: hinge["joint"], part: hinge["joint"]}
+            e["why"] += f"; moved {shift:.2f} px to where the re-fitted motions fix it"
+    refit.report["messages"].append(
+        f"part {part!r}: joint on {parent!r} moved {shift:.2f} px to ({joint[0]:.1f}, "
+        f"{joint[1]:.1f}) px, where its re-fitted motion and the parent's fix it (least squares "
+        f"over {frames} frames; the joint's own fit: {hinge.get('motion_frames', 0)})"
+    )
 
 
 def depth_votes(

@@ -9,10 +9,12 @@ import pytest
 from engine.registry import NodeError
 from nodes.hinge import (
     HingeParams,
+    Refit,
     cached_greys,
     distinct_minimum,
     hinge_parts,
     hinge_transforms,
+    joint_from_motions,
     overlap_centre,
     reference_samples,
     run_track_hinged,
@@ -694,3 +696,57 @@ def test_cached_greys_decode_each_frame_once_within_the_budget() -> None:
     decoded.clear()
     assert all(np.array_equal(a, b) for a, b in zip(small(0, 10), grey, strict=True))
     assert decoded == list(range(4, 10))  # frames 0-3 from the cache, then decoding from 4
+
+
+def test_joint_from_motions_moves_a_joint_to_where_the_motions_fix_it() -> None:
+    """A foot turning about a true ankle under a shin that swings: its hinge joint, put 2 px off
+    and fitted on 5 frames, moves to the true ankle (the motions fit on 30 frames); with the
+    joint's own fit on 20 frames (30 < 2 x 20) it stays, and a joint more than 3 x
+    joint_slack_px off is not moved either."""
+    T, ankle = 30, np.array([100.0, 200.0])
+    t = np.arange(T)
+    shin = hinge_transforms(
+        np.array([90.0, 120.0]),
+        np.tile(np.eye(2, 3), (T, 1, 1)),
+        np.radians(20 * np.sin(t / 5)),
+        np.ones(T),
+    )
+    foot = hinge_transforms(ankle, shin, np.radians(30 * np.sin(t / 3)), np.ones(T))
+
+    def refit_with(joint_off: np.ndarray, motion_frames: int) -> Refit:
+        hinge = {"parent": "shin", "joint": list(ankle + joint_off), "motion_frames": motion_frames}
+        edge = {
+            "a": "shin",
+            "b": "foot",
+            "accepted": True,
+            "source": "hinge",
+            "why": "hinge",
+            "pivot": hinge["joint"],
+            "pivot_in": {"shin": hinge["joint"], "foot": hinge["joint"]},
+        }
+        every = {n: np.ones(T, bool) for n in ("shin", "foot")}
+        return Refit(
+            T,
+            {"shin": shin, "foot": foot},
+            every,
+            {n: ~k for n, k in every.items()},
+            {},
+            {},
+            {"hinged": {"foot": hinge}, "messages": []},
+            [edge],
+            set(),
+            set(),
+            7.0,
+        )
+
+    params = HingeParams()
+    moved = refit_with(np.array([2.0, 0.0]), 5)
+    joint_from_motions(moved, "foot", moved.report["hinged"]["foot"], params)
+    np.testing.assert_allclose(moved.report["hinged"]["foot"]["joint"], ankle, atol=1e-6)
+    np.testing.assert_allclose(moved.edges[0]["pivot_in"]["shin"], ankle, atol=1e-6)
+    assert "joint on 'shin' moved 2.00 px to (100.0, 200.0) px" in moved.report["messages"][0]
+    for off, frames in ((np.array([2.0, 0.0]), 20), (np.array([4.0, 3.0]), 5)):
+        kept = refit_with(off, frames)
+        joint_from_motions(kept, "foot", kept.report["hinged"]["foot"], params)
+        np.testing.assert_allclose(kept.report["hinged"]["foot"]["joint"], ankle + off)
+        assert kept.report["messages"] == []
