@@ -159,8 +159,23 @@ def test_a_rider_is_not_taken_as_tracked() -> None:
 
 # --- the bvh walker: far leg behind the near one --------------------------------------------------
 @pytest.fixture(scope="module")
-def bvh_walker(shared_data, tmp_path_factory):
-    video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path_factory.mktemp("bvh"))
+def bvh_tracks(shared_data, tmp_path_factory):
+    """seed -> bvh_walker_tracks on that seed (video, truth, track.parts' tracks), each rendered
+    and tracked once for the module: track.parts alone, then track.hinged, on the same tracks."""
+    done: dict = {}
+
+    def get(seed: int):
+        if seed not in done:
+            path = tmp_path_factory.mktemp(f"bvh{seed}")
+            done[seed] = bvh_walker_tracks(shared_data, path, seed)
+        return done[seed]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def bvh_walker(bvh_tracks):
+    video, truth, tracks = bvh_tracks(0)
     graph = detect_pivots(tracks, PivotParams())
     hinged, hinged_graph, report = hinge_parts(
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
@@ -272,19 +287,38 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
 
 
 @pytest.mark.slow
-def test_bvh_walker_chain_bounds_on_more_seeds(shared_data, tmp_path) -> None:
+def test_bvh_walker_chain_bounds_on_more_seeds(bvh_tracks) -> None:
     """track.parts -> track.hinged on seeds 1-2 of the mocap walker (seed 0: the tests above):
     every part within the walker bounds wherever it is reported found. Measured (track.parts v6):
     the far foot, worst, 1.10 / 1.14 deg on seeds 1 / 2 (seed 2 was 2.7 deg before track.parts
     stopped coasting scale changes); seed 3, not run here: 1.53 deg over 49 frames, just over."""
     missed = {}
     for seed in (1, 2):
-        video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path / str(seed), seed)
+        video, truth, tracks = bvh_tracks(seed)
         graph = detect_pivots(tracks, PivotParams())
         hinged, _graph, _ = hinge_parts(
             lambda a, b, v=video: v.frames(a, b), tracks, graph, HingeParams()
         )
         missed.update({(seed, k): v for k, v in over_bounds(hinged, truth).items()})
+    assert not missed, missed
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 14 Dec (track.parts v6, synth v4), parts over 1.5 deg / 2.5 px RMS on their "
+    "found frames (frames, deg, px): seed 0 thigh_L (2, 1.67, 1.58); seed 1 foot_L (4, 54.1, "
+    "18.2), forearm_L (36, 17.1, 17.1); seed 2 thigh_L (24, 3.0, 5.1), foot_L (17, 2.67, 1.07), "
+    "upper_arm_L (19, 15.4, 9.7): few points of a mostly hidden part pin a similarity poorly, "
+    "false recoveries, and a far arm with no pixel of its own following the torso's texture",
+)
+def test_bvh_far_side_where_found_by_track_parts(bvh_tracks) -> None:
+    """The issue's walker bounds on every frame track.parts reports a part found, far side
+    included, over seeds 0-2: track.parts alone (the tracks the tests here hinge)."""
+    missed = {}
+    for seed in (0, 1, 2):
+        _video, truth, tracks = bvh_tracks(seed)
+        missed.update({(seed, k): v for k, v in over_bounds(tracks, truth).items()})
     assert not missed, missed
 
 

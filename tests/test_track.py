@@ -219,7 +219,8 @@ def test_synth_bvh_walker(shared_data, tmp_path):
     """Mocap-driven walker (real BVH). Torso and near side: found on every frame, within the walker
     bounds; every decided depth order right. The far side (mostly hidden behind the near leg, the
     far arm behind the torso) is flagged lost on most frames, and where track.parts reports it
-    found it is not reliably within the bounds (test_bvh_far_side_where_found_by_track_parts);
+    found it is not reliably within the bounds (tests/test_hinge.py
+    test_bvh_far_side_where_found_by_track_parts);
     the chain with track.hinged is measured in tests/test_hinge.py."""
     _video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path)
     _frames, angle_bound, vertex_bound = SYNTH_BOUNDS["walker"]
@@ -276,25 +277,6 @@ def test_part_outlined_later_errors(tmp_path):
     twice = {**contours.parts, "again": tracks.polygons("link1")[3]}
     with pytest.raises(NodeError, match=r"parts 'link1' and 'again', frame 3: the two outlines"):
         track_parts(frames, twice, TrackParams(), part_rows={"again": 3})
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 14 Dec (track.parts v6, synth v4), parts over 1.5 deg / 2.5 px RMS on their "
-    "found frames (frames, deg, px): seed 0 thigh_L (2, 1.67, 1.58); seed 1 foot_L (4, 54.1, "
-    "18.2), forearm_L (36, 17.1, 17.1); seed 2 thigh_L (24, 3.0, 5.1), foot_L (17, 2.67, 1.07), "
-    "upper_arm_L (19, 15.4, 9.7): few points of a mostly hidden part pin a similarity poorly, "
-    "false recoveries, and a far arm with no pixel of its own following the torso's texture",
-)
-def test_bvh_far_side_where_found_by_track_parts(shared_data, tmp_path):
-    """The issue's walker bounds on every frame track.parts reports a part found, far side
-    included, over seeds 0-2."""
-    missed = {}
-    for seed in (0, 1, 2):
-        _video, truth, tracks = bvh_walker_tracks(shared_data, tmp_path / str(seed), seed)
-        missed.update({(seed, k): v for k, v in over_bounds(tracks, truth).items()})
-    assert not missed, missed
 
 
 @pytest.mark.parametrize("figure", ["metronome", "contraption", "lamp", "walker"])
