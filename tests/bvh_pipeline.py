@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import types
+from collections.abc import Callable
 from pathlib import Path
 
 from nodes.doll import DollParams, build_doll
@@ -16,6 +17,19 @@ from nodes.track import TrackParams, track_parts
 from tests.test_track import bvh_walker_params
 
 FAR_ARM_ROW = 8  # the pipeline outlines the far arm here, where the forearm shows
+
+
+def once_per_seed(tmp_path_factory, prefix: str, make: Callable[[Path, int], object]):
+    """seed -> make(a fresh temp dir, seed), each seed made once (for a module fixture: the tests
+    of a module share the renders and runs)."""
+    done: dict[int, object] = {}
+
+    def get(seed: int):
+        if seed not in done:
+            done[seed] = make(tmp_path_factory.mktemp(f"{prefix}{seed}"), seed)
+        return done[seed]
+
+    return get
 
 
 def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.SimpleNamespace:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.bvh_pipeline import outline_ious, run_bvh_pipeline
+from tests.bvh_pipeline import once_per_seed, outline_ious, run_bvh_pipeline
 from tests.test_hinge import assert_far_arm_depth, far_joint_errors
 from tests.test_snake import IOU_BOUND
 from tests.test_track import SYNTH_BOUNDS, motion_errors, rms
@@ -21,15 +21,11 @@ def bvh_runs(shared_data, tmp_path_factory):
     bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
     if not bvh.exists():
         pytest.skip(f"{bvh} not present")
-    done = {}
-
-    def run(seed: int):
-        if seed not in done:
-            path = tmp_path_factory.mktemp(f"bvh_pipeline_{seed}")
-            done[seed] = run_bvh_pipeline(shared_data, path, seed)
-        return done[seed]
-
-    return run
+    return once_per_seed(
+        tmp_path_factory,
+        "bvh_pipeline_",
+        lambda path, seed: run_bvh_pipeline(shared_data, path, seed),
+    )
 
 
 @pytest.fixture(scope="module")

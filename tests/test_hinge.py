@@ -25,6 +25,7 @@ from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.types import PivotGraph
+from tests.bvh_pipeline import once_per_seed
 from tests.codec_noise import encoder_threads
 from tests.test_track import (
     SYNTH_BOUNDS,
@@ -162,15 +163,9 @@ def test_a_rider_is_not_taken_as_tracked() -> None:
 def bvh_tracks(shared_data, tmp_path_factory):
     """seed -> bvh_walker_tracks on that seed (video, truth, track.parts' tracks), each rendered
     and tracked once for the module: track.parts alone, then track.hinged, on the same tracks."""
-    done: dict = {}
-
-    def get(seed: int):
-        if seed not in done:
-            path = tmp_path_factory.mktemp(f"bvh{seed}")
-            done[seed] = bvh_walker_tracks(shared_data, path, seed)
-        return done[seed]
-
-    return get
+    return once_per_seed(
+        tmp_path_factory, "bvh", lambda path, seed: bvh_walker_tracks(shared_data, path, seed)
+    )
 
 
 @pytest.fixture(scope="module")
