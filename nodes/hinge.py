@@ -227,11 +227,11 @@ def motion_joint(
     part: str,
     parent: str,
     params: HingeParams,
-) -> np.ndarray | None:
+) -> tuple[np.ndarray, int] | None:
     """The least-squares joint (first-frame px, as ``parent`` carries it; ``pivot_global``) of
-    the two parts' motions over the frames both are known on, or None: fewer than
-    ``min_frames``, a relative turn under ``min_rotation_deg``, or the joint holding them
-    further apart than ``joint_tolerance_px`` (median)."""
+    the two parts' motions over the frames both are known on, and how many those are; or None:
+    fewer than ``min_frames``, a relative turn under ``min_rotation_deg``, or the joint holding
+    them further apart than ``joint_tolerance_px`` (median)."""
     both = known[part] & known[parent]
     if both.sum() < params.min_frames:
         return None
@@ -246,7 +246,9 @@ def motion_joint(
         - apply_transforms(transforms[part][both], f_part),
         axis=-1,
     )
-    return f_parent if float(np.median(sep)) <= params.joint_tolerance_px else None
+    if float(np.median(sep)) > params.joint_tolerance_px:
+        return None
+    return f_parent, int(both.sum())
 
 
 def joint_candidates(
@@ -272,9 +274,9 @@ def joint_candidates(
                     extra={"motion_frames": int(e.get("frames_used") or 0)},
                 )
             )
-    joint = motion_joint(transforms, known, part, parent, params)
-    if joint is not None:
-        frames = int((known[part] & known[parent]).sum())
+    fit = motion_joint(transforms, known, part, parent, params)
+    if fit is not None:
+        joint, frames = fit
         out.append(Candidate(part, parent, joint, "least squares", extra={"motion_frames": frames}))
     for e in edges:
         if not e["accepted"] or parent not in (e["a"], e["b"]) or part in (e["a"], e["b"]):
@@ -858,7 +860,7 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
     if params.joint_slack_px <= 0:
         return
     hidden_links = {h for h, _ in refit.chained}
-    chain_children = {c for _, c in refit.chained}
+    chain_links = {x for pair in refit.chained for x in pair}
 
     def is_end(p: str, parent: str) -> bool:
         return all(
@@ -924,7 +926,7 @@ def slack_refit(video_frames, refit: Refit, tracks: PartTracks, greys, params: H
         # not on a chain's links: the chain placed that joint from this part's pixels (the far
         # elbow: 0.9 -> 1.7 px, seed 0), or the parent's pose is a chain's with its hidden link
         # (seed 1's far shin, its knee 1.8 px off: the far ankle 1.55 -> 2.07 px)
-        if h["parent"] not in hidden_links | chain_children:
+        if h["parent"] not in chain_links:
             joint_from_motions(refit, p, h, params)
 
 
@@ -936,11 +938,11 @@ def joint_from_motions(refit: Refit, part: str, hinge: dict, params: HingeParams
     poses meet the parent's where the images put the joint: bvh seed 0's far ankle, pivot.detect's
     from the 15 frames track.parts found both parts on, was 2.2 px off; this is 0.5."""
     parent = hinge["parent"]
-    frames = int((refit.known[part] & refit.known[parent]).sum())
-    if frames < SLACK_JOINT_FRAMES * hinge.get("motion_frames", 0):
+    fit = motion_joint(refit.transforms, refit.known, part, parent, params)
+    if fit is None:
         return
-    joint = motion_joint(refit.transforms, refit.known, part, parent, params)
-    if joint is None:
+    joint, frames = fit
+    if frames < SLACK_JOINT_FRAMES * hinge.get("motion_frames", 0):
         return
     shift = float(np.linalg.norm(joint - np.asarray(hinge["joint"], float)))
     if shift > SLACK_JOINT_SHIFT * params.joint_slack_px:
