@@ -7,6 +7,8 @@ convention: theta > 0 turns clockwise on screen). Pure numpy; no OpenCV here.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -23,25 +25,32 @@ def fit_similarity(
     """
     src = np.asarray(src, dtype=np.float64).reshape(-1, 2)
     dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
-    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
-    w = w / w.sum()
+    # the operations (weights 1/N, their dot products, numpy's hypot) are kept as they were so
+    # the fit is the same to the last bit: the tracker's discrete choices (RANSAC inliers, depth
+    # votes) amplify a 1e-13 change into a different track
+    if weights is None:
+        w = np.full(len(src), 1.0 / len(src))
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        w = w / w.sum()
     mu_s = w @ src
     mu_d = w @ dst
     a = src - mu_s
     b = dst - mu_d
+    a0, a1, b0, b1 = a[:, 0], a[:, 1], b[:, 0], b[:, 1]
     # 2D: the optimal rotation angle is atan2 of the summed cross and dot products
-    dot = float(w @ (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]))
-    cross = float(w @ (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
-    theta = np.arctan2(cross, dot)
-    c, s_ = np.cos(theta), np.sin(theta)
-    R = np.array([[c, -s_], [s_, c]])
+    dot = float(w @ (a0 * b0 + a1 * b1))
+    cross = float(w @ (a0 * b1 - a1 * b0))
+    theta = math.atan2(cross, dot)
+    c, s_ = math.cos(theta), math.sin(theta)
     scale = 1.0
     if allow_scale:
-        var = float(w @ (a**2).sum(1))
-        scale = np.hypot(dot, cross) / var if var > 0 else 1.0
+        var = float(w @ (a0 * a0 + a1 * a1))
+        scale = float(np.hypot(dot, cross)) / var if var > 0 else 1.0
     A = np.empty((2, 3))
-    A[:, :2] = scale * R
-    A[:, 2] = mu_d - scale * R @ mu_s
+    A[0, 0] = A[1, 1] = scale * c
+    A[0, 1], A[1, 0] = scale * -s_, scale * s_
+    A[:, 2] = mu_d - A[:, :2] @ mu_s
     return A
 
 
@@ -91,16 +100,20 @@ def rotation_angle(A: np.ndarray) -> float:
     return float(np.arctan2(A[1, 0], A[0, 0]))
 
 
-_SAMPLES: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+_PAIRS: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]] = {}
 
 
-def _sample_table(seed: int, iterations: int) -> tuple[np.ndarray, np.ndarray]:
-    """Fixed uniform [0, 1) draws per (seed, iterations): deterministic, no generator per call."""
-    key = (seed, iterations)
-    if key not in _SAMPLES:
+def _sample_pairs(seed: int, iterations: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fixed index pairs (i, j), i != j, of ``iterations`` 2-point samples from n points: drawn
+    from uniform [0, 1) numbers fixed per (seed, iterations), so deterministic and no generator
+    per call; kept per n (the tracker asks for a few hundred different n at most)."""
+    key = (seed, iterations, n)
+    if key not in _PAIRS:
         rng = np.random.default_rng(seed)
-        _SAMPLES[key] = (rng.random(iterations), rng.random(iterations))
-    return _SAMPLES[key]
+        u1, u2 = rng.random(iterations), rng.random(iterations)
+        i = (u1 * n).astype(np.int64)
+        _PAIRS[key] = i, (i + 1 + (u2 * (n - 1)).astype(np.int64)) % n
+    return _PAIRS[key]
 
 
 def ransac_similarity(
@@ -115,37 +128,39 @@ def ransac_similarity(
 
     Returns (A or None, inlier mask (N,) bool). Deterministic for a given seed.
     """
-    src = np.asarray(src, dtype=np.float64).reshape(-1, 2)
-    dst = np.asarray(dst, dtype=np.float64).reshape(-1, 2)
+    src = np.ascontiguousarray(src, dtype=np.float64).reshape(-1, 2)
+    dst = np.ascontiguousarray(dst, dtype=np.float64).reshape(-1, 2)
     n = len(src)
     if n < 2:
         return None, np.zeros(n, dtype=bool)
-    u1, u2 = _sample_table(seed, iterations)
-    i = (u1 * n).astype(np.int64)
-    j = (i + 1 + (u2 * (n - 1)).astype(np.int64)) % n
-    ds, dd = src[j] - src[i], dst[j] - dst[i]
-    # complex-number form of a 2-point similarity: z' = m z + k with m = dd / ds
-    zs = ds[:, 0] + 1j * ds[:, 1]
+    i, j = _sample_pairs(seed, iterations, n)
+    # complex-number form of a 2-point similarity: z' = m z + k with m = dd / ds; the (N, 2)
+    # float rows viewed as N complex numbers x + iy (no copy)
+    ps, pd = src.view(np.complex128)[:, 0], dst.view(np.complex128)[:, 0]
+    zs = ps[j] - ps[i]
     ok = np.abs(zs) > 1.0
-    if not ok.any():
-        return None, np.zeros(n, dtype=bool)
-    m = (dd[:, 0] + 1j * dd[:, 1])[ok] / zs[ok]
+    if not ok.all():
+        if not ok.any():
+            return None, np.zeros(n, dtype=bool)
+        i, j, zs = i[ok], j[ok], zs[ok]
+    m = (pd[j] - pd[i]) / zs
     if not allow_scale:
         m = m / np.abs(m)
-    ps = src[:, 0] + 1j * src[:, 1]
-    pd = dst[:, 0] + 1j * dst[:, 1]
-    k = pd[i[ok]] - m * ps[i[ok]]
-    if not allow_scale:  # centre the rigid model on the pair's midpoint, not its first point
-        k = (pd[i[ok]] + pd[j[ok]]) / 2 - m * (ps[i[ok]] + ps[j[ok]]) / 2
-    resid2 = np.abs(m[:, None] * ps[None, :] + k[:, None] - pd[None, :]) ** 2
-    counts = (resid2 < threshold_px**2).sum(1)
-    best = resid2[int(np.argmax(counts))] < threshold_px**2
-    if best.sum() < 2:
+        # centre the rigid model on the pair's midpoint, not its first point
+        k = (pd[i] + pd[j]) / 2 - m * (ps[i] + ps[j]) / 2
+    else:
+        k = pd[i] - m * ps[i]
+    fits = m[:, None] * ps[None, :]
+    fits += k[:, None]
+    fits -= pd[None, :]
+    within = np.abs(fits) < threshold_px
+    best = within[int(np.argmax(np.add.reduce(within, 1)))]
+    if np.count_nonzero(best) < 2:
         return None, best
     A = fit_similarity(src[best], dst[best], allow_scale=allow_scale)
     for _ in range(1):  # re-select inliers with the refit model
-        inl = np.sum((apply(A, src) - dst) ** 2, axis=1) < threshold_px**2
-        if inl.sum() < 2:
+        inl = np.abs(ps * complex(A[0, 0], A[1, 0]) + complex(A[0, 2], A[1, 2]) - pd) < threshold_px
+        if np.count_nonzero(inl) < 2:
             break
         best = inl
         A = fit_similarity(src[best], dst[best], allow_scale=allow_scale)

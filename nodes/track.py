@@ -1041,7 +1041,6 @@ class Tracker:
         ref_mask, box0, ref_pts = self._reference_mask(state, extra_front)
         n_keep = max(len(ref_pts), 1)
         keep = np.ones(len(ref_pts), bool)
-        n_inl, resid = 0, 99.0
         passes = max(p.refine_passes, 1) + (2 if state.lost else 0)
         for npass in range(passes):
             box = bbox(apply(A, state.polygon), p.margin, self.size)
@@ -1076,10 +1075,11 @@ class Tracker:
             if A_new is None:
                 return Fit(A, 0, n_used, visible=visible)
             A = A_new
-            n_inl = int(inl.sum())
-            resid = float(np.sqrt(np.mean(np.sum((apply(A, src[inl]) - dst[inl]) ** 2, 1))))
-            tracked = dst[inl]
-            spread = float(np.sqrt(np.mean(np.sum((src[inl] - src[inl].mean(0)) ** 2, 1))))
+        # the last pass's fit: its inliers, their residual and spread (px)
+        n_inl = int(np.count_nonzero(inl))
+        src_in, tracked = src[inl], dst[inl]
+        resid = float(np.sqrt(np.mean(np.sum((apply(A, src_in) - tracked) ** 2, 1))))
+        spread = float(np.sqrt(np.mean(np.sum((src_in - src_in.mean(0)) ** 2, 1))))
         # photometric error of the final pose over the visible part (every second pixel)
         box = bbox(apply(A, state.polygon), 0, self.size)
         x0, y0, x1, y1 = box

@@ -94,6 +94,10 @@ def test_ransac_similarity_ignores_outliers():
     fit, inliers = ransac_similarity(src, dst, 1.0)
     assert inliers[20:].mean() > 0.95 and inliers[:20].mean() < 0.2
     assert np.abs(apply(fit, src) - apply(A, src)).max() < 0.3
+    # the rigid model, from points given as a strided view (the complex view needs a copy)
+    rigid, rigid_inliers = ransac_similarity(src.T.copy().T, dst[:, ::-1][:, ::-1], 1.0, False)
+    assert rigid_inliers[20:].mean() > 0.95 and rigid_inliers[:20].mean() < 0.2
+    assert abs(rotation_angle(rigid) - 0.2) < 0.01
 
 
 def test_kalman_predicts_constant_acceleration():
