@@ -157,14 +157,16 @@ def overlap_errors(
     )
     ys, xs = np.nonzero(overlap)
     pix = np.stack([xs + x0, ys + y0], 1).astype(np.float64)
-    back_a, back_b = apply(invert(A_a), pix), apply(invert(A_b), pix)
-    informative = np.sum((back_a - back_b) ** 2, 1) > 1.5**2
+    to_a, to_b = invert(A_a), invert(A_b)
+    # where the two frame-0 places differ: one affine map of the pixels, not two
+    informative = np.sum(apply(to_a - to_b, pix) ** 2, 1) > 1.5**2
     n_info = int(np.count_nonzero(informative))
     if n_info == 0:
         return len(xs), 0, np.nan, np.nan
-    cur = gray[y0:y1, x0:x1].astype(np.float32)[ys[informative], xs[informative]]
+    pix = pix[informative]
+    cur = gray[y0:y1, x0:x1][ys[informative], xs[informative]].astype(np.float32)
     errors = []
-    for back, ref_gray in ((back_a[informative], ref_a), (back_b[informative], ref_b)):
+    for back, ref_gray in ((apply(to_a, pix), ref_a), (apply(to_b, pix), ref_b)):
         mx = back[:, 0].astype(np.float32).reshape(1, -1)
         my = back[:, 1].astype(np.float32).reshape(1, -1)
         ref = cv2.remap(ref_gray, mx, my, cv2.INTER_LINEAR).reshape(-1)

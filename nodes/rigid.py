@@ -158,10 +158,9 @@ def ransac_similarity(
     if np.count_nonzero(best) < 2:
         return None, best
     A = fit_similarity(src[best], dst[best], allow_scale=allow_scale)
-    for _ in range(1):  # re-select inliers with the refit model
-        inl = np.abs(ps * complex(A[0, 0], A[1, 0]) + complex(A[0, 2], A[1, 2]) - pd) < threshold_px
-        if np.count_nonzero(inl) < 2:
-            break
+    # re-select the inliers with the refit model; refit where they changed
+    inl = np.abs(ps * complex(A[0, 0], A[1, 0]) + complex(A[0, 2], A[1, 2]) - pd) < threshold_px
+    if np.count_nonzero(inl) >= 2 and not np.array_equal(inl, best):
         best = inl
         A = fit_similarity(src[best], dst[best], allow_scale=allow_scale)
     return A, best

@@ -1169,8 +1169,14 @@ class Tracker:
         # only parts found with a clean fit vote: a mis-tracked part would vote for nonsense
         names = [n for n in current if not self.parts[n].lost and self.confidence[n][-1] >= 0.5]
         names.sort(key=self.names.index)
+        # each polygon's box once: most pairs do not overlap (overlap_errors' own first test)
+        boxes = {n: (current[n].min(0).tolist(), current[n].max(0).tolist()) for n in names}
         for ia, a in enumerate(names):
+            (ax0, ay0), (ax1, ay1) = boxes[a]
             for b in names[ia + 1 :]:
+                (bx0, by0), (bx1, by1) = boxes[b]
+                if min(ax1, bx1) - max(ax0, bx0) < 2 or min(ay1, by1) - max(ay0, by0) < 2:
+                    continue
                 pa, pb = self.parts[a], self.parts[b]
                 found = overlap_errors(
                     gray, pa.ref_image, pb.ref_image, current[a], current[b], pa.A, pb.A
