@@ -116,6 +116,43 @@ def remove_loops(points: np.ndarray, max_passes: int = 20) -> np.ndarray:
     return points
 
 
+MIN_LOOP_AREA = 1.0  # px^2: reversed loops smaller than this are left in the polygon
+
+
+def cut_reversed_loops(points: np.ndarray, reach: int = 64) -> np.ndarray:
+    """Cut the loops of a closed polyline (K, 2) that wind against its own orientation: the
+    swallowtails an inward offset makes where the outline bends tighter than the offset (its
+    corners). A crossing of edges i and j (at most ``reach`` points apart) closes the loop of
+    points i+1..j; a reversed one of at least MIN_LOOP_AREA is replaced by the crossing point.
+    Loops wound the polyline's own way (a curl into the part) are kept."""
+    from nodes.io import _segments_cross
+
+    k = len(points)
+    reach = min(reach, k // 2)
+    if k < 8 or reach < 3:
+        return points
+    own = np.sign(polygon_area(points))
+    ends = np.roll(points, -1, axis=0)
+    i = np.repeat(np.arange(k), reach - 1)
+    j = (i + np.tile(np.arange(2, reach + 1), k)) % k
+    hit = _segments_cross(points[i], ends[i], points[j], ends[j])
+    points = points.copy()
+    keep = np.ones(k, bool)
+    for a, b in sorted(zip(i[hit], j[hit], strict=True), key=lambda e: (e[1] - e[0]) % k):
+        loop = (a + 1 + np.arange((b - a) % k)) % k
+        # smaller loops are the sub-pixel wiggles of a smooth outline's offset: left, since the
+        # tracks downstream move with a fit's last tenth of a pixel (docs/snake.md, step 6)
+        if not keep[loop].all() or polygon_area(points[loop]) * own > -MIN_LOOP_AREA:
+            continue
+        p, q, r, s = points[a], ends[a], points[b], ends[b]
+        u, v = q - p, s - r
+        den = u[0] * v[1] - u[1] * v[0]
+        t = ((r - p)[0] * v[1] - (r - p)[1] * v[0]) / den if den else 0.5
+        points[loop[0]] = p + t * u
+        keep[loop[1:]] = False
+    return points[keep]
+
+
 def simplify(polygon: np.ndarray, tolerance: float) -> np.ndarray:
     """Douglas-Peucker (cv2.approxPolyDP) of a closed polygon, px tolerance."""
     import cv2
@@ -756,7 +793,9 @@ class _Outline:
             params.hidden_length,
             ~(self.valid & self.inrange(params)),
         )
-        return self.points + self.estimate[:, None] * self.normals
+        # the offset curve folds back over itself where the outline bends tighter than the
+        # looseness (its corners): those swallowtails are no boundary
+        return cut_reversed_loops(self.points + self.estimate[:, None] * self.normals)
 
     def remeasure_by_colour(self, likeness: np.ndarray, rare: np.ndarray) -> None:
         """The first edge (>= COLOUR_RELATIVE x the profile's peak) with others' colours outside
@@ -979,7 +1018,7 @@ def carried_polygons(
 
 @node(
     "snake.fit",
-    version=5,
+    version=6,
     params=SnakeParams,
     inputs={"video": "Video", "contours": "Contours"},
     outputs={"polygons": "Contours"},

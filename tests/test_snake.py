@@ -14,6 +14,7 @@ from nodes.snake import (
     SnakeParams,
     circular_interp,
     colour_index,
+    cut_reversed_loops,
     depth_order,
     fit_contours,
     fit_outlines_jointly,
@@ -107,6 +108,47 @@ def test_remove_loops_cuts_a_fold() -> None:
     cleaned = remove_loops(folded)
     assert len(cleaned) < len(folded) and len(cleaned) >= len(square) - 2
     assert np.abs(cleaned[:, 1]).max() <= 40 and cleaned[:, 1].min() >= -2.5
+
+
+def test_cut_reversed_loops_cuts_a_swallowtail_and_keeps_a_lobe() -> None:
+    """An inward offset of a sharp corner folds back over itself (a loop wound against the
+    outline): cut at its crossing. A lobe pinched off by a crossing, wound the outline's own way,
+    stays."""
+    from nodes.geometry import polygon_area
+    from nodes.io import self_intersection
+
+    square = resample_closed(np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float), 1.0)
+    # along the top edge, the curve runs past x = 24 and comes back: a reversed loop of ~8 px^2
+    tail = np.array([[20, 0], [26, 0], [28, -2], [27, -4], [25, -3], [22, 1], [24, 0]], float)
+    top = square[:21], square[25:]
+    folded = np.concatenate([top[0][:-1], tail, top[1]])
+    assert self_intersection(folded) is not None
+    cut = cut_reversed_loops(folded)
+    assert self_intersection(cut) is None
+    assert abs(abs(polygon_area(cut)) - 1600) < 3 and cut[:, 1].min() > -0.5
+    # a curl into the square along its bottom edge, turning the square's own way: kept
+    curl = np.array([[22, 40], [19, 36], [23, 33], [26, 36], [20, 41], [19, 40]], float)
+    b = int(np.argmin(np.abs(square[:, 0] - 22) + np.abs(square[:, 1] - 40)))
+    curled = np.concatenate([square[:b], curl, square[b + 3 :]])
+    i, j = self_intersection(curled)
+    assert polygon_area(curled[i + 1 : j + 1]) > 1.0  # wound as the square (1600 px^2) is
+    np.testing.assert_array_equal(cut_reversed_loops(curled), curled)
+
+
+def test_sharp_cornered_outline_fits_without_swallowtails() -> None:
+    """A user's outline is often a polygon with sharp corners: its offset to the part's boundary
+    folds back at every corner tighter than the looseness. The fit is a simple polygon, within
+    the bound (before the cut: swallowtail spikes at the corners, the polygon crossing itself)."""
+    from nodes.io import self_intersection
+
+    image, hexagon = textured_scene()
+    corners = hexagon + 12 * (hexagon - hexagon.mean(0)) / np.linalg.norm(
+        hexagon - hexagon.mean(0), axis=1, keepdims=True
+    )
+    contours = Contours(parts={"hexagon": corners}, frame=0, size=(240, 180))
+    polygon = fit_contours(image, contours, SnakeParams())["hexagon"]
+    assert self_intersection(polygon) is None
+    assert polygon_iou(polygon, hexagon) >= IOU_BOUND
 
 
 # --- synth.figure: the issue's bound, 640x480, noise sigma 3, h264 -----------------------------
