@@ -221,7 +221,7 @@ def run_video_read(ctx, params: VideoReadParams):
 MASK_SUFFIXES = {".png", ".bmp", ".tif", ".tiff"}
 
 
-def _segments_cross(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
+def segments_cross(p: np.ndarray, q: np.ndarray, r: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Whether segments p-q and r-s properly cross or touch (arrays of shape (..., 2))."""
 
     def orient(a, b, c):
@@ -261,7 +261,7 @@ def self_intersection(polygon: np.ndarray) -> tuple[int, int] | None:
     i, j = np.triu_indices(k, 2)
     keep = ~((i == 0) & (j == k - 1))  # first and last edges share vertex 0
     i, j = i[keep], j[keep]
-    hits = np.flatnonzero(_segments_cross(start[i], end[i], start[j], end[j]))
+    hits = np.flatnonzero(segments_cross(start[i], end[i], start[j], end[j]))
     return (int(i[hits[0]]), int(j[hits[0]])) if hits.size else None
 
 

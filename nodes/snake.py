@@ -125,7 +125,7 @@ def cut_reversed_loops(points: np.ndarray, reach: int = 64) -> np.ndarray:
     corners). A crossing of edges i and j (at most ``reach`` points apart) closes the loop of
     points i+1..j; a reversed one of at least MIN_LOOP_AREA is replaced by the crossing point.
     Loops wound the polyline's own way (a curl into the part) are kept."""
-    from nodes.io import _segments_cross
+    from nodes.io import segments_cross
 
     k = len(points)
     reach = min(reach, k // 2)
@@ -135,7 +135,7 @@ def cut_reversed_loops(points: np.ndarray, reach: int = 64) -> np.ndarray:
     ends = np.roll(points, -1, axis=0)
     i = np.repeat(np.arange(k), reach - 1)
     j = (i + np.tile(np.arange(2, reach + 1), k)) % k
-    hit = _segments_cross(points[i], ends[i], points[j], ends[j])
+    hit = segments_cross(points[i], ends[i], points[j], ends[j])
     points = points.copy()
     keep = np.ones(k, bool)
     for a, b in sorted(zip(i[hit], j[hit], strict=True), key=lambda e: (e[1] - e[0]) % k):
