@@ -15,7 +15,6 @@ import numpy as np
 def fit_similarity(
     src: np.ndarray,
     dst: np.ndarray,
-    weights: np.ndarray | None = None,
     allow_scale: bool = True,
 ) -> np.ndarray:
     """Least-squares similarity (or rigid, ``allow_scale=False``) 2x3 mapping src (N, 2) to dst.
@@ -28,11 +27,7 @@ def fit_similarity(
     # the operations (weights 1/N, their dot products, numpy's hypot) are kept as they were so
     # the fit is the same to the last bit: the tracker's discrete choices (RANSAC inliers, depth
     # votes) amplify a 1e-13 change into a different track
-    if weights is None:
-        w = np.full(len(src), 1.0 / len(src))
-    else:
-        w = np.asarray(weights, dtype=np.float64)
-        w = w / w.sum()
+    w = np.full(len(src), 1.0 / len(src))
     mu_s = w @ src
     mu_d = w @ dst
     a = src - mu_s
