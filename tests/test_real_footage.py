@@ -102,6 +102,43 @@ def test_snake_wraps_the_real_bauble(shared_data: Path) -> None:
     assert iou >= 0.85, f"snake vs red bauble IoU {iou:.3f}"
 
 
+def test_snake_wraps_the_real_waving_arms(shared_data: Path) -> None:
+    """wave_arms_frontal frame 0, outlines drawn as polygons with sharp corners: every fit is a
+    simple polygon (snake.fit v6 cuts the swallowtails the offset makes at the corners), and each
+    arm's fit (upper arm and forearm, outside the torso's outline) against the arm's dark skin
+    and sleeve there, its edge at half the contrast between skin and ground (the 5th and 50th
+    percentile greys inside the arm's outlines). The arms are ~7 px wide; their split at the
+    elbow and the sleeve's edge cost IoU."""
+    import cv2
+    import shapely
+
+    from nodes.io import self_intersection
+
+    video, _ = read_video(shared_data / "wave_arms_frontal" / "waving.avi", stop=1)
+    contours = load_contours(DATA / "wave_arms_frontal.contours.json", size=video.size)
+    frame = video.frame(0)
+    fitted = fit_contours(frame, contours, SnakeParams())
+    assert {n: self_intersection(p) for n, p in fitted.items()} == dict.fromkeys(fitted)
+    grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(float)
+    torso = shapely.Polygon(contours.parts["torso"])
+    for side in "RL":
+        drawn = [contours.parts[f"{link}_{side}"] for link in ("upper_arm", "forearm")]
+        region = np.zeros(grey.shape, np.uint8)
+        for outline in drawn:
+            cv2.fillPoly(region, [np.round(outline).astype(np.int32)], 1)
+        cv2.fillPoly(region, [np.round(contours.parts["torso"]).astype(np.int32)], 0)
+        inside = region > 0
+        skin, ground = np.percentile(grey[inside], [5, 50])
+        arm = shapely.Polygon(pixel_outline(inside & (grey < 0.5 * (skin + ground))))
+        fit = shapely.union_all(
+            [shapely.Polygon(fitted[f"{link}_{side}"]) for link in ("upper_arm", "forearm")]
+        ).difference(torso)
+        iou = fit.intersection(arm).area / fit.union(arm).area
+        # measured 0.709 (R) and 0.668 (L); snake.fit v5's fits crossed themselves and, made
+        # valid, scored 0.614 and 0.599
+        assert iou >= 0.65, f"snake vs the {side} arm's dark pixels IoU {iou:.3f}"
+
+
 def pixel_outline(mask: np.ndarray) -> np.ndarray:
     """(K, 2) outline (image px) of the largest connected region of a bool mask, as the union of
     its pixels' unit squares (pixel (i, j) covers x j-0.5..j+0.5, y i-0.5..i+0.5); holes filled."""
