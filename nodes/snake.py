@@ -144,7 +144,8 @@ def cut_reversed_loops(points: np.ndarray, reach: int = 64) -> np.ndarray:
         # tracks downstream move with a fit's last tenth of a pixel (docs/snake.md, step 6)
         if not keep[loop].all() or polygon_area(points[loop]) * own > -MIN_LOOP_AREA:
             continue
-        p, q, r, s = points[a], ends[a], points[b], ends[b]
+        # the two edges as the cuts so far left them (a cut moves its loop's first point)
+        p, q, r, s = points[a], points[(a + 1) % k], points[b], points[(b + 1) % k]
         u, v = q - p, s - r
         den = u[0] * v[1] - u[1] * v[0]
         t = ((r - p)[0] * v[1] - (r - p)[1] * v[0]) / den if den else 0.5
