@@ -631,6 +631,30 @@ def jumped_frames(
     return out
 
 
+def unreachable_from_fits(
+    phi: np.ndarray, angles: np.ndarray, fits: np.ndarray, max_step: float
+) -> np.ndarray:
+    """(T,) bool: frames whose angle ``phi`` (rad) no frame the hinge fits can reach: the
+    nearest fitting frame on each side that has one puts its hinge angle (``angles``) more than
+    ``max_step`` (rad) a frame of the gap away; False where no frame fits."""
+    T = len(fits)
+    idx = np.arange(T)
+    fit_idx = np.nonzero(fits)[0]
+    out = np.zeros(T, bool)
+    if not len(fit_idx):
+        return out
+    k = np.searchsorted(fit_idx, idx)
+    before = np.where(k > 0, fit_idx[np.maximum(k - 1, 0)], -1)
+    after = np.where(k < len(fit_idx), fit_idx[np.minimum(k, len(fit_idx) - 1)], -1)
+    out[:] = True
+    for s in (before, after):
+        has = s >= 0
+        gap = np.abs((phi[has] - angles[s[has]] + np.pi) % (2 * np.pi) - np.pi)
+        out[has] &= gap > max_step * np.abs(idx[has] - s[has])
+    out[fits] = False
+    return out
+
+
 def solve_candidate(c: Candidate, tracks: PartTracks, params: HingeParams) -> None:
     """The smooth angle path of a candidate, its per-frame visible cost and its score (median
     visible cost over the measured frames track.parts lost, lower is better); the tracked frames
@@ -1170,7 +1194,13 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     # the far foot's false recovery, 55-61 deg off, kept on the 3 frames the far shin was lost)
     between_fits = np.zeros(T, bool)
     between_fits[1:-1] = fits[:-2] & fits[2:]
-    demoted = jumped & ~fits & (known[best.parent] | between_fits)
+    # ... and one no angle the hinge fits next to it can reach at max_step_deg a frame (the real
+    # walk's far shin "recovered" at the hip, 104-125 deg off the fitted frames beside it, on
+    # frames 77-78 and 81, where the far thigh is lost)
+    unreachable = unreachable_from_fits(
+        transform_angles(transforms[p]), best.angles, fits, np.radians(params.max_step_deg)
+    )
+    demoted = jumped & ~fits & (known[best.parent] | between_fits | unreachable)
     scale = transform_scales(transforms[best.parent])
     A_h = hinge_transforms(best.joint, transforms[best.parent], best.angles, scale)
     guess = (lost[p] & known[best.parent]) | corrected | demoted
@@ -1679,7 +1709,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=16,
+    version=17,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

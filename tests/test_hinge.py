@@ -20,6 +20,7 @@ from nodes.hinge import (
     run_track_hinged,
     slack_pose,
     smooth_path,
+    unreachable_from_fits,
 )
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
 from nodes.synth import synthesize
@@ -106,6 +107,22 @@ def test_solve_candidate_overrules_and_catches_jumps() -> None:
     assert set(np.nonzero(caught)[0]) <= {10, 20, 30}, np.nonzero(caught)[0]
     err = np.degrees(np.abs((c.angles - truth + np.pi) % (2 * np.pi) - np.pi))
     assert err.max() <= 1.0, err.max()
+
+
+def test_unreachable_from_fits_judges_a_jump_from_the_fitted_frames_beside_it() -> None:
+    """Hinge angles fitted on frames 0-4 and 8-9 (0 deg), none on 5-7 (the parent lost): a
+    tracked angle of 100 deg on frames 5-6 cannot be reached from frame 4 or 8 at 15 deg a frame;
+    40 deg on frame 7 can from frame 4 (3 frames), so it stands though frame 8 (1 frame) cannot
+    reach it; 25 deg on frame 6 can from both (2 frames each). After the last fit (frame 9) only
+    the frame before counts: 20 deg 1 frame on cannot be reached, 25 deg 2 frames on can."""
+    fits = np.array([1, 1, 1, 1, 1, 0, 0, 0, 1, 1, 0, 0], bool)
+    angles = np.zeros(12)
+    phi = np.radians([0, 0, 0, 0, 0, 100, 100, 40, 0, 0, 20, 25])
+    out = unreachable_from_fits(phi, angles, fits, np.radians(15.0))
+    assert out.astype(int).tolist() == [0, 0, 0, 0, 0, 1, 1, 0, 0, 0, 1, 0]
+    phi[6] = np.radians(25)
+    assert not unreachable_from_fits(phi, angles, fits, np.radians(15.0))[6]
+    assert not unreachable_from_fits(phi, angles, np.zeros(12, bool), np.radians(15.0)).any()
 
 
 def test_distinct_minimum_needs_a_dip() -> None:

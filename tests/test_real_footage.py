@@ -469,6 +469,15 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
             axis=-1,
         ).reshape(-1)
         assert gap[kept].max() <= bound, (part, bound, np.flatnonzero(kept & (gap > bound)))
+    # ... nor a jump: between consecutive frames a part is found on, its centroid moves at most
+    # 25 px (the feet swing up to 18.4 px a frame; track.hinged v16 kept the far shin's false
+    # recoveries at the hip on frames 77-78 and 81, 50.8 px from its fitted pose beside them)
+    for part in tracks.names:
+        found = ~tracks.lost[part]
+        centre = np.asarray(tracks.reference[part], float).mean(0)
+        path = apply_transforms(tracks.transforms[part], centre[None])[:, 0]
+        step = np.linalg.norm(np.diff(path, axis=0), axis=1)[found[1:] & found[:-1]]
+        assert step.max() <= 25.0, (part, float(step.max()))
     doll, pose, doll_report = build_doll(tracks, graph, DollParams(unjoined="drop"))
     parents = {p.name: p.parent for p in doll.parts}
     assert parents == {
