@@ -19,6 +19,9 @@ Structure (docs/pivots.md):
   (pivot.detect ``source: arc``: a bob that spins on its string or shows no rotation to track), the
   angle of its centroid about the pivot instead, so FK swings the centroid along the arc (the FK
   residual of its polygon then includes the spin; ``root_centroid_rms`` is the centroid's);
+- pose: from each part's tracked world angle (lost frames interpolated), then fitted frame by
+  frame so the doll's polygons lie nearest the tracked ones (nodes/doll_fit.py); the FK residual
+  reported is the fitted pose's;
 - depth: topological order of the majority "in front of" relation of PartTracks.occlusion (cycles
   broken at their weakest vote margin), ties by fewer "behind" votes; ranks 0 .. n-1, 0 nearest.
   Pairs set by hand (``in_front``) override the votes. Parts that overlap in the doll's pose but
@@ -37,6 +40,7 @@ from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
 from nodes.depth_cues import MIN_VOTE_MARGIN, depth_graph
+from nodes.doll_fit import fit_pose
 from nodes.geometry import overlap_area, polygon_area
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import (
@@ -345,9 +349,14 @@ def build_doll(
         columns.append(f"{n}.theta")
         rel = phi[n] if parents[n] is None else phi[n] - phi[parents[n]]
         cols.append(np.unwrap(rel))
-    pose = PoseTrajectory(columns, np.stack(cols, 1), tracks.fps, tracks.start_frame)
-
     doll = Doll(parts, tracks.fps, meta={})
+    # from the tracked angles, the pose that puts the doll's polygons nearest the tracked ones
+    fixed = {"root.x", "root.y"} if world_edge is not None else set()
+    if from_arc:
+        fixed.add(f"{root}.theta")
+    tracked = {n: tracks.polygons(n) for n in names}
+    values = fit_pose(doll, np.stack(cols, 1), columns, tracked, valid, fixed)
+    pose = PoseTrajectory(columns, values, tracks.fps, tracks.start_frame)
     fk = forward_kinematics(doll, pose)
     per_part = {}
     sq, worst = [], 0.0
@@ -494,7 +503,7 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 # --- node wrappers -------------------------------------------------------------------------------
 @node(
     "doll.build",
-    version=4,
+    version=5,
     params=DollParams,
     inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"doll": "Doll", "pose": "PoseTrajectory"},

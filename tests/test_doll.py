@@ -100,6 +100,77 @@ def test_requested_root_reverses_the_chain(figure_tracks):
         build_doll(tracks, graph, DollParams(root="plinth"))
 
 
+def _chain_doll():
+    """A 3-link chain (40 x 8 px links, joints at the links' ends), rooted at its first link."""
+    from nodes.kinematics import Doll, Part
+
+    link = np.array([[-4.0, -4.0], [36.0, -4.0], [36.0, 4.0], [-4.0, 4.0]])
+    parts = [
+        Part("a", None, link, None),
+        Part("b", "a", link, np.array([32.0, 0.0])),
+        Part("c", "b", link, np.array([32.0, 0.0])),
+    ]
+    return Doll(parts, 30.0, meta={})
+
+
+def test_fit_pose_puts_a_chain_where_its_parts_are_tracked():
+    """Tracked polygons exactly the doll's at a true pose (3 links, 20 frames); the start pose
+    up to 5 px and 3 deg off: the fit finds the true pose to 0.002 px and rad (what is left is
+    the weak pull to the start). A part lost on a frame with nothing tracked below it keeps its
+    start angle there; columns held fixed stay as they were."""
+    from nodes.doll_fit import fit_pose
+    from nodes.kinematics import PoseTrajectory
+
+    doll = _chain_doll()
+    columns = ["root.x", "root.y", "a.theta", "b.theta", "c.theta"]
+    T = 20
+    t = np.arange(T)
+    true = np.stack(
+        [100 + t, 50 + 0.5 * t, 0.2 * np.sin(t / 3), 0.5 * np.sin(t / 4), -0.4 * np.cos(t / 5)], 1
+    )
+    tracked = forward_kinematics(doll, PoseTrajectory(columns, true, 30.0))
+    rng = np.random.default_rng(0)
+    start = true + rng.uniform(-1, 1, true.shape) * [5, 2, 0.05, 0.05, 0.05]
+    valid = {n: np.ones(T, bool) for n in "abc"}
+    fitted = fit_pose(doll, start, columns, tracked, valid)
+    np.testing.assert_allclose(fitted, true, atol=2e-3)
+    valid["c"][7] = False
+    fitted = fit_pose(doll, start, columns, tracked, valid)
+    assert fitted[7, 4] == pytest.approx(start[7, 4], abs=1e-9)
+    np.testing.assert_allclose(np.delete(fitted, 7, 0), np.delete(true, 7, 0), atol=2e-3)
+    np.testing.assert_allclose(fitted[7, :4], true[7, :4], atol=2e-3)
+    held = fit_pose(doll, start, columns, tracked, valid, fixed={"root.x", "root.y"})
+    np.testing.assert_array_equal(held[:, :2], start[:, :2])
+
+
+def test_fit_pose_spreads_a_parents_error_over_the_chain():
+    """The middle link tracked 3 deg off, the others right: chaining the tracked angles puts the
+    end link's polygon ~2 px off where it is tracked, the fitted pose nearer every part's tracked
+    polygon on the whole (FK residual, RMS over all vertices) and the end link nearer its own."""
+    from nodes.doll_fit import fit_pose
+    from nodes.kinematics import PoseTrajectory
+
+    doll = _chain_doll()
+    columns = ["root.x", "root.y", "a.theta", "b.theta", "c.theta"]
+    true = np.array([[100.0, 50.0, 0.1, 0.4, -0.3]] * 5)
+    tracked = forward_kinematics(doll, PoseTrajectory(columns, true, 30.0))
+    off = true.copy()
+    off[:, 3] += np.radians(3)
+    off[:, 4] -= np.radians(3)  # c's world angle as tracked: right
+    wrong_b = forward_kinematics(doll, PoseTrajectory(columns, off, 30.0))["b"]
+    tracked["b"] = wrong_b
+    valid = {n: np.ones(5, bool) for n in "abc"}
+
+    def rms(values, parts="abc"):
+        fk = forward_kinematics(doll, PoseTrajectory(columns, values, 30.0))
+        return float(np.sqrt(np.mean([np.sum((fk[n] - tracked[n]) ** 2, -1) for n in parts])))
+
+    fitted = fit_pose(doll, off, columns, tracked, valid)
+    assert rms(off, "c") > 1.5  # the chained angles: c carried off by b's error
+    assert rms(fitted) < 0.6 * rms(off), (rms(fitted), rms(off))
+    assert rms(fitted, "c") < 0.5 * rms(off, "c"), (rms(fitted, "c"), rms(off, "c"))
+
+
 def test_depth_ranks_are_a_total_order_even_with_a_vote_cycle():
     names = ["a", "b", "c", "d"]
     occ = np.zeros((4, 4))

@@ -452,6 +452,7 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
     (a side view: the thighs share it). All with track.hinged's defaults: its cost limit comes
     from what the footage's parts cost at their tracked poses (7.8 x 1.75 = 13.7)."""
     from nodes.doll import DollParams, build_doll
+    from nodes.kinematics import forward_kinematics
     from nodes.pivots import apply_transforms
 
     _video, tracks, graph, report = recover_walk_hinged(shared_data)
@@ -503,6 +504,19 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
         visible = np.isfinite(marker[:, 0])
         d = np.linalg.norm(doll_joint(doll, pose, a, b)[visible] - marker[visible], axis=1)
         assert (d <= 12).mean() >= 0.9, (name, float((d <= 12).mean()), float(np.median(d)))
+    # the ankle is where the tape is, not only within 12 px of it (measured 3.45 px median since
+    # doll.build v5's pose fit; v4, the tracked angles chained down from the torso: 5.64; the
+    # knee's tape sits ~6 px from the knee's pivot on frame 0, so its distance says less)
+    assert np.median(d) <= 4.5, float(np.median(d))
+    # the pose fitted to the tracked polygons reproduces them to 1.86 px RMS (v4: 3.73) ...
+    assert doll_report["fk_residual_px"]["rms"] <= 2.5, doll_report["fk_residual_px"]["rms"]
+    # ... and is the same whichever part is the root, where every part is found (19 frames:
+    # 0.001 px apart; v4, rooted at the near shin, 4.1 px from the torso-rooted doll)
+    other, other_pose, _ = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
+    here, there = forward_kinematics(doll, pose), forward_kinematics(other, other_pose)
+    every = np.logical_and.reduce([~tracks.lost[n] for n in here])
+    gap = max(np.linalg.norm(here[n][every] - there[n][every], axis=-1).max() for n in here)
+    assert every.sum() >= 15 and gap <= 0.1, (int(every.sum()), gap)
 
 
 @pytest.mark.xfail(
