@@ -14,7 +14,8 @@ import numpy as np
 
 from nodes.kinematics import Doll, world_transforms
 
-FIT_ITERATIONS = 6  # Gauss-Newton steps (re-weighted): the start (the tracked angles) is close
+MAX_ITERATIONS = 50  # Levenberg-Marquardt steps (Huber re-weighted), at most ...
+CONVERGED_PX = 0.01  # ... until no vertex-scaled step is larger (px; angles x the part's size)
 HUBER_PX = 3.0  # a vertex further than this from its tracked place counts linearly, not squared
 PRIOR_WEIGHT = 0.01  # pull to the start pose, per px (angles: x the part's size)
 
@@ -39,33 +40,53 @@ def fit_pose(
     with no tracked part below it) where they were. ``fixed``: columns left as they are (the
     root's position when it hangs from the world)."""
     values = np.asarray(values, float)
-    T, D = values.shape
+    T = len(values)
     free = [i for i, c in enumerate(columns) if c not in fixed]
-    parts = doll.parts
-    below = {p.name: {p.name} for p in parts}  # each part's subtree
-    for p in reversed(parts):
+    parts = [p for p in doll.parts if np.asarray(valid[p.name], bool).any()]
+    if not free or not parts:
+        return values.copy()
+    below = {p.name: {p.name} for p in doll.parts}  # each part's subtree
+    for p in reversed(doll.parts):
         if p.parent is not None:
             below[p.parent] |= below[p.name]
-    size = {p.name: max(float(np.linalg.norm(np.ptp(p.polygon, axis=0))), 1.0) for p in parts}
+    size = {p.name: max(float(np.linalg.norm(np.ptp(p.polygon, axis=0))), 1.0) for p in doll.parts}
     scale = np.array([size[c[: -len(".theta")]] if c.endswith(".theta") else 1.0 for c in columns])[
         free
     ]
     prior = PRIOR_WEIGHT**2 * scale**2
-    x = values.copy()
-    for _ in range(FIT_ITERATIONS):
+
+    def residuals(x: np.ndarray):
+        """Per fitted part: (vertices (T, K, 2), their offsets from the tracked ones, weights
+        (T, K): 1/K where tracked), and the world transforms."""
         world = world_transforms(doll, x, columns)
-        H = np.zeros((T, len(free), len(free)))
-        g = np.zeros((T, len(free)))
+        out = []
         for p in parts:
             on = np.asarray(valid[p.name], bool)
-            if not on.any():
-                continue
             R, t = world[p.name]
-            pts = np.einsum("tij,kj->tki", R, p.polygon) + t[:, None]  # (T, K, 2)
-            goal = np.where(on[:, None, None], tracked[p.name], pts)
-            r = pts - goal
-            dist = np.linalg.norm(r, axis=-1)
-            w = on[:, None] / len(p.polygon) * np.minimum(1.0, HUBER_PX / np.maximum(dist, 1e-9))
+            pts = np.einsum("tij,kj->tki", R, p.polygon) + t[:, None]
+            r = pts - np.where(on[:, None, None], tracked[p.name], pts)
+            out.append((p, pts, r, np.repeat(on[:, None] / len(p.polygon), len(p.polygon), 1)))
+        return out, world
+
+    def objective(x: np.ndarray) -> np.ndarray:
+        """(T,) Huber cost of each frame, with the pull to the start."""
+        cost = 0.5 * np.sum(prior * (x[:, free] - values[:, free]) ** 2, 1)
+        for _, _, r, w in residuals(x)[0]:
+            e = np.linalg.norm(r, axis=-1)
+            huber = np.where(e <= HUBER_PX, 0.5 * e**2, HUBER_PX * (e - 0.5 * HUBER_PX))
+            cost += np.sum(w * huber, 1)
+        return cost
+
+    x = values.copy()
+    damping = np.full(T, 1e-3)  # Levenberg-Marquardt, per frame
+    cost = objective(x)
+    for _ in range(MAX_ITERATIONS):
+        terms, world = residuals(x)
+        H = np.zeros((T, len(free), len(free)))
+        g = np.zeros((T, len(free)))
+        for p, pts, r, w in terms:
+            e = np.linalg.norm(r, axis=-1)
+            w = w * np.minimum(1.0, HUBER_PX / np.maximum(e, 1e-9))  # Huber as re-weighting
             J = np.zeros(pts.shape + (len(free),))  # (T, K, 2, F)
             for k, col in enumerate(free):
                 name = columns[col]
@@ -73,13 +94,24 @@ def fit_pose(
                     J[..., 0, k] = 1.0
                 elif name == "root.y":
                     J[..., 1, k] = 1.0
-                else:
-                    q = name[: -len(".theta")]
-                    if p.name in below[q]:
-                        J[..., k] = _perp(pts - world[q][1][:, None])
+                elif p.name in below[name[: -len(".theta")]]:
+                    J[..., k] = _perp(pts - world[name[: -len(".theta")]][1][:, None])
             H += np.einsum("tk,tkdi,tkdj->tij", w, J, J)
             g += np.einsum("tk,tkdi,tkd->ti", w, J, r)
         H += np.eye(len(free)) * prior
         g += prior * (x[:, free] - values[:, free])
-        x[:, free] -= np.linalg.solve(H, g[..., None])[..., 0]
+        lm = H + damping[:, None, None] * (
+            np.eye(len(free)) * np.diagonal(H, axis1=1, axis2=2)[:, None]
+        )
+        step = np.linalg.solve(lm, g[..., None])[..., 0]
+        trial = x.copy()
+        trial[:, free] -= step
+        trial_cost = objective(trial)
+        better = trial_cost <= cost
+        x[better] = trial[better]
+        cost = np.where(better, trial_cost, cost)
+        damping = np.where(better, damping / 3, damping * 4)
+        # a frame whose step was refused takes a shorter one next time (more damping)
+        if np.all(np.abs(step * scale).max(1) < CONVERGED_PX):
+            break
     return x

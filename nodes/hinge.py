@@ -1180,6 +1180,15 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     # a tracked pose off the joint (the real walk's far thigh: its hip 24-39 px from the torso's,
     # lying on the near leg; its near foot 4-9 px off the re-fitted shin's ankle, where its angle
     # is no better: docs/hinge.md) jumps as surely as one off the path's angle
+    # where the parent's own pose is a hinge's, it carries the joint off by its own error too: a
+    # tracked pose is off only past OFF_JOINT_SHARE of the part's size there (the real walk's
+    # near foot, its ankle 1.4 px from the tape, 4-9 px from where the re-fitted shin put it)
+    ref = np.asarray(tracks.reference[p], float)
+    size = float(np.linalg.norm(ref.max(0) - ref.min(0)))
+    guessed = refit.hinged_frames.get(best.parent, np.zeros(T, bool))
+    tolerance = np.where(
+        guessed, max(params.joint_tolerance_px, OFF_JOINT_SHARE * size), params.joint_tolerance_px
+    )
     jumped = best.extra["jumped"] | off_joint(
         transforms[best.parent],
         transforms[p],
@@ -1187,6 +1196,7 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
         known[p],
         tracks.appearance_row(p),
         params,
+        tolerance,
     )
     corrected = (best.extra["overrule"] | jumped) & fits
     # a jump the images cannot confirm either way is not believed: flagged lost; so is one where
@@ -1310,6 +1320,7 @@ def best_chains(
 # thigh's own hinge on 50 (0.20, 0.26). The far arm's chains: 20-31 frames against the far
 # forearm's own 25-38 (0.58-1.24; seeds 0-2, docs/hinge.md "Fragile to the codec").
 CHAIN_FOUND_SHARE = 0.5
+OFF_JOINT_SHARE = 0.25
 
 
 def off_joint(
@@ -1319,13 +1330,16 @@ def off_joint(
     known: np.ndarray,
     row: int,
     params: HingeParams,
+    tolerance: float | np.ndarray | None = None,
 ) -> np.ndarray:
     """(T,) bool: the part's known frames (but ``row``, its appearance row) whose pose puts the
-    first-frame ``joint`` more than ``joint_tolerance_px`` from where the parent carries it."""
+    first-frame ``joint`` more than ``tolerance`` (px, or (T,) per frame; default
+    ``joint_tolerance_px``) from where the parent carries it."""
+    tolerance = params.joint_tolerance_px if tolerance is None else tolerance
     gap = np.linalg.norm(
         apply_transforms(A_parent, joint) - apply_transforms(A_part, joint), axis=-1
     ).reshape(-1)
-    out = known & ~(gap <= params.joint_tolerance_px)  # NaN counts as off
+    out = known & ~(gap <= tolerance)  # NaN counts as off
     out[row] = False
     return out
 
@@ -1709,7 +1723,7 @@ def _with_edge(edges: list[dict], c: Candidate, parent: str, frames: int, T: int
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=17,
+    version=18,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},

@@ -458,18 +458,27 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
     _video, tracks, graph, report = recover_walk_hinged(shared_data)
     assert 12.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
     # no frame of a hinged part left where its pose breaks the joint (track.hinged v7: the far
-    # thigh's tracked frames 9-11 put the hip 35-39 px off, lying on the near leg)
+    # thigh's tracked frames 9-11 put the hip 35-39 px off, lying on the near leg): 4 px
+    # (joint_tolerance_px) from where the parent carries it, or, where the parent's pose is the
+    # hinge's own (v18), a quarter of the part's size (the near foot's tracked frames, its
+    # ankle 1.4 px from the tape, are 4-9 px off the re-fitted near shin's)
+    _, _, tracked, _ = recover_walk(shared_data)
     for part, hinge in report["hinged"].items():
         joint = np.asarray(hinge["joint"])
-        bound = 4.0  # HingeParams.joint_tolerance_px
-        kept = ~tracks.lost[part] & ~tracks.lost[hinge["parent"]]
+        parent = hinge["parent"]
+        size = np.linalg.norm(np.ptp(np.asarray(tracks.reference[part], float), axis=0))
+        guessed = tracked.lost[parent] | np.any(
+            tracked.transforms[parent] != tracks.transforms[parent], axis=(1, 2)
+        )
+        bound = np.where(guessed, max(4.0, size / 4), 4.0)
+        kept = ~tracks.lost[part] & ~tracks.lost[parent]
         kept[tracks.appearance_row(part)] = False
         gap = np.linalg.norm(
             apply_transforms(tracks.transforms[part], joint)
-            - apply_transforms(tracks.transforms[hinge["parent"]], joint),
+            - apply_transforms(tracks.transforms[parent], joint),
             axis=-1,
         ).reshape(-1)
-        assert gap[kept].max() <= bound, (part, bound, np.flatnonzero(kept & (gap > bound)))
+        assert (gap <= bound)[kept].all(), (part, np.flatnonzero(kept & (gap > bound)))
     # ... nor a jump: between consecutive frames a part is found on, its centroid moves at most
     # 25 px (the feet swing up to 18.4 px a frame; track.hinged v16 kept the far shin's false
     # recoveries at the hip on frames 77-78 and 81, 50.8 px from its fitted pose beside them)
@@ -504,19 +513,24 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
         visible = np.isfinite(marker[:, 0])
         d = np.linalg.norm(doll_joint(doll, pose, a, b)[visible] - marker[visible], axis=1)
         assert (d <= 12).mean() >= 0.9, (name, float((d <= 12).mean()), float(np.median(d)))
-    # the ankle is where the tape is, not only within 12 px of it (measured 3.45 px median since
-    # doll.build v5's pose fit; v4, the tracked angles chained down from the torso: 5.64; the
-    # knee's tape sits ~6 px from the knee's pivot on frame 0, so its distance says less)
-    assert np.median(d) <= 4.5, float(np.median(d))
-    # the pose fitted to the tracked polygons reproduces them to 1.86 px RMS (v4: 3.73) ...
+    # the ankle is where the tape is, not only within 12 px of it (measured 2.63 px median with
+    # doll.build v5's pose fit and track.hinged v18's near foot; 3.44 with v17's; doll.build v4,
+    # the tracked angles chained down from the torso: 5.64; the knee's tape sits ~6 px from the
+    # knee's pivot on frame 0, so its distance says less)
+    assert np.median(d) <= 3.5, float(np.median(d))
+    # the near foot keeps its tracked frames (75 of 97; v17: 45, 30 flagged lost 4-9 px off the
+    # ankle the re-fitted near shin carries)
+    assert (~tracks.lost["foot_near"]).sum() >= 65, int((~tracks.lost["foot_near"]).sum())
+    # the pose fitted to the tracked polygons reproduces them to 2.14 px RMS (v4: 3.73 over the
+    # frames then kept) ...
     assert doll_report["fk_residual_px"]["rms"] <= 2.5, doll_report["fk_residual_px"]["rms"]
-    # ... and is the same whichever part is the root, where every part is found (19 frames:
-    # 0.001 px apart; v4, rooted at the near shin, 4.1 px from the torso-rooted doll)
+    # ... and is the same whichever part is the root, where every part is found (42 frames:
+    # 0.003 px apart; v4, rooted at the near shin, 4.1 px from the torso-rooted doll)
     other, other_pose, _ = build_doll(tracks, graph, DollParams(root="shin_near", unjoined="drop"))
     here, there = forward_kinematics(doll, pose), forward_kinematics(other, other_pose)
     every = np.logical_and.reduce([~tracks.lost[n] for n in here])
     gap = max(np.linalg.norm(here[n][every] - there[n][every], axis=-1).max() for n in here)
-    assert every.sum() >= 15 and gap <= 0.1, (int(every.sum()), gap)
+    assert every.sum() >= 30 and gap <= 0.1, (int(every.sum()), gap)
 
 
 @pytest.mark.xfail(
