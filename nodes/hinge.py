@@ -1178,9 +1178,8 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     fits = hinge_fits(best, known[best.parent], refit.limit, params)
     take = lost[p] & fits
     # a tracked pose off the joint (the real walk's far thigh: its hip 24-39 px from the torso's,
-    # lying on the near leg; its near foot 4-9 px off the re-fitted shin's ankle, where its angle
-    # is no better: docs/hinge.md) jumps as surely as one off the path's angle
-    # where the parent's own pose is a hinge's, it carries the joint off by its own error too: a
+    # lying on the near leg: docs/hinge.md) jumps as surely as one off the path's angle; where
+    # the parent's own pose is a hinge's, it carries the joint off by its own error too, and a
     # tracked pose is off only past OFF_JOINT_SHARE of the part's size there (the real walk's
     # near foot, its ankle 1.4 px from the tape, 4-9 px from where the re-fitted shin put it)
     ref = np.asarray(tracks.reference[p], float)
@@ -1320,6 +1319,8 @@ def best_chains(
 # thigh's own hinge on 50 (0.20, 0.26). The far arm's chains: 20-31 frames against the far
 # forearm's own 25-38 (0.58-1.24; seeds 0-2, docs/hinge.md "Fragile to the codec").
 CHAIN_FOUND_SHARE = 0.5
+# a tracked pose is off a joint its parent's hinged pose carries past this share of its own size
+# (the bbox diagonal): the near foot's, 4-9 px off the re-fitted near shin's ankle, are right
 OFF_JOINT_SHARE = 0.25
 
 
