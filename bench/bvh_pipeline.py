@@ -10,8 +10,8 @@ child's length, IoU >= 0.90 for parts at least half visible on their outline's f
   outline's-frame polygon carried by the true motion), the joint's median distance from the
   truth over the child's found frames;
 - snake IoU, fitted and refined, on the part's outline frame, with its visible fraction there;
-- the doll: parents right or not, overlapping pairs (truth) in the wrong depth order and those
-  doll.build reports open.
+- the doll: parents right or not, its FK residual against the tracks it was built on,
+  overlapping pairs (truth) in the wrong depth order and those doll.build reports open.
 
 Prints a summary per seed and writes bench/results/bvh_pipeline.json. About 40 s a seed.
 
@@ -76,6 +76,7 @@ def measure(seed: int, workdir: Path) -> dict:
         "parents_right": {p.name: p.parent for p in run.doll.parts}
         == {p.name: p.parent for p in run.truth.doll.parts},
         "dropped": run.doll_report["dropped"],
+        "fk_residual_px": round(run.doll_report["fk_residual_px"]["rms"], 3),
         "overlapping_pairs": len(pairs),
         "depth_wrong": wrong,
         "depth_reported_open": [list(p) for p in run.doll_report["depth_unordered"]],
@@ -109,7 +110,8 @@ def main() -> None:
                 f"{r['dropped']}; depth wrong {len(r['depth_wrong'])} of "
                 f"{r['overlapping_pairs']} {r['depth_wrong']}, open {r['depth_reported_open']}; "
                 f"over the motion bounds {r['over_motion_bounds']}; joints over "
-                f"{r['joints_over_bound']}; IoU below 0.90 {r['iou_below_bound']} ({r['seconds']} s)"
+                f"{r['joints_over_bound']}; IoU below 0.90 {r['iou_below_bound']}; doll FK "
+                f"residual {r['fk_residual_px']} px RMS ({r['seconds']} s)"
             )
             far = {
                 n: r["parts"][n]
