@@ -158,10 +158,10 @@ def test_bvh_walker_doll_through_snake_seed_1_far_leg(bvh_through_snake) -> None
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 22 Dec (snake.fit v5 and v6, track.hinged v16): seed 1's far elbow 2.13 px "
-    "(bound 2 px; 2.07 of it along the upper arm; seeds 0 and 2: every joint within it since "
-    "v16, seed 2's far elbow 1.97); every part within the walker bounds (the far foot "
-    "0.91 / 1.20 / 1.43 deg since v15's joint slack)",
+    reason="measured 22 Dec (snake.fit v6, track.hinged v18, doll.build v5's pose fit): seed 1's "
+    "far elbow 2.16 px (bound 2 px; 2.13 before the fit, 2.07 of it along the upper arm; seeds 0 "
+    "and 2: every joint within it since track.hinged v16, seed 2's far elbow 1.94); every part "
+    "within the walker bounds (the far foot 0.91 / 1.20 / 1.43 deg since v15's joint slack)",
 )
 def test_bvh_walker_through_snake_issue_bounds(bvh_through_snake) -> None:
     """The issue's bounds on the doll through snake.fit, seeds 0-2: every part within the walker
