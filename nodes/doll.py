@@ -361,7 +361,7 @@ def build_doll(
     per_part = {}
     sq, worst = [], 0.0
     for n in names:
-        err = np.linalg.norm(fk[n][valid[n]] - tracks.polygons(n)[valid[n]], axis=-1)
+        err = np.linalg.norm(fk[n][valid[n]] - tracked[n][valid[n]], axis=-1)
         per_part[n] = {"rms": float(np.sqrt(np.mean(err**2))), "max": float(err.max())}
         sq.append(err.ravel() ** 2)
         worst = max(worst, float(err.max()))

@@ -50,9 +50,9 @@ def fit_pose(
         if p.parent is not None:
             below[p.parent] |= below[p.name]
     size = {p.name: max(float(np.linalg.norm(np.ptp(p.polygon, axis=0))), 1.0) for p in doll.parts}
-    scale = np.array([size[c[: -len(".theta")]] if c.endswith(".theta") else 1.0 for c in columns])[
-        free
-    ]
+    # per free column: the part whose angle it is (None: root.x / root.y)
+    turns = [columns[i][: -len(".theta")] if columns[i].endswith(".theta") else None for i in free]
+    scale = np.array([1.0 if q is None else size[q] for q in turns])
     prior = PRIOR_WEIGHT**2 * scale**2
 
     def residuals(x: np.ndarray):
@@ -88,14 +88,11 @@ def fit_pose(
             e = np.linalg.norm(r, axis=-1)
             w = w * np.minimum(1.0, HUBER_PX / np.maximum(e, 1e-9))  # Huber as re-weighting
             J = np.zeros(pts.shape + (len(free),))  # (T, K, 2, F)
-            for k, col in enumerate(free):
-                name = columns[col]
-                if name == "root.x":
-                    J[..., 0, k] = 1.0
-                elif name == "root.y":
-                    J[..., 1, k] = 1.0
-                elif p.name in below[name[: -len(".theta")]]:
-                    J[..., k] = _perp(pts - world[name[: -len(".theta")]][1][:, None])
+            for k, q in enumerate(turns):
+                if q is None:  # root.x moves every vertex along x, root.y along y
+                    J[..., 0 if columns[free[k]] == "root.x" else 1, k] = 1.0
+                elif p.name in below[q]:
+                    J[..., k] = _perp(pts - world[q][1][:, None])
             H += np.einsum("tk,tkdi,tkdj->tij", w, J, J)
             g += np.einsum("tk,tkdi,tkd->ti", w, J, r)
         H += np.eye(len(free)) * prior

@@ -640,13 +640,12 @@ def unreachable_from_fits(
     T = len(fits)
     idx = np.arange(T)
     fit_idx = np.nonzero(fits)[0]
-    out = np.zeros(T, bool)
     if not len(fit_idx):
-        return out
+        return np.zeros(T, bool)
     k = np.searchsorted(fit_idx, idx)
     before = np.where(k > 0, fit_idx[np.maximum(k - 1, 0)], -1)
     after = np.where(k < len(fit_idx), fit_idx[np.minimum(k, len(fit_idx) - 1)], -1)
-    out[:] = True
+    out = np.ones(T, bool)
     for s in (before, after):
         has = s >= 0
         gap = np.abs((phi[has] - angles[s[has]] + np.pi) % (2 * np.pi) - np.pi)
