@@ -537,10 +537,12 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured (drawn polygons, track.parts v6, track.hinged v5): foot_far (lost on 21 of 97 "
-        "frames as tracked) is not hinged: its best hinge, on shin_far at the outlines' overlap, "
-        "costs 16.9 grey levels (the limit from the footage, 13.7); doll.build drops it. Without "
-        "track.hinged the whole far leg is dropped (docs/hinge.md, 'Real walk')"
+        "measured 22 Dec (drawn polygons, track.parts v6, track.hinged v18; the same since v5): "
+        "foot_far (lost on 21 of 97 frames as tracked) is not hinged: its best hinge, on shin_far "
+        "at the outlines' overlap, costs 16.9 grey levels (the limit from the footage, 13.7), "
+        "the far shin's track having slid 15 px into the shoe (docs/tracking.md 'A refresh keeps "
+        "a slide'); doll.build drops it. Without track.hinged the whole far leg is dropped "
+        "(docs/hinge.md, 'Real walk')"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
