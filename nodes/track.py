@@ -226,7 +226,8 @@ class TrackParams(BaseModel):
         ge=0.0,
         le=1.0,
         description="re-anchor a part's reference appearance when its inlier fraction falls below "
-        "this x its first-frames value while it still clearly matches (0: never)",
+        "this x its first-frames value while it still clearly matches, on at least 2 x "
+        "min_inliers inliers (0: never)",
         json_schema_extra={"unit": "1"},
     )
     jump_px: float = Field(
@@ -762,7 +763,9 @@ class Tracker:
         """Re-anchor the part's reference appearance on this frame when it still clearly matches
         (correlation >= 0.75) but ever fewer points fit the rigid model: real parts change their
         look (3-D turns, cloth, light). Never triggered on rigid footage, so no drift there; each
-        refresh can carry this frame's alignment error (a few tenths of a px) forward."""
+        refresh carries this frame's alignment error into every later frame, so the fit must be
+        held by twice the inliers a found frame needs (the real walk's far shin, slid 15 px down
+        its own axis into the shoe, was re-anchored there on 9)."""
         frac = fit.inliers / max(fit.used, 1)
         if state.first_fraction is None:
             state.first_fraction = frac
@@ -773,6 +776,7 @@ class Tracker:
             and frac < p.refresh_below * state.first_fraction
             and fit.correlation >= 0.75
             and fit.visible >= 0.9
+            and fit.inliers >= 2 * p.min_inliers
             and self.frame - state.key_frame >= 10
         ):
             state.key_image = gray.copy()
@@ -1292,7 +1296,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=6,
+    version=7,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

@@ -310,7 +310,9 @@ def recover_walk(shared_data: Path):
 
 
 def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
-    """Markers visible in frames 48-124; the doll is the near leg's group (see the next test)."""
+    """Markers visible in frames 48-124; the doll is the near leg's group (see the next test).
+    Beyond the issue's 12 px: the knee's median distance (3.86 px since track.parts v7's refresh
+    rule; 6.48 with v6) and the ankle's (1.67; 1.88)."""
     from nodes.doll import DollParams, build_doll
 
     _video, _, tracks, graph = recover_walk(shared_data)
@@ -332,6 +334,7 @@ def test_walk_knee_and_ankle_pivots_on_the_tape(shared_data: Path) -> None:
             f"{name}: within 12 px of the {kind} tape in {100 * within:.0f}% of "
             f"{visible.sum()} frames (median {np.median(d):.1f} px)"
         )
+        assert np.median(d) <= {"knee": 5.0, "ankle": 2.5}[name], (name, float(np.median(d)))
 
 
 def shirt_flow_path(video, polygon: np.ndarray, rows: tuple[int, int], window: int = 15):
@@ -419,9 +422,9 @@ def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> No
     """gait.phases on the walk's doll (as pipelines/walk-futurist.yaml: track.hinged, rooted at
     the near shin) against the pink ankle marker: the near foot is on the floor where the marker
     moves less than 2.5 px a frame. Asserted: FK contact (``source: fk``, the foot's lowest point
-    at rest) agrees on >= 80% of the 77 frames the marker shows (measured 84.4% on 22 Dec with
-    doll.build v5's pose fit and track.hinged v18, the combined 83.1%; 84.4% on 21 Dec; 84% on
-    19 Dec). Not asserted: the default (``combined``, the quadrature's boundaries), whose
+    at rest) agrees on >= 80% of the 77 frames the marker shows (measured 90.9% on 22 Dec with
+    track.parts v7's refresh rule, the combined 90.9%, the quadrature 92.2%; 84.4% with v6,
+    doll.build v5's pose fit and track.hinged v18, the combined 83.1%; 84% on 19 Dec). Not asserted: the default (``combined``, the quadrature's boundaries), whose
     figure does not reproduce across machines with the same code and packages: 87% on the
     machine of 19-20 Dec (quadrature 90%), 51.9% on 21 Dec's (quadrature 48.1%; a fresh clone of
     51865ae, which had passed CI with the combined >= 0.8). The quadrature reads the turning
@@ -445,13 +448,17 @@ def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> No
     assert agreement >= 0.8, agreement
 
 
-def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
-    """With track.hinged the walk's doll, rooted at the torso, holds the far thigh and shin with
-    their true parents (before: torso + near leg only), and its near knee and ankle still land on
-    the tape (within 12 px on >= 90% of the frames the tape shows; measured 100% and 98.7%; the
-    same doll without the hinge, rooted at the torso: 67% and 74%). The far hip is the near one
-    (a side view: the thighs share it). All with track.hinged's defaults: its cost limit comes
-    from what the footage's parts cost at their tracked poses (7.8 x 1.75 = 13.7)."""
+def test_walk_far_thigh_joined_by_the_hinge(shared_data: Path) -> None:
+    """With track.hinged the walk's doll, rooted at the torso, holds the far thigh on its true
+    parent (before: torso + near leg only), and its near knee and ankle land on the tape (within
+    12 px on >= 90% of the frames the tape shows; measured 98.7% and 98.7%; the same doll without
+    the hinge, rooted at the torso: 67% and 74%). The far hip is the near one (a side view: the
+    thighs share it). All with track.hinged's defaults: its cost limit comes from what the
+    footage's parts cost at their tracked poses (7.0 x 1.75 = 12.3). The far shin and foot are
+    tracked together (their ankle holds) but no knee joins them to the far thigh: the strict
+    xfail below; track.parts v6 slid the far shin 15 px into the shoe and the doll held it,
+    re-fitted about the far thigh's knee, 11.7 px above the ankle the far foot puts on the shoe
+    (docs/tracking.md "A refresh kept a slide")."""
     from nodes.doll import DollParams, build_doll
     from nodes.kinematics import forward_kinematics
     from nodes.pivots import apply_transforms
@@ -497,9 +504,22 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
         "shin_near": "thigh_near",
         "foot_near": "shin_near",
         "thigh_far": "torso",
-        "shin_far": "thigh_far",
     }, parents
-    assert doll_report["dropped"] == ["foot_far"]
+    assert doll_report["dropped"] == ["shin_far", "foot_far"]
+    # the far shin and foot as tracked meet at the ankle pivot.detect finds between them (median
+    # 1.9 px; track.parts v6: no pivot, the two roles 17.2 px apart, the slid shin 15.2 px off
+    # the foot at their outlines' overlap)
+    ankle = next(e for e in graph.edges if {e["a"], e["b"]} == {"shin_far", "foot_far"})
+    assert ankle["accepted"], ankle["why"]
+    both = ~tracks.lost["shin_far"] & ~tracks.lost["foot_far"]
+    gap = np.linalg.norm(
+        apply_transforms(tracks.transforms["shin_far"], np.asarray(ankle["pivot_in"]["shin_far"]))
+        - apply_transforms(
+            tracks.transforms["foot_far"], np.asarray(ankle["pivot_in"]["foot_far"])
+        ),
+        axis=-1,
+    ).reshape(-1)[both]
+    assert both.sum() >= 60 and np.median(gap) <= 3.0, (int(both.sum()), float(np.median(gap)))
     assert report["hinged"]["thigh_far"]["source"] == "shared with 'thigh_near'"
     hips = doll_joint(doll, pose, "torso", "thigh_far") - doll_joint(
         doll, pose, "torso", "thigh_near"
@@ -514,16 +534,15 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
         visible = np.isfinite(marker[:, 0])
         d = np.linalg.norm(doll_joint(doll, pose, a, b)[visible] - marker[visible], axis=1)
         assert (d <= 12).mean() >= 0.9, (name, float((d <= 12).mean()), float(np.median(d)))
-    # the ankle is where the tape is, not only within 12 px of it (measured 2.63 px median with
-    # doll.build v5's pose fit and track.hinged v18's near foot; 3.44 with v17's; doll.build v4,
-    # the tracked angles chained down from the torso: 5.64; the knee's tape sits ~6 px from the
-    # knee's pivot on frame 0, so its distance says less)
-    assert np.median(d) <= 3.5, float(np.median(d))
-    # the near foot keeps its tracked frames (75 of 97; v17: 45, 30 flagged lost 4-9 px off the
-    # ankle the re-fitted near shin carries)
+        # where the tape is, not only within 12 px of it (median: knee 3.67 px, ankle 2.52 with
+        # track.parts v7; 5.33 / 2.63 with v6; the ankle 3.44 with track.hinged v17, 5.64 with
+        # doll.build v4, the tracked angles chained down from the torso)
+        assert np.median(d) <= {"knee": 4.5, "ankle": 3.5}[name], (name, float(np.median(d)))
+    # the near foot keeps its tracked frames (76 of 97; track.hinged v17: 45, 30 flagged lost
+    # 4-9 px off the ankle the re-fitted near shin carries)
     assert (~tracks.lost["foot_near"]).sum() >= 65, int((~tracks.lost["foot_near"]).sum())
-    # the pose fitted to the tracked polygons reproduces them to 2.14 px RMS (v4: 3.73 over the
-    # frames then kept) ...
+    # the pose fitted to the tracked polygons reproduces them to 1.69 px RMS (2.14 with
+    # track.parts v6; doll.build v4: 3.73 over the frames then kept) ...
     assert doll_report["fk_residual_px"]["rms"] <= 2.5, doll_report["fk_residual_px"]["rms"]
     # ... and is the same whichever part is the root, where every part is found (42 frames:
     # 0.003 px apart; v4, rooted at the near shin, 4.1 px from the torso-rooted doll)
@@ -537,12 +556,14 @@ def test_walk_far_leg_joined_by_the_hinge(shared_data: Path) -> None:
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "measured 22 Dec (drawn polygons, track.parts v6, track.hinged v18; the same since v5): "
-        "foot_far (lost on 21 of 97 frames as tracked) is not hinged: its best hinge, on shin_far "
-        "at the outlines' overlap, costs 16.9 grey levels (the limit from the footage, 13.7), "
-        "the far shin's track having slid 15 px into the shoe (docs/tracking.md 'A refresh keeps "
-        "a slide'); doll.build drops it. Without track.hinged the whole far leg is dropped "
-        "(docs/hinge.md, 'Real walk')"
+        "measured 22 Dec (drawn polygons, track.parts v7, track.hinged v18): shin_far and "
+        "foot_far, tracked on 81 and 75 of 97 frames and held together at their ankle, are not "
+        "joined to thigh_far: the far shin's best hinge on it (the outlines' overlap) costs 12.9 "
+        "grey levels (the limit from the footage, 12.3), their least-squares knee holds them "
+        "4.4 px apart (median; joint_tolerance_px 4) and its two roles lie 9.5 px apart; "
+        "doll.build drops both. track.parts v6 joined the far shin (slid 15 px into the shoe, "
+        "re-fitted about the far thigh's knee) but not the foot (16.9 against 13.7). Without "
+        "track.hinged the whole far leg is dropped (docs/hinge.md, 'Real walk')"
     ),
 )
 def test_walk_doll_joins_every_outlined_part(shared_data: Path) -> None:
