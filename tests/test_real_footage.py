@@ -424,7 +424,8 @@ def test_walk_near_foot_phases_against_the_ankle_marker(shared_data: Path) -> No
     moves less than 2.5 px a frame. Asserted: FK contact (``source: fk``, the foot's lowest point
     at rest) agrees on >= 80% of the 77 frames the marker shows (measured 90.9% on 22 Dec with
     track.parts v7's refresh rule, the combined 90.9%, the quadrature 92.2%; 84.4% with v6,
-    doll.build v5's pose fit and track.hinged v18, the combined 83.1%; 84% on 19 Dec). Not asserted: the default (``combined``, the quadrature's boundaries), whose
+    doll.build v5's pose fit and track.hinged v18, the combined 83.1%; 84% on 19 Dec). Not
+    asserted: the default (``combined``, the quadrature's boundaries), whose
     figure does not reproduce across machines with the same code and packages: 87% on the
     machine of 19-20 Dec (quadrature 90%), 51.9% on 21 Dec's (quadrature 48.1%; a fresh clone of
     51865ae, which had passed CI with the combined >= 0.8). The quadrature reads the turning
