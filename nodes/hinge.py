@@ -1402,7 +1402,9 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
             take = lost[part] & chain.found
             # a tracked pose that puts the elbow off the hidden link's end is a false recovery
             # (bvh seed 1 frame 37: the far forearm 12.8 px off): re-fitted where the chain finds
-            # the frame, else flagged lost
+            # the frame, else flagged lost. At joint_tolerance_px, not apply_hinge's looser
+            # OFF_JOINT_SHARE where the parent's pose is a hinge's: the hidden link's is the
+            # chain's on every frame, and those 12.8 px are within a quarter of the forearm's 62
             row = tracks.appearance_row(part)
             broken = off_joint(A_hidden, refit.transforms[part], at, known[part], row, params)
             # ... and so is one the chain, anchored at it, fits worse than its own frames may
