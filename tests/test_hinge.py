@@ -318,7 +318,8 @@ def test_bvh_walker_chain_bounds_on_more_seeds(bvh_tracks) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 14 Dec (track.parts v6, synth v4), parts over 1.5 deg / 2.5 px RMS on their "
+    reason="measured 14 Dec (track.parts v6, synth v4; the same 22 Dec with v7), parts over 1.5 deg "
+    "/ 2.5 px RMS on their "
     "found frames (frames, deg, px): seed 0 thigh_L (2, 1.67, 1.58); seed 1 foot_L (4, 54.1, "
     "18.2), forearm_L (36, 17.1, 17.1); seed 2 thigh_L (24, 3.0, 5.1), foot_L (17, 2.67, 1.07), "
     "upper_arm_L (19, 15.4, 9.7): few points of a mostly hidden part pin a similarity poorly, "
