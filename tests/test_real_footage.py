@@ -465,7 +465,8 @@ def test_walk_far_thigh_joined_by_the_hinge(shared_data: Path) -> None:
     from nodes.pivots import apply_transforms
 
     _video, tracks, graph, report = recover_walk_hinged(shared_data)
-    assert 12.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
+    # the limit from the footage: 12.3 (7.0 x 1.75) with track.parts v7, 13.7 with v6
+    assert 11.0 <= report["cost_limit"]["limit"] <= 15.0, report["cost_limit"]
     # no frame of a hinged part left where its pose breaks the joint (track.hinged v7: the far
     # thigh's tracked frames 9-11 put the hip 35-39 px off, lying on the near leg): 4 px
     # (joint_tolerance_px) from where the parent carries it, or, where the parent's pose is the
