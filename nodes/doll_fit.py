@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nodes.geometry import bbox_diagonal
 from nodes.kinematics import Doll, world_transforms
 
 MAX_ITERATIONS = 50  # Levenberg-Marquardt steps (Huber re-weighted), at most ...
@@ -49,7 +50,7 @@ def fit_pose(
     for p in reversed(doll.parts):
         if p.parent is not None:
             below[p.parent] |= below[p.name]
-    size = {p.name: max(float(np.linalg.norm(np.ptp(p.polygon, axis=0))), 1.0) for p in doll.parts}
+    size = {p.name: max(bbox_diagonal(p.polygon), 1.0) for p in doll.parts}
     # per free column: the part whose angle it is (None: root.x / root.y)
     turns = [columns[i][: -len(".theta")] if columns[i].endswith(".theta") else None for i in free]
     scale = np.array([1.0 if q is None else size[q] for q in turns])
@@ -68,20 +69,20 @@ def fit_pose(
             out.append((p, pts, r, np.repeat(on[:, None] / len(p.polygon), len(p.polygon), 1)))
         return out, world
 
-    def objective(x: np.ndarray) -> np.ndarray:
-        """(T,) Huber cost of each frame, with the pull to the start."""
+    def evaluate(x: np.ndarray):
+        """(T,) Huber cost of each frame, with the pull to the start; and ``residuals(x)``."""
+        terms, world = residuals(x)
         cost = 0.5 * np.sum(prior * (x[:, free] - values[:, free]) ** 2, 1)
-        for _, _, r, w in residuals(x)[0]:
+        for _, _, r, w in terms:
             e = np.linalg.norm(r, axis=-1)
             huber = np.where(e <= HUBER_PX, 0.5 * e**2, HUBER_PX * (e - 0.5 * HUBER_PX))
             cost += np.sum(w * huber, 1)
-        return cost
+        return cost, terms, world
 
     x = values.copy()
     damping = np.full(T, 1e-3)  # Levenberg-Marquardt, per frame
-    cost = objective(x)
+    cost, terms, world = evaluate(x)
     for _ in range(MAX_ITERATIONS):
-        terms, world = residuals(x)
         H = np.zeros((T, len(free), len(free)))
         g = np.zeros((T, len(free)))
         for p, pts, r, w in terms:
@@ -103,10 +104,20 @@ def fit_pose(
         step = np.linalg.solve(lm, g[..., None])[..., 0]
         trial = x.copy()
         trial[:, free] -= step
-        trial_cost = objective(trial)
+        trial_cost, trial_terms, trial_world = evaluate(trial)
         better = trial_cost <= cost
         x[better] = trial[better]
         cost = np.where(better, trial_cost, cost)
+        # the accepted frames' FK is the trial's: kept, not computed again next step
+        on = better[:, None, None]
+        terms = [
+            (p, np.where(on, tp, pts), np.where(on, tr, r), w)
+            for (p, pts, r, w), (_, tp, tr, _) in zip(terms, trial_terms, strict=True)
+        ]
+        world = {
+            n: (np.where(on, trial_world[n][0], R), np.where(better[:, None], trial_world[n][1], t))
+            for n, (R, t) in world.items()
+        }
         damping = np.where(better, damping / 3, damping * 4)
         # a frame whose step was refused takes a shorter one next time (more damping)
         if np.all(np.abs(step * scale).max(1) < CONVERGED_PX):

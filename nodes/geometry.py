@@ -12,6 +12,12 @@ def polygon_area(polygon: np.ndarray) -> float:
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
 
 
+def bbox_diagonal(polygon: np.ndarray) -> float:
+    """Length (px) of the diagonal of a (K, 2) polygon's bounding box: a part's size."""
+    polygon = np.asarray(polygon, float)
+    return float(np.linalg.norm(polygon.max(0) - polygon.min(0)))
+
+
 def _shape(polygon: np.ndarray):
     import shapely
 

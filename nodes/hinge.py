@@ -23,6 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from engine.registry import NodeError, node
 from nodes.depth_cues import MIN_VOTE_MARGIN, front_by_error, overlap_errors
+from nodes.geometry import bbox_diagonal
 from nodes.hinge_chain import Chain, shoulder_at_length, solve_chain
 from nodes.hinge_geometry import angle_costs, hinge_transforms, transform_scales
 from nodes.parallel import each_frame
@@ -1071,7 +1072,7 @@ def chain_candidates(
                 elbow = overlap_centre(ref[p], ref[c], params.margin_px)
                 if elbow is None:
                     continue
-                length = float(np.linalg.norm(ref[p].max(0) - ref[p].min(0)))
+                length = bbox_diagonal(ref[p])
                 # what track.parts found for p is not its motion (it has nothing of its own to
                 # match): no joint from it, only the parent's other joints or the overlap
                 unknown = {**known, p: np.zeros_like(known[p])}
@@ -1181,8 +1182,7 @@ def apply_hinge(refit: Refit, best: Candidate, tracks: PartTracks, params: Hinge
     # the parent's own pose is a hinge's, it carries the joint off by its own error too, and a
     # tracked pose is off only past OFF_JOINT_SHARE of the part's size there (the real walk's
     # near foot, its ankle 1.4 px from the tape, 4-9 px from where the re-fitted shin put it)
-    ref = np.asarray(tracks.reference[p], float)
-    size = float(np.linalg.norm(ref.max(0) - ref.min(0)))
+    size = bbox_diagonal(tracks.reference[p])
     guessed = refit.hinged_frames.get(best.parent, np.zeros(T, bool))
     tolerance = np.where(
         guessed, max(params.joint_tolerance_px, OFF_JOINT_SHARE * size), params.joint_tolerance_px
