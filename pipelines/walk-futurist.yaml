@@ -4,9 +4,11 @@
 # (docs/pivots.md, "Real footage": the snake under development folds the leg outlines; swap `outline`
 # for `fit` below, with walk_side_markers.contours.json, to use it) -> pivot.detect ->
 # track.hinged -> doll.build -> gait.phases -> futurist.still (version-II).
-# track.parts holds the near leg (thigh, shin, foot) but loses the far leg in most frames
-# (docs/pivots.md, "Real footage"); track.hinged brings back the far thigh and shin, and doll.build
-# keeps what is joined (unjoined: drop, rooted at the best-tracked shin; the far foot is dropped).
+# track.parts holds the near leg (thigh, shin, foot) and the far shin and foot (found on 70-81 of
+# 97 frames) but loses the far thigh, dark jeans over dark jeans, on 74 (docs/tracking.md "Real
+# footage"); track.hinged brings the far thigh back about the hip, and doll.build keeps what is
+# joined (unjoined: drop, rooted at the best-tracked shin): no knee joins the far shin to the far
+# thigh, so the far shin and foot are dropped (docs/hinge.md "Real walk").
 pipeline: walk-futurist
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/walk_side_markers/walk_side_markers.mp4}}
@@ -20,8 +22,8 @@ nodes:
   # thigh and shin meet across the knee: a wider inside test
   pivots:   {type: pivot.detect, inputs: {tracks: track}, params: {margin_px: 12}}
   # the far leg behind the near one, as rotations about the hip and knee; real cloth costs more
-  # than synth at the tracked poses (median 7.8 grey levels), and the cost limit follows it (13.7,
-  # docs/hinge.md step 5): far thigh and shin join, the far foot does not
+  # than synth at the tracked poses (median 7.0 grey levels), and the cost limit follows it (12.3,
+  # docs/hinge.md step 5): the far thigh joins; the far shin's hinge on it costs 12.9
   hinged:   {type: track.hinged, inputs: {video: clip, tracks: track, pivots: pivots}}
   doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
              params: {root: shin_near, unjoined: drop}}
