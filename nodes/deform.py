@@ -303,6 +303,17 @@ def deformation(doll: Doll, pose: PoseTrajectory, params: DeformParams) -> Defor
     )
 
 
+def deformation_summary(info: dict) -> str:
+    """One line on what ``deformation`` did to a part, from its report entry."""
+    bend = f"bends up to {info['max_abs_bend_px']:.1f} px" if info["bends"] else "no bending"
+    low, high = info["stretch_range"]
+    stretch = f"stretches x{low:.2f}-{high:.2f}" if info["stretches"] else "no stretch"
+    return (
+        f"{bend}, {stretch} (centroid speed {info['translation_ratio']:.2f} x its spin speed "
+        "at its rim)"
+    )
+
+
 @node(
     "cue.deform",
     version=1,
@@ -319,5 +330,5 @@ def run_deform(ctx, params: DeformParams, doll: Doll, pose: PoseTrajectory) -> d
         raise NodeError(f"pose has {len(pose)} frame(s): deformation needs at least 3")
     result = deformation(doll, pose, params)
     for name, info in result.meta["parts"].items():
-        ctx.log(f"deform {name}: {info}")
+        ctx.log(f"deform {name!r}: {deformation_summary(info)}")
     return {"deformation": result}

@@ -116,6 +116,10 @@ def test_auto_part_selection_and_node(ctx):
     assert set(out.parts) == {"base", "beater"}
     for part in out.parts.values():
         assert part["affine"].shape == (60, 2, 3) and part["bend"].shape == (60,)
+    # the log says it in words, with the figures
+    bent = next(line for line in ctx.logs if line.startswith("deform 'beater'"))
+    assert f"bends up to {info['beater']['max_abs_bend_px']:.1f} px, no stretch" in bent, bent
+    assert "{" not in "".join(ctx.logs), ctx.logs
 
 
 def test_matches_the_compositor_reading_of_the_contract():
