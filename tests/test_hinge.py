@@ -7,21 +7,14 @@ import numpy as np
 import pytest
 
 from engine.registry import NodeError
-from nodes.hinge import (
-    HingeParams,
-    Refit,
-    cached_greys,
-    distinct_minimum,
-    hinge_parts,
-    hinge_transforms,
-    joint_from_motions,
-    overlap_centre,
-    reference_samples,
-    run_track_hinged,
-    slack_pose,
-    smooth_path,
-    unreachable_from_fits,
-)
+from nodes.hinge import hinge_parts, run_track_hinged
+from nodes.hinge_geometry import hinge_transforms
+from nodes.hinge_joints import overlap_centre
+from nodes.hinge_path import distinct_minimum, smooth_path
+from nodes.hinge_samples import cached_greys, reference_samples
+from nodes.hinge_score import unreachable_from_fits
+from nodes.hinge_slack import joint_from_motions, slack_pose
+from nodes.hinge_types import HingeParams, Refit
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots, transform_angles
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
@@ -79,7 +72,8 @@ def test_solve_candidate_overrules_and_catches_jumps() -> None:
     except on frame 10 (60 deg off: a jump the path cannot reach), frame 20 (6 deg off where the
     images clearly prefer the path) and frame 30 (a pose at which the part is hidden). Those three
     are overruled or caught; the anchors elsewhere hold; frame 0 is never touched."""
-    from nodes.hinge import Candidate, solve_candidate
+    from nodes.hinge_score import solve_candidate
+    from nodes.hinge_types import Candidate
     from tests.test_pivots import _tracks, rotation_about
 
     T, step = 40, 1.0
@@ -372,7 +366,8 @@ def test_bvh_far_leg_on_another_encode(shared_data, tmp_path, monkeypatch, seed)
 def test_least_turning_twin_takes_the_parent_that_turns_with_the_part() -> None:
     """Two hinges at one shared joint with near-equal scores: the one on the parent whose angle
     against the part's varies least; a twin scoring much worse, or off the joint, is not taken."""
-    from nodes.hinge import Candidate, least_turning_twin
+    from nodes.hinge_score import least_turning_twin
+    from nodes.hinge_types import Candidate
 
     T = 30
     swing = np.radians(25 * np.sin(np.linspace(0, 2 * np.pi, T)))
@@ -432,7 +427,8 @@ def test_distinct_minimum_2d_rejects_a_diagonal_valley() -> None:
 def test_tracked_pose_costs_measure_the_fit_of_tracked_poses(tmp_path) -> None:
     """At the true poses a part's frame-0 pixels cost about the noise (sigma 3, h264, blurred),
     at poses 4 px off their texture's contrast: the beater of a rendered metronome."""
-    from nodes.hinge import appearance_greys, part_samples, possibly_nearer, tracked_pose_costs
+    from nodes.hinge_samples import appearance_greys, part_samples, possibly_nearer
+    from nodes.hinge_score import tracked_pose_costs
     from nodes.types import PartTracks
     from tests.track_clips import metronome_parts, render_clip
 
@@ -476,7 +472,7 @@ def test_twin_length_from_the_twins_other_joint() -> None:
     """The hidden link's length from its twin: the twin's accepted joint (not with the parent or
     the world) whose distance from the shared shoulder is nearest the hidden link's own span, if
     within 25% of it."""
-    from nodes.hinge import twin_length
+    from nodes.hinge_chain_choice import twin_length
 
     shoulder = np.array([100.0, 100.0])
 
@@ -502,7 +498,7 @@ def test_cost_limit_follows_the_footage() -> None:
     """The hinge's cost limit: part_cost x hidden_cost, raised to footage_cost x the median cost
     of the parts at their tracked poses where the footage changes more (real cloth), never above
     hidden_cost; with no tracked pose to measure, the fixed limit."""
-    from nodes.hinge import cost_limit
+    from nodes.hinge_score import cost_limit
 
     params = HingeParams()  # 0.35 x 20 = 7; footage_cost 1.75
     synth = {"torso": np.array([1.5, 1.7, 2.0]), "shin": np.array([1.9]), "hidden": np.zeros(0)}
