@@ -198,29 +198,51 @@ def hinge_parts(
 ) -> tuple[PartTracks, PivotGraph, dict]:
     """Re-fit every part's lost frames as a hinge on a neighbour; returns new tracks, a pivot
     graph with the hinge joints added, and a report. ``video_frames(start, stop)`` yields frames."""
+    video_frames = cached_greys(video_frames)
+    greys = appearance_greys(video_frames, tracks)
+    nearer = possibly_nearer(list(tracks.names), tracks.occlusion)
+    refit = start_refit(video_frames, tracks, pivots, greys, nearer, params)
+    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def samples_of(part: str) -> tuple[np.ndarray, np.ndarray]:
+        if part not in samples:
+            samples[part] = part_samples(
+                part, tracks, refit.known, refit.transforms, greys, nearer, params
+            )
+        return samples[part]
+
+    points = hinge_rounds(refit, video_frames, tracks, greys, samples_of, params)
+    slack_refit(video_frames, refit, tracks, greys, params)
+    unseen = count_unseen_as_lost(refit, tracks, points, params)
+    report_unhinged(refit, tracks, points, unseen, params)
+    out = hinged_tracks(refit, tracks, video_frames, greys, samples_of, params)
+    graph = PivotGraph(
+        names=list(pivots.names),
+        edges=refit.edges,
+        messages=list(pivots.messages) + refit.report["messages"],
+    )
+    return out, graph, refit.report
+
+
+def start_refit(
+    video_frames,
+    tracks: PartTracks,
+    pivots: PivotGraph,
+    greys: dict[int, np.ndarray],
+    nearer: dict[str, int],
+    params: HingeParams,
+) -> Refit:
+    """The re-fit's working state: track.parts' poses with riders' tracked frames counted as
+    lost, the parts to re-fit (lost somewhere, known somewhere) and those done, and the cost
+    limit the footage sets (``tracked_pose_costs``, ``cost_limit``)."""
     names = list(tracks.names)
     T = len(tracks)
     transforms = {n: np.array(tracks.transforms[n], float) for n in names}
     known = {n: tracked_frames(tracks, n) for n in names}
     lost = {n: ~known[n] for n in names}
     confidence = {n: np.array(tracks.confidence[n], float) for n in names}
-    edges = [dict(e) for e in pivots.edges]
     ref = {n: np.asarray(tracks.reference[n], float) for n in names}
     report: dict = {"hinged": {}, "rejected": {}, "messages": []}
-    points: dict[str, int] = {}
-    hinged_frames: dict[str, np.ndarray] = {}
-    video_frames = cached_greys(video_frames)
-    greys = appearance_greys(video_frames, tracks)
-    nearer = possibly_nearer(names, tracks.occlusion)
-    samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-
-    def samples_of(part: str) -> tuple[np.ndarray, np.ndarray]:
-        if part not in samples:
-            samples[part] = part_samples(part, tracks, known, transforms, greys, nearer, params)
-        return samples[part]
-
-    tried: set[tuple[str, str, str]] = set()
-
     # a part that rides on one it lies inside (its outline holds only that part's texture: a far
     # arm behind the torso) was not tracked itself; its frames but its appearance row count as lost
     rode = riders(names, transforms, ref, known)
@@ -253,11 +275,41 @@ def hinge_parts(
         f"{params.part_cost * params.hidden_cost:.1f}"
     )
     refit = Refit(
-        T, transforms, known, lost, confidence, hinged_frames, report, edges, todo, done, limit
+        T,
+        transforms,
+        known,
+        lost,
+        confidence,
+        {},
+        report,
+        [dict(e) for e in pivots.edges],
+        todo,
+        done,
+        limit,
     )
     refit.untracked.update(
         {x: f"its poses rode on {carrier!r}" for x, (carrier, _) in rode.items()}
     )
+    return refit
+
+
+def hinge_rounds(
+    refit: Refit,
+    video_frames,
+    tracks: PartTracks,
+    greys: dict[int, np.ndarray],
+    samples_of,
+    params: HingeParams,
+) -> dict[str, int]:
+    """Rounds until every part is re-fitted or a round adds none: each tries every part left on
+    every done neighbour (joint candidates, their paths and scores, the best within the cost
+    limit, its joint refined), and the chains a part too hidden to match makes possible. Returns
+    the reference points each part tried had."""
+    T, known, transforms, report = refit.T, refit.known, refit.transforms, refit.report
+    todo, done, limit = refit.todo, refit.done, refit.limit
+    ref = {n: np.asarray(tracks.reference[n], float) for n in tracks.names}
+    points: dict[str, int] = {}
+    tried: set[tuple[str, str, str]] = set()
     while todo:
         candidates = []
         for p in sorted(todo):
@@ -318,8 +370,16 @@ def hinge_parts(
             progressed = True
         if not progressed:
             break
-    slack_refit(video_frames, refit, tracks, greys, params)
-    edges = refit.edges
+    return points
+
+
+def count_unseen_as_lost(
+    refit: Refit, tracks: PartTracks, points: dict[str, int], params: HingeParams
+) -> dict[str, np.ndarray]:
+    """Per part left with fewer than ``min_points`` reference points, the frames track.parts
+    found it on but its appearance row, now flagged lost, and pivot.detect's joints with it
+    rejected; returns those frames."""
+    T, known, lost, todo, edges = refit.T, refit.known, refit.lost, refit.todo, refit.edges
     # a part with nothing of its own to match: what track.parts found for it after its appearance
     # row was other parts' texture (the bvh walker's far forearm: 7 px, "found" 17 deg off)
     unseen = {
@@ -338,7 +398,19 @@ def hinge_parts(
                 f"({', '.join(sorted({e['a'], e['b']} & set(unseen)))} has too few pixels of "
                 f"its own); was: {e['why']}"
             )
-    for p in sorted(todo):
+    return unseen
+
+
+def report_unhinged(
+    refit: Refit,
+    tracks: PartTracks,
+    points: dict[str, int],
+    unseen: dict[str, np.ndarray],
+    params: HingeParams,
+) -> None:
+    """A message per part not re-fitted, saying why."""
+    T, lost, report, limit = refit.T, refit.lost, refit.report, refit.limit
+    for p in sorted(refit.todo):
         if p in unseen:
             why = (
                 f"only {points[p]} of its pixels show on frame "
@@ -358,6 +430,21 @@ def hinge_parts(
         report["messages"].append(
             f"part {p!r}: not hinged ({why}); lost on {int(lost[p].sum())} of {T} frames as tracked"
         )
+
+
+def hinged_tracks(
+    refit: Refit,
+    tracks: PartTracks,
+    video_frames,
+    greys: dict[int, np.ndarray],
+    samples_of,
+    params: HingeParams,
+) -> PartTracks:
+    """The re-fitted tracks: occlusion votes on poses that are no evidence dropped, votes cast on
+    the hinged frames (``depth_votes``) added where track.parts' own do not decide."""
+    names, T, report = list(tracks.names), refit.T, refit.report
+    transforms, confidence, lost = refit.transforms, refit.confidence, refit.lost
+    hinged_frames = refit.hinged_frames
     # votes track.parts cast at poses that are no evidence are none either (bvh far upper arm,
     # riding on the torso: "in front of" the near upper arm, 8 to 5, and of the far forearm)
     occlusion = np.asarray(tracks.occlusion).copy()
@@ -420,10 +507,7 @@ def hinge_parts(
                     f"depth: {names[i]!r} in front of {names[j]!r} on {int(votes[i, j])} hinged "
                     f"frames (behind on {int(votes[j, i])})"
                 )
-    graph = PivotGraph(
-        names=list(pivots.names), edges=edges, messages=list(pivots.messages) + report["messages"]
-    )
-    return out, graph, report
+    return out
 
 
 # --- node wrapper ------------------------------------------------------------------------------
