@@ -49,6 +49,7 @@ from nodes.rigid import (
     similarity_from_params,
     similarity_params,
 )
+from nodes.silhouette import ColourModel, colour_model, silhouette_match
 from nodes.types import Contours, PartTracks
 
 
@@ -295,22 +296,6 @@ class TrackParams(BaseModel):
 # pendulum_globe: 5 and 10 give the same track; 1 lost the ball at its turning points with an
 # earlier mean-shift variant)
 SILHOUETTE_NOISE = 5.0
-SILHOUETTE_RATIO = 0.5  # colour bins less than this part-vs-scene ratio score 0
-SILHOUETTE_BLUR = 1.5  # px, Gaussian sigma on the back-projections before their edges are taken
-
-
-def silhouette_edges(bp: np.ndarray) -> np.ndarray:
-    """Gradient magnitude of a back-projection (float32) blurred by SILHOUETTE_BLUR: the
-    silhouette's outline, what the match locates. Matching the back-projection itself weighs every
-    pixel by how well its colour matches frame 0's, so a part whose inner colours change (the
-    globe's beads, spinning) pulls the match towards the pixels that still match; its outline stays
-    (measured on pendulum_globe: bob-pivot distance spread 2.6% -> 1.4%, docs/tracking.md)."""
-    import cv2
-
-    b = cv2.GaussianBlur(bp, (0, 0), SILHOUETTE_BLUR)
-    gx = cv2.Sobel(b, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(b, cv2.CV_32F, 0, 1, ksize=3)
-    return np.sqrt(gx * gx + gy * gy)
 
 
 # --- per-part state -------------------------------------------------------------------------------
@@ -338,10 +323,7 @@ class PartState:
     key_A: np.ndarray | None = None  # that frame's transform (frame 0 -> key frame)
     key_frame: int = -1000  # frame index of the last refresh
     mask_cache: dict = field(default_factory=dict)
-    colour_hist: np.ndarray | None = None  # silhouette: part / surroundings H-S ratio histogram
-    colour_score: float = 0.0  # its mean back-projection inside the frame-0 outline
-    colour_template: np.ndarray | None = None  # edges of its frame-0 back-projection (outline)
-    colour_offset: np.ndarray | None = None  # frame-0 centroid - the template's corner (px)
+    colour: ColourModel | None = None  # silhouette: the colour model of its first frame
     silhouette_frames: int = 0  # frames followed by the silhouette
 
     @property
@@ -460,7 +442,9 @@ class Tracker:
         state.ref_image, state.cover = ref_image, cover
         state.prev_points = apply(A, pts.astype(np.float64)).astype(np.float32)
         if params.silhouette != "off":
-            self._colour_model(state, colour_frame)
+            state.colour = colour_model(
+                colour_frame, state.polygon, state.centre, state.radius, self.size
+            )
         return state
 
     def _add_prior(self, frame: np.ndarray, polygons: dict[str, np.ndarray]) -> None:
@@ -598,7 +582,7 @@ class Tracker:
             found, fit, conf = self._track_part(state, gray, nearer, current)
             by_silhouette = False
             mode = self.params.silhouette
-            if state.colour_hist is not None and (not found or mode == "prefer"):
+            if state.colour is not None and (not found or mode == "prefer"):
                 A_pred = similarity_from_params(state.kalman.x[:, 0], state.centre)
                 A_sil, conf_sil = self._silhouette(state, frame, A_pred, nearer)
                 if A_sil is not None:
@@ -650,114 +634,29 @@ class Tracker:
         self.prev_gray = gray
 
     # --- silhouette: where the appearance does not match (docs/tracking.md "Real footage") ------
-    def _colour_crop(
-        self, state: PartState, frame: np.ndarray, box: tuple[int, int, int, int]
-    ) -> np.ndarray:
-        """Back-projection (0..255, float32) of the part's colour model over a crop of a BGR
-        frame."""
-        import cv2
-
-        x0, y0, x1, y1 = box
-        hsv = cv2.cvtColor(frame[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-        bp = cv2.calcBackProject([hsv], [0, 1], state.colour_hist, [0, 180, 0, 256], 1)
-        return bp.astype(np.float32)
-
-    def _colour_model(self, state: PartState, first: np.ndarray) -> None:
-        """The part's hue-saturation histogram against the rest of the frame's (a ring of two
-        radii around the outline and the whole frame outside it): ratio part / (part + rest), bins
-        below SILHOUETTE_RATIO zeroed, so the scene's colours score 0. Its back-projection inside
-        the outline on frame 0 is the silhouette template (and its mean the reference score)."""
-        import cv2
-
-        r = max(state.radius, 8.0)
-        box = bbox(state.polygon, 2 * r, self.size)
-        x0, y0, x1, y1 = box
-        hsv = cv2.cvtColor(first[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
-        mask = raster([state.polygon], box)
-        ring = (cv2.dilate(mask, np.ones((5, 5), np.uint8), iterations=2) == 0).astype(np.uint8)
-        rest = np.ones(first.shape[:2], np.uint8)
-        rest[y0:y1, x0:x1] = ring
-        bins, ranges = [30, 32], [0, 180, 0, 256]
-        part = cv2.calcHist([hsv], [0, 1], mask, bins, ranges)
-        around = cv2.calcHist([hsv], [0, 1], ring, bins, ranges)
-        scene = cv2.calcHist([cv2.cvtColor(first, cv2.COLOR_BGR2HSV)], [0, 1], rest, bins, ranges)
-        part /= max(part.sum(), 1.0)
-        around = around / max(around.sum(), 1.0) + scene / max(scene.sum(), 1.0)
-        ratio = part / (part + around + 1e-3 / part.size)
-        ratio[ratio < SILHOUETTE_RATIO] = 0
-        state.colour_hist = (255 * ratio / max(ratio.max(), 1e-9)).astype(np.float32)
-        bp = self._colour_crop(state, first, box)
-        inside = mask > 0
-        state.colour_score = float(bp[inside].mean()) / 255 if inside.any() else 0.0
-        lo = np.floor(state.polygon.min(0)).astype(int)
-        hi = np.ceil(state.polygon.max(0)).astype(int) + 1
-        tx0, ty0 = np.maximum(lo - [x0, y0], 0)
-        tx1, ty1 = hi - [x0, y0]
-        state.colour_template = silhouette_edges((bp * inside)[ty0:ty1, tx0:tx1])
-        # frame-0 centroid relative to the template's top-left corner
-        state.colour_offset = state.centre - np.array([tx0 + x0, ty0 + y0], float)
-
     def _silhouette(
         self, state: PartState, frame: np.ndarray, A_pred: np.ndarray, nearer: list[np.ndarray]
     ) -> tuple[np.ndarray | None, float]:
-        """Find the part by its colour silhouette near the prediction: the edges of the frame-0
-        back-projection inside the outline (``silhouette_edges``) matched (normalised
-        cross-correlation, sub-pixel peak) against the edges of this frame's back-projection.
-        Gives a translation; rotation and scale are carried from the last good pose. (None, 0)
-        when the part's colours score below ``silhouette_score`` x frame 0's inside the matched
-        outline, or the match lies farther from the prediction than ``silhouette_jump_px``
-        (while lost: plus ``search_px_per_frame`` per frame lost, at most 3 radii): no silent
-        jump. Else (transform, confidence <= 0.45: below the depth votes' 0.5;
-        a silhouette fit is coarser than an appearance fit)."""
-        import cv2
-
+        """``silhouette_match`` within ``silhouette_jump_px`` of the prediction (while lost: plus
+        ``search_px_per_frame`` per frame lost, at most 3 radii: a look-alike elsewhere is no
+        recovery)."""
         p = self.params
-        T = state.colour_template
-        if state.colour_score <= 0.05 or T is None or T.max() <= 0:
-            return None, 0.0
-        L = state.last_good[:, :2]
-        r = max(state.radius, 8.0)
-        th, tw = T.shape
-        c_pred = apply(A_pred, state.centre[None])[0]
-        corner = c_pred - state.colour_offset
         reach = p.silhouette_jump_px
         if state.lost:
-            # a window growing while lost, at most 3 radii: a look-alike elsewhere is no recovery
-            reach += min(p.search_px_per_frame * (self.frame - state.lost_since + 1), 3 * r)
-        box = bbox(np.vstack([corner, corner + [tw, th]]), reach + 2, self.size)
-        x0, y0, x1, y1 = box
-        if x1 - x0 <= tw + 2 or y1 - y0 <= th + 2:
-            return None, 0.0  # (mostly) out of the frame
-        bp = self._colour_crop(state, frame, box)
-        if nearer:
-            bp[raster(nearer, box) > 0] = 0
-        res = cv2.matchTemplate(silhouette_edges(bp), T, cv2.TM_CCORR_NORMED)
-        _, _, _, (mx, my) = cv2.minMaxLoc(res)
-        sub = []
-        for i, (a, b, c) in enumerate(
-            (
-                (res[my, max(mx - 1, 0)], res[my, mx], res[my, min(mx + 1, res.shape[1] - 1)]),
-                (res[max(my - 1, 0), mx], res[my, mx], res[min(my + 1, res.shape[0] - 1), mx]),
-            )
-        ):
-            edge = (mx, my)[i] in (0, res.shape[1 - i] - 1)
-            curve = a - 2 * b + c
-            sub.append(0.0 if edge or curve >= 0 else float(np.clip(0.5 * (a - c) / curve, -1, 1)))
-        centre = np.array([x0 + mx + sub[0], y0 + my + sub[1]]) + state.colour_offset
-        if np.hypot(*(centre - c_pred)) > reach:
-            return None, 0.0
-        A = np.hstack([L, (centre - L @ state.centre)[:, None]])
-        poly_now = apply(A, state.polygon)
-        mask = raster([poly_now], box)
-        if nearer:
-            mask[raster(nearer, box) > 0] = 0
-        if (mask > 0).sum() < 0.25 * max(abs(polygon_area(state.polygon)), 1.0):
-            return None, 0.0
-        raw = self._colour_crop(state, frame, box)
-        score = float(raw[mask > 0].mean()) / 255 / state.colour_score
-        if score < p.silhouette_score:
-            return None, 0.0
-        return A, float(0.45 * min(score, 1.0))
+            frames_lost = self.frame - state.lost_since + 1
+            reach += min(p.search_px_per_frame * frames_lost, 3 * max(state.radius, 8.0))
+        return silhouette_match(
+            state.colour,
+            frame,
+            state.polygon,
+            state.centre,
+            state.last_good,
+            A_pred,
+            nearer,
+            reach,
+            p.silhouette_score,
+            self.size,
+        )
 
     def _maybe_refresh(self, state: PartState, gray: np.ndarray, fit: Fit) -> None:
         """Re-anchor the part's reference appearance on this frame when it still clearly matches
