@@ -4,7 +4,7 @@ synth.figure 640x480, noise sigma 3, h264, rough outlines from ``rough_outlines`
 frame 0, seeds 0-4; IoU of each fitted polygon against the true part polygon (visible + hidden).
 The bound of issue 4 is 0.90 per part. Prints a table (worst part and IoU per case, per seed) and
 writes bench/results/snake_seeds.json. Decoded frames are cached in bench/results/snake_cache/,
-keyed by the synth parameters and nodes/synth.py's text.
+keyed by the synth parameters and the code hash of nodes/synth.py and the modules it imports.
 
 The mocap walker (figure ``bvh``, dataset-1_walk_normal_001.bvh, 60 frames: the figure is placed
 relative to the clip's middle, so frame 0 depends on the clip length) is measured too, seeds
@@ -34,6 +34,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from engine.codehash import code_hash  # noqa: E402
 from nodes.geometry import polygon_iou  # noqa: E402
 from nodes.snake import SnakeParams, fit_contours, visible_fractions  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
@@ -47,11 +48,11 @@ CACHE = REPO / "bench" / "results" / "snake_cache"
 
 def load_frame0(params: SynthParams) -> dict:
     """Frame 0 (decoded h264), rough outlines, truth polygons and depth ranks of a synth clip,
-    cached as npz under a key of the parameters and nodes/synth.py's text (so a synth change
+    cached as npz under a key of the parameters and synth.figure's code hash (so a synth change
     re-renders)."""
     CACHE.mkdir(parents=True, exist_ok=True)
     key = hashlib.sha1(
-        params.model_dump_json().encode() + (REPO / "nodes" / "synth.py").read_bytes()
+        params.model_dump_json().encode() + code_hash("nodes.synth").encode()
     ).hexdigest()[:16]
     path = CACHE / f"{params.figure}_{params.texture}_{params.seed}_{key}.npz"
     if not path.exists():

@@ -298,7 +298,8 @@ def test_rendered_alpha_is_the_truth_polygon(figure: str) -> None:
     """Each part's alpha (pixel (i, j) = unit square centred on (x, y) = (j, i)) sums to its truth
     polygon's area within 0.05 px x perimeter and has the polygon's centroid within 0.1 px
     (the old anti-aliased fill: +0.6 px x perimeter, centroid 0.24 px off on the beater)."""
-    from nodes.synth import _polygon_centroid, coverage
+    from nodes.synth_figures import polygon_centroid
+    from nodes.synth_render import coverage
 
     truth = figure_truth(SynthParams(figure=figure, frames=1))
     for name, polys in truth.world_polygons.items():
@@ -313,7 +314,7 @@ def test_rendered_alpha_is_the_truth_polygon(figure: str) -> None:
         assert abs(excess) < 0.05, f"{figure}/{name}: alpha exceeds the area by {excess:.3f} px"
         yy, xx = np.mgrid[y0:y1, x0:x1]
         centre = np.array([(xx * alpha).sum(), (yy * alpha).sum()]) / alpha.sum()
-        shift = np.abs(centre - _polygon_centroid(poly)).max()
+        shift = np.abs(centre - polygon_centroid(poly)).max()
         assert shift < 0.1, f"{figure}/{name}: alpha centroid {shift:.3f} px off"
 
 
