@@ -33,7 +33,8 @@ def main() -> None:
     from nodes.kinematics import forward_kinematics
     from nodes.pivots import PivotParams, run_pivot_detect
     from nodes.render import contact_sheet, render_clip
-    from nodes.snake import SnakeParams, run_snake_fit
+    from nodes.snake import run_snake_fit
+    from nodes.snake_params import SnakeParams
     from nodes.synth import SynthParams, synthesize
     from nodes.track import TrackParams, run_track_parts
     from nodes.video import Video, probe

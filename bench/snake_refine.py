@@ -27,7 +27,9 @@ sys.path.insert(0, str(REPO))
 from engine.registry import NodeError  # noqa: E402
 from nodes.geometry import polygon_iou  # noqa: E402
 from nodes.outline_motion import RefineParams, refine_outlines  # noqa: E402
-from nodes.snake import SnakeParams, fit_contours, visible_fractions  # noqa: E402
+from nodes.snake import fit_contours  # noqa: E402
+from nodes.snake_geometry import visible_fractions  # noqa: E402
+from nodes.snake_params import SnakeParams  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 

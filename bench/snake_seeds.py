@@ -36,7 +36,9 @@ sys.path.insert(0, str(REPO))
 
 from engine.codehash import code_hash  # noqa: E402
 from nodes.geometry import polygon_iou  # noqa: E402
-from nodes.snake import SnakeParams, fit_contours, visible_fractions  # noqa: E402
+from nodes.snake import fit_contours  # noqa: E402
+from nodes.snake_geometry import visible_fractions  # noqa: E402
+from nodes.snake_params import SnakeParams  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.types import Contours  # noqa: E402
 

@@ -19,7 +19,9 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from nodes.snake import SnakeParams, fit_contours, polygon_iou  # noqa: E402
+from nodes.geometry import polygon_iou  # noqa: E402
+from nodes.snake import fit_contours  # noqa: E402
+from nodes.snake_params import SnakeParams  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 
 DOCS = REPO / "docs"

@@ -22,7 +22,8 @@ sys.path.insert(0, str(REPO))
 
 from nodes.geometry import polygon_iou  # noqa: E402
 from nodes.outline_motion import RefineParams, part_spreads, refine_outlines  # noqa: E402
-from nodes.snake import SnakeParams, fit_contours  # noqa: E402
+from nodes.snake import fit_contours  # noqa: E402
+from nodes.snake_params import SnakeParams  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 

@@ -25,14 +25,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from engine.registry import NodeError, node
 from nodes.depth_cues import depth_graph
 from nodes.geometry import polygon_area
-from nodes.snake import (
-    bilinear,
-    bridge_fill,
-    circular_interp,
-    resample_closed,
-    simplify,
-    smooth_normals,
-)
+from nodes.snake_geometry import bilinear, resample_closed, simplify
+from nodes.snake_offset import bridge_fill, circular_interp, smooth_normals
 from nodes.types import PartTracks
 
 GREY_WEIGHTS = np.array([0.114, 0.587, 0.299], np.float32)  # BGR -> luma (BT.601)

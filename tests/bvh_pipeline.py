@@ -11,7 +11,9 @@ from nodes.geometry import polygon_iou
 from nodes.hinge import HingeParams, hinge_parts
 from nodes.outline_motion import RefineParams, refine_outlines
 from nodes.pivots import PivotParams, apply_transforms, detect_pivots
-from nodes.snake import SnakeParams, run_snake_fit, visible_fractions
+from nodes.snake import run_snake_fit
+from nodes.snake_geometry import visible_fractions
+from nodes.snake_params import SnakeParams
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from tests.test_track import bvh_walker_params

@@ -16,7 +16,8 @@ import pytest
 
 from nodes.geometry import polygon_iou
 from nodes.io import load_contours, read_video
-from nodes.snake import SnakeParams, fit_contours
+from nodes.snake import fit_contours
+from nodes.snake_params import SnakeParams
 
 DATA = Path(__file__).parent / "data"
 # smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation while tracking and

@@ -10,22 +10,10 @@ import pytest
 
 from engine.registry import NodeError
 from nodes.geometry import polygon_iou
-from nodes.snake import (
-    SnakeParams,
-    circular_interp,
-    colour_index,
-    cut_reversed_loops,
-    depth_order,
-    fit_contours,
-    fit_outlines_jointly,
-    fit_part,
-    internal_row,
-    rasterise,
-    remove_loops,
-    resample_closed,
-    run_snake_fit,
-    solve_circulant,
-)
+from nodes.snake import fit_contours, fit_part, internal_row, run_snake_fit, solve_circulant
+from nodes.snake_geometry import cut_reversed_loops, rasterise, remove_loops, resample_closed
+from nodes.snake_offset import circular_interp, colour_index, depth_order, fit_outlines_jointly
+from nodes.snake_params import SnakeParams
 from nodes.types import Contours
 
 IOU_BOUND = 0.90

@@ -16,7 +16,7 @@ from engine.registry import NodeError
 from nodes.geometry import polygon_iou
 from nodes.outline_motion import RefineParams, nearer_parts, refine_outlines, run_snake_refine
 from nodes.rigid import apply
-from nodes.snake import resample_closed
+from nodes.snake_geometry import resample_closed
 from nodes.types import PartTracks
 from nodes.video import Video
 
@@ -255,7 +255,8 @@ def refined_synth(tmp_path_factory) -> dict[str, tuple[dict, dict]]:
     frame-0 polygons; synth.figure 60 frames, 640x480, noise 3, h264, seed 0, as the pipelines
     run them (snake.fit, track.parts, snake.refine)."""
     from nodes import synth
-    from nodes.snake import SnakeParams, fit_contours
+    from nodes.snake import fit_contours
+    from nodes.snake_params import SnakeParams
     from nodes.track import TrackParams, track_parts
 
     out = {}

@@ -426,7 +426,8 @@ def test_tracking_from_snake_outlines(tmp_path, ctx, figure):
     their own vertices, so the tracked transforms are applied to the TRUE frame-0 polygons and
     compared with the truth (same bounds)."""
     from nodes.rigid import apply as apply_transform
-    from nodes.snake import SnakeParams, run_snake_fit
+    from nodes.snake import run_snake_fit
+    from nodes.snake_params import SnakeParams
 
     params = SynthParams(
         figure=figure, width=640, height=480, frames=90, noise_sigma=3.0, compression="h264"
