@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nodes.geometry import polygon_centroid
 from nodes.kinematics import Doll, Part, PoseTrajectory, rotation, world_transforms
 
 
@@ -587,7 +588,7 @@ def bvh_to_doll(
     torso = byname["torso"]
     L = lengths["torso"]
     torso_poly_hips = _torso_polygon(L, head_top, torso, phi["torso"])
-    c_local = _centroid(torso_poly_hips)
+    c_local = polygon_centroid(torso_poly_hips)
     parts: list[Part] = []
     depth_rank = _depth_ranks(segs)
     parts.append(Part("torso", None, torso_poly_hips - c_local, None, depth_rank["torso"]))
@@ -643,14 +644,6 @@ def _resample(pos3, ends3, fps_in, fps_out, start, frames):
     i1 = np.clip(i0 + 1, 0, n_in - 1)
     w = (t - i0)[:, None, None]
     return pos3[i0] * (1 - w) + pos3[i1] * w, ends3[i0] * (1 - w) + ends3[i1] * w
-
-
-def _centroid(poly: np.ndarray) -> np.ndarray:
-    x, y = poly[:, 0], poly[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cr = x * yn - xn * y
-    a = cr.sum() / 2
-    return np.array([((x + xn) * cr).sum(), ((y + yn) * cr).sum()]) / (6 * a)
 
 
 def _torso_polygon(L: float, head_top, torso: _Segment, phi: np.ndarray) -> np.ndarray:

@@ -41,14 +41,13 @@ from pydantic import BaseModel, Field
 from engine.registry import NodeError, OutputFile, node
 from nodes.depth_cues import MIN_VOTE_MARGIN, depth_graph
 from nodes.doll_fit import fit_pose
-from nodes.geometry import overlap_area, polygon_area
+from nodes.geometry import overlap_area, polygon_area, polygon_centroid
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import (
     WORLD,
     apply_transforms,
     arc_angles,
     centroid_path,
-    polygon_centroid,
     tracked_frames,
     transform_angles,
 )

@@ -1,8 +1,22 @@
-"""Exact geometry of polygons in image px (shapely: the areas of intersections and unions)."""
+"""Exact geometry of polygons in image px: area centroid, and (shapely) the areas of intersections
+and unions."""
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def polygon_centroid(poly: np.ndarray) -> np.ndarray:
+    """Area centroid of a simple polygon (K, 2); the vertex mean if it is degenerate."""
+    poly = np.asarray(poly, dtype=np.float64)
+    x, y = poly[:, 0], poly[:, 1]
+    cross = x * np.roll(y, -1) - np.roll(x, -1) * y
+    area = cross.sum() / 2
+    if abs(area) < 1e-9:
+        return poly.mean(0)
+    cx = ((x + np.roll(x, -1)) * cross).sum() / (6 * area)
+    cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * area)
+    return np.array([cx, cy])
 
 
 def polygon_area(polygon: np.ndarray) -> float:

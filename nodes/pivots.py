@@ -35,7 +35,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import node
-from nodes.geometry import polygon_area
+from nodes.geometry import polygon_area, polygon_centroid
 from nodes.types import PartTracks, PivotGraph
 
 WORLD = "world"
@@ -77,19 +77,6 @@ def identity_transforms(T: int) -> np.ndarray:
 
 
 # --- polygon geometry ----------------------------------------------------------------------------
-def polygon_centroid(poly: np.ndarray) -> np.ndarray:
-    """Area centroid of a simple polygon (K, 2); the vertex mean if it is degenerate."""
-    poly = np.asarray(poly, dtype=np.float64)
-    x, y = poly[:, 0], poly[:, 1]
-    cross = x * np.roll(y, -1) - np.roll(x, -1) * y
-    area = cross.sum() / 2
-    if abs(area) < 1e-9:
-        return poly.mean(0)
-    cx = ((x + np.roll(x, -1)) * cross).sum() / (6 * area)
-    cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * area)
-    return np.array([cx, cy])
-
-
 def signed_distance(polygons: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Signed distance (px, negative inside) of point t to polygon t: polygons (T, K, 2), points
     (T, 2)."""

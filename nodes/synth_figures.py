@@ -8,23 +8,13 @@ import math
 
 import numpy as np
 
+from nodes.geometry import polygon_centroid
 from nodes.kinematics import (
     Part,
     rotation,
 )
 
 DESIGN_W, DESIGN_H = 640.0, 480.0
-
-
-def polygon_centroid(poly: np.ndarray) -> np.ndarray:
-    """Area centroid of a simple polygon (K, 2)."""
-    x, y = poly[:, 0], poly[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cross = x * yn - xn * y
-    area = cross.sum() / 2.0
-    if abs(area) < 1e-9:
-        return poly.mean(axis=0)
-    return np.array([((x + xn) * cross).sum(), ((y + yn) * cross).sum()]) / (6.0 * area)
 
 
 def _rounded_rect(x0: float, y0: float, x1: float, y1: float, r: float, n: int = 4) -> np.ndarray:

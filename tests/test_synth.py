@@ -298,7 +298,7 @@ def test_rendered_alpha_is_the_truth_polygon(figure: str) -> None:
     """Each part's alpha (pixel (i, j) = unit square centred on (x, y) = (j, i)) sums to its truth
     polygon's area within 0.05 px x perimeter and has the polygon's centroid within 0.1 px
     (the old anti-aliased fill: +0.6 px x perimeter, centroid 0.24 px off on the beater)."""
-    from nodes.synth_figures import polygon_centroid
+    from nodes.geometry import polygon_centroid
     from nodes.synth_render import coverage
 
     truth = figure_truth(SynthParams(figure=figure, frames=1))
