@@ -21,9 +21,10 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nodes.hinge import HingeParams, hinge_parts  # noqa: E402
-from nodes.pivots import PivotParams, apply_transforms, detect_pivots  # noqa: E402
+from nodes.pivots import PivotParams, detect_pivots  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
+from nodes.transforms import apply_transforms  # noqa: E402
 
 DOCS = REPO / "docs"
 BVH = REPO.parent / "shared" / "data" / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"

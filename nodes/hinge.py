@@ -52,13 +52,8 @@ from nodes.hinge_score import (
 )
 from nodes.hinge_slack import slack_refit
 from nodes.hinge_types import Candidate, HingeParams, Refit
-from nodes.pivots import (
-    _adjacent,
-    apply_transforms,
-    riders,
-    tracked_frames,
-    transform_angles,
-)
+from nodes.pivots import polygons_touch, riders, tracked_frames
+from nodes.transforms import apply_transforms, transform_angles
 from nodes.types import PartTracks, PivotGraph
 
 
@@ -314,7 +309,7 @@ def hinge_rounds(
         candidates = []
         for p in sorted(todo):
             for q in sorted(done):
-                if _adjacent(ref[p], ref[q], params.margin_px):
+                if polygons_touch(ref[p], ref[q], params.margin_px):
                     candidates += joint_candidates(
                         p, q, tracks, known, transforms, refit.edges, params
                     )

@@ -15,11 +15,8 @@ from nodes.hinge_joints import joint_candidates, overlap_centre, with_hinge_edge
 from nodes.hinge_samples import blurred_grey, covered, possibly_nearer
 from nodes.hinge_score import hinge_fits, off_joint
 from nodes.hinge_types import Candidate, HingeParams, Refit
-from nodes.pivots import (
-    WORLD,
-    _adjacent,
-    transform_angles,
-)
+from nodes.pivots import WORLD, polygons_touch
+from nodes.transforms import transform_angles
 from nodes.types import PartTracks
 
 
@@ -44,10 +41,10 @@ def chain_candidates(
         if len(samples_of(p)[0]) >= params.min_points:
             continue
         for n in sorted(done):
-            if not _adjacent(ref[p], ref[n], params.margin_px):
+            if not polygons_touch(ref[p], ref[n], params.margin_px):
                 continue
             for c in sorted(todo - {p}):
-                if (n, p, c) in tried or not _adjacent(ref[p], ref[c], params.margin_px):
+                if (n, p, c) in tried or not polygons_touch(ref[p], ref[c], params.margin_px):
                     continue
                 tried.add((n, p, c))
                 if len(samples_of(c)[0]) < params.min_points:

@@ -11,7 +11,7 @@ import threading
 
 import numpy as np
 
-from nodes.pivots import apply_transforms
+from nodes.transforms import apply_transforms
 
 
 def hinge_transforms(

@@ -11,13 +11,8 @@ import numpy as np
 
 from nodes.hinge_score import evaluate_candidates, solve_candidate
 from nodes.hinge_types import Candidate, HingeParams
-from nodes.pivots import (
-    WORLD,
-    apply_transforms,
-    pivot_global,
-    signed_distance,
-    transform_angles,
-)
+from nodes.pivots import WORLD, pivot_global, signed_distance
+from nodes.transforms import apply_transforms, transform_angles
 from nodes.types import PartTracks
 
 

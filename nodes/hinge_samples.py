@@ -10,10 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from nodes.hinge_types import HingeParams
-from nodes.pivots import (
-    apply_transforms,
-    invert_transforms,
-)
+from nodes.transforms import apply_transforms, invert_transforms
 from nodes.types import PartTracks
 
 

@@ -20,11 +20,8 @@ from nodes.hinge_samples import (
 )
 from nodes.hinge_types import Candidate, HingeParams
 from nodes.parallel import each_frame
-from nodes.pivots import (
-    apply_transforms,
-    tracked_frames,
-    transform_angles,
-)
+from nodes.pivots import tracked_frames
+from nodes.transforms import apply_transforms, transform_angles
 from nodes.types import PartTracks
 
 

@@ -15,10 +15,7 @@ from nodes.hinge_joints import motion_joint
 from nodes.hinge_samples import blurred_grey, covered, part_samples, possibly_nearer
 from nodes.hinge_types import HingeParams, Refit
 from nodes.parallel import each_frame
-from nodes.pivots import (
-    apply_transforms,
-    transform_angles,
-)
+from nodes.transforms import apply_transforms, transform_angles
 from nodes.types import PartTracks
 
 SLACK_STEP_PX = 0.5  # joint offsets tried, per axis (px)

@@ -36,44 +36,16 @@ from pydantic import BaseModel, Field
 
 from engine.registry import node
 from nodes.geometry import polygon_area, polygon_centroid
+from nodes.transforms import (
+    apply_transforms,
+    compose_transforms,
+    identity_transforms,
+    invert_transforms,
+    transform_angles,
+)
 from nodes.types import PartTracks, PivotGraph
 
 WORLD = "world"
-
-
-# --- transform algebra on stacks of 2x3 matrices (T, 2, 3) --------------------------------------
-def invert_transforms(A: np.ndarray) -> np.ndarray:
-    """Inverse of every 2x3 transform in a (T, 2, 3) stack."""
-    L = np.linalg.inv(A[:, :, :2])
-    out = np.empty_like(A)
-    out[:, :, :2] = L
-    out[:, :, 2] = -np.einsum("tij,tj->ti", L, A[:, :, 2])
-    return out
-
-
-def compose_transforms(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """x -> A(B(x)) for every t of two (T, 2, 3) stacks."""
-    out = np.empty_like(B)
-    out[:, :, :2] = A[:, :, :2] @ B[:, :, :2]
-    out[:, :, 2] = np.einsum("tij,tj->ti", A[:, :, :2], B[:, :, 2]) + A[:, :, 2]
-    return out
-
-
-def apply_transforms(A: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Points (N, 2) under every transform of a (T, 2, 3) stack: (T, N, 2)."""
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    return np.einsum("tij,nj->tni", A[:, :, :2], points) + A[:, None, :, 2]
-
-
-def transform_angles(A: np.ndarray) -> np.ndarray:
-    """Rotation (rad) of every transform in a (T, 2, 3) stack, unwrapped over t."""
-    return np.unwrap(np.arctan2(A[:, 1, 0], A[:, 0, 0]))
-
-
-def identity_transforms(T: int) -> np.ndarray:
-    A = np.zeros((T, 2, 3))
-    A[:, 0, 0] = A[:, 1, 1] = 1.0
-    return A
 
 
 # --- polygon geometry ----------------------------------------------------------------------------
@@ -763,7 +735,7 @@ def riders(
     return out
 
 
-def _adjacent(p: np.ndarray, q: np.ndarray, margin: float) -> bool:
+def polygons_touch(p: np.ndarray, q: np.ndarray, margin: float) -> bool:
     """Do the first-frame polygons touch (within margin)?"""
     dp = signed_distance(np.broadcast_to(q, (len(p),) + q.shape), p)
     dq = signed_distance(np.broadcast_to(p, (len(q),) + p.shape), q)
@@ -812,7 +784,7 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
             if edge["outside_frame"]:
                 edge["why"] = edge["why"].replace("pivot at", "pivot outside the frame at")
         edges.append(edge)
-        near = a == WORLD or _adjacent(ref[a], ref[b], params.margin_px)
+        near = a == WORLD or polygons_touch(ref[a], ref[b], params.margin_px)
         if not edge["accepted"] and near and (a != WORLD or len(names) == 1):
             messages.append(edge["why"])
     for x, (n, explanation) in riders(

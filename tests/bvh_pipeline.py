@@ -10,12 +10,13 @@ from nodes.doll import DollParams, build_doll
 from nodes.geometry import polygon_iou
 from nodes.hinge import HingeParams, hinge_parts
 from nodes.outline_motion import RefineParams, refine_outlines
-from nodes.pivots import PivotParams, apply_transforms, detect_pivots
+from nodes.pivots import PivotParams, detect_pivots
 from nodes.snake import run_snake_fit
 from nodes.snake_geometry import visible_fractions
 from nodes.snake_params import SnakeParams
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
+from nodes.transforms import apply_transforms
 from tests.test_track import bvh_walker_params
 
 FAR_ARM_ROW = 8  # the pipeline outlines the far arm here, where the forearm shows

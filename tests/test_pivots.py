@@ -19,14 +19,13 @@ from nodes.kinematics import rotation
 from nodes.pivots import (
     WORLD,
     PivotParams,
-    apply_transforms,
-    compose_transforms,
     detect_pivots,
     fixed_points_svd,
     pivot_global,
     run_pivot_detect,
     signed_distance,
 )
+from nodes.transforms import apply_transforms, compose_transforms
 from nodes.types import PartTracks
 
 FIGURES = ["metronome", "pendulum", "contraption", "lamp", "walker"]

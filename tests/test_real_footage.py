@@ -463,7 +463,7 @@ def test_walk_far_thigh_joined_by_the_hinge(shared_data: Path) -> None:
     (docs/tracking.md "A refresh kept a slide")."""
     from nodes.doll import DollParams, build_doll
     from nodes.kinematics import forward_kinematics
-    from nodes.pivots import apply_transforms
+    from nodes.transforms import apply_transforms
 
     _video, tracks, graph, report = recover_walk_hinged(shared_data)
     # the limit from the footage: 12.3 (7.0 x 1.75) with track.parts v7, 13.7 with v6
