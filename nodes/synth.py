@@ -69,6 +69,19 @@ def _scale_figure(parts: list[Part], values: np.ndarray, s: float, offset: np.nd
     return scaled, values
 
 
+def truth_of(doll: Doll, pose: PoseTrajectory, contact: dict, meta: dict) -> GroundTruth:
+    """A figure's truth: its doll and pose, the world polygons and pivots they give per frame,
+    foot contact (per foot, (T,) bool) and meta."""
+    return GroundTruth(
+        doll=doll,
+        pose=pose,
+        world_polygons=forward_kinematics(doll, pose),
+        world_pivots=world_pivots(doll, pose),
+        contact={k: np.asarray(v, bool) for k, v in contact.items()},
+        meta=meta,
+    )
+
+
 def figure_truth(params: SynthParams) -> GroundTruth:
     """Doll, p(t), world polygons/pivots per frame, foot contact and meta (no pixels)."""
     t = (params.start + np.arange(params.frames)) / params.fps
@@ -100,14 +113,7 @@ def figure_truth(params: SynthParams) -> GroundTruth:
     doll = Doll(parts, params.fps, meta={"figure": params.figure})
     columns = doll.pose_columns()
     pose = PoseTrajectory(columns, values, params.fps, 0)
-    return GroundTruth(
-        doll=doll,
-        pose=pose,
-        world_polygons=forward_kinematics(doll, pose),
-        world_pivots=world_pivots(doll, pose),
-        contact={k: np.asarray(v, bool) for k, v in contact.items()},
-        meta=meta,
-    )
+    return truth_of(doll, pose, contact, meta)
 
 
 def _unwrap_angles(values: np.ndarray) -> np.ndarray:
@@ -165,14 +171,7 @@ def _bvh_truth(params: SynthParams) -> GroundTruth:
         }
     )
     contact = meta.pop("contact", {})
-    return GroundTruth(
-        doll=doll,
-        pose=pose,
-        world_polygons=forward_kinematics(doll, pose),
-        world_pivots=world_pivots(doll, pose),
-        contact={k: np.asarray(v, bool) for k, v in contact.items()},
-        meta=meta,
-    )
+    return truth_of(doll, pose, contact, meta)
 
 
 # figure share one (the bvh doll has 11: with 10, its near forearm got the torso's orange and lay
