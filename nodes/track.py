@@ -1135,6 +1135,12 @@ class Tracker:
                     f"part {s.name!r}: lost at frame {self.start + s.lost_since} and not found "
                     "again by the clip's end"
                 )
+        for s in self.parts.values():
+            since = self.lost[s.name][self.reference_row[s.name] :]
+            lost, total = int(np.sum(since)), len(since)
+            advice = lost_part_advice(s.name, lost, total, len(s.ref_points), self.params)
+            if advice:
+                events.append(advice)
         return PartTracks(
             names=list(self.names),
             reference={k: self.parts[k].polygon.copy() for k in self.names},
@@ -1149,6 +1155,36 @@ class Tracker:
             meta={"events": events, "carried_by": dict(self.carried_by)},
             reference_frame={k: r for k, r in self.reference_row.items() if r},
         )
+
+
+FEW_POINTS = 30  # a part with fewer textured points than this on its first frame has little texture
+
+
+def lost_part_advice(
+    name: str, lost: int, total: int, points: int, params: TrackParams
+) -> str | None:
+    """What to try for a part lost on more than half of its ``total`` frames (None otherwise):
+    the settings the real clips needed (docs/tracking.md "Real footage"), with their values now.
+    ``points``: its textured points on the frame it is outlined on."""
+    if total < 2 or lost <= total / 2:
+        return None
+    p = params
+    texture = (
+        f"it has {points} textured points: lower min_corners ({p.min_corners}), corner_quality "
+        f"({p.corner_quality:g}) and min_corner_strength ({p.min_corner_strength:g}) to find "
+        "more; "
+        if points < FEW_POINTS
+        else ""
+    )
+    return (
+        f"part {name!r}: lost on {lost} of {total} frames. What helps depends on the part "
+        f'(docs/tracking.md, "Real footage"): {texture}if it moves fast, a larger window '
+        f"({p.window}) and more pyramid_levels ({p.pyramid_levels}); if its look changes as it "
+        f"moves (it spins, cloth folds, the light changes), lower track_correlation "
+        f"({p.track_correlation:g}) and recover_correlation ({p.recover_correlation:g}); a part "
+        f"whose colour stands out from the scene can follow its silhouette (silhouette: prefer; "
+        f"now {p.silhouette!r}); one hidden behind others may be brought back by track.hinged"
+    )
 
 
 def track_parts(

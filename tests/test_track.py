@@ -374,6 +374,47 @@ def test_part_leaving_the_frame_is_flagged_lost_and_recovers(tmp_path):
     assert not tracks.lost["post"].any()
 
 
+def test_lost_part_advice_names_the_settings_and_their_values():
+    from nodes.track import lost_part_advice
+
+    params = TrackParams()
+    advice = lost_part_advice("bob", 303, 305, 6, params)
+    assert advice.startswith("part 'bob': lost on 303 of 305 frames"), advice
+    for said in (
+        "6 textured points",
+        f"min_corners ({params.min_corners})",
+        f"window ({params.window})",
+        f"pyramid_levels ({params.pyramid_levels})",
+        f"track_correlation ({params.track_correlation:g})",
+        f"recover_correlation ({params.recover_correlation:g})",
+        "silhouette: prefer; now 'off'",
+    ):
+        assert said in advice, (said, advice)
+    # texture is not what it lacks with many points; found on half the frames or more: nothing
+    assert "textured points" not in lost_part_advice("bob", 303, 305, 200, params)
+    assert lost_part_advice("bob", 150, 300, 6, params) is None
+
+
+def test_part_lost_on_most_frames_gets_advice(tmp_path):
+    """A block slides out of the frame by frame ~12 and stays out: lost on most of the 40 frames,
+    and the tracker's events say what to try; the post it passes, found throughout, gets none."""
+    w, h = 320, 240
+
+    def slide(t: int):
+        return rotation_about([230, 120], 0.0, (min(160.0, 14.0 * t), 0.0))
+
+    parts = [
+        ClipPart("block", rect(200, 90, 260, 150), slide),
+        ClipPart("post", rect(40, 40, 100, 200), lambda t: slide(0)),
+    ]
+    video, contours, _truth = render_clip(tmp_path / "out.mp4", parts, 40, (w, h))
+    tracks = track_parts(video.frames(), contours.parts, TrackParams(), fps=video.fps)
+    lost = int(tracks.lost["block"].sum())
+    assert lost > 20, lost
+    advice = [e for e in tracks.meta["events"] if "What helps" in e]
+    assert len(advice) == 1 and advice[0].startswith(f"part 'block': lost on {lost} of 40"), advice
+
+
 # --- bad input ------------------------------------------------------------------------------------
 def test_outline_with_no_texture_is_an_error(tmp_path):
     parts = [
