@@ -154,6 +154,17 @@ def acceleration_windows(accel: np.ndarray, threshold: float, min_frames: int) -
     return [(int(a), int(b)) for a, b in zip(starts, ends, strict=True) if b - a >= min_frames]
 
 
+def window_threshold(theta: np.ndarray, fps: float, params: AnticipationParams) -> float:
+    """The highest ``accel_threshold`` (rad/s^2 for angles) at which ``theta`` has a window:
+    the largest |theta''| held for ``min_frames`` consecutive frames; 0 for a clip too short."""
+    if len(theta) < 5:
+        return 0.0
+    accel = np.abs(derivatives(np.asarray(theta, np.float64), fps, params.derivative_window)[1])
+    k = min(params.min_frames, len(accel))
+    held = np.lib.stride_tricks.sliding_window_view(accel, k).min(axis=1)
+    return float(held.max())
+
+
 def hermite(
     t_knots: np.ndarray,
     v: np.ndarray,
@@ -350,6 +361,14 @@ def run_anticipation(ctx, params: AnticipationParams, pose):
             raise NodeError(f"column {name!r}: {len(pose)} frames, anticipation needs at least 5")
         values[:, j], windows = anticipate(pose.values[:, j], pose.fps, params)
         items.extend(window_record(name, w) for w in windows)
+        if not windows:
+            highest = window_threshold(pose.values[:, j], pose.fps, params)
+            ctx.log(
+                f"column {name!r}: no anticipation window: |acceleration| stays above "
+                f"{highest:.3g} for {params.min_frames} frames at most, under accel_threshold "
+                f"{params.accel_threshold:g}; a threshold below {highest:.3g} finds its sharpest "
+                "change of motion"
+            )
         ctx.progress(i + 1, len(columns), name)
     ctx.log(
         f"{sum('skipped' not in e for e in items)} anticipation windows on {len(columns)} columns"

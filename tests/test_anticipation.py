@@ -130,6 +130,27 @@ def test_calm_signal_is_unchanged() -> None:
     assert np.array_equal(out, theta)
 
 
+def test_calm_column_says_which_threshold_finds_a_window() -> None:
+    """A swing too calm for the threshold: the node says the highest threshold that gives a
+    window (window_threshold), and just below it anticipation finds one, just above none."""
+    from nodes.anticipation import window_threshold
+
+    t = np.arange(200) / FPS
+    theta = 0.05 * np.sin(2 * np.pi * t / 2.0)  # |theta''| <= 0.49 rad/s^2
+    pose = PoseTrajectory(["root.x", "root.y", "bob.theta"], np.c_[0 * t, 0 * t, theta], FPS)
+    logs: list[str] = []
+    ctx = types.SimpleNamespace(node_id="a", progress=lambda *a, **k: None, log=logs.append)
+    params = AnticipationParams()
+    run_anticipation(ctx, params, pose)
+    highest = window_threshold(theta, FPS, params)
+    assert 0.4 < highest < 0.5, highest
+    said = [m for m in logs if m.startswith("column 'bob.theta': no anticipation window")]
+    assert len(said) == 1 and f"{highest:.3g}" in said[0], logs
+    below = anticipate(theta, FPS, params.model_copy(update={"accel_threshold": 0.99 * highest}))
+    above = anticipate(theta, FPS, params.model_copy(update={"accel_threshold": 1.01 * highest}))
+    assert len(below[1]) >= 1 and above[1] == []
+
+
 def test_metronome_truth_and_node_events() -> None:
     from nodes.synth import SynthParams, figure_truth
 
