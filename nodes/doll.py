@@ -279,7 +279,12 @@ def build_doll(
             parents = spanning_parents(names, accepted, root)
         except NodeError as exc:
             why = "; ".join(pivots.messages[:12])
-            raise NodeError(f"{exc}: {why}" if why else str(exc)) from None
+            remedy = (
+                ". To go on: unjoined: drop keeps the root's group (root auto: the largest); "
+                "track.hinged between pivot.detect and doll.build re-fits parts lost behind others "
+                "as turns about a joint"
+            )
+            raise NodeError((f"{exc}: {why}" if why else str(exc)) + remedy) from None
         parents = hang_shared_joints(parents, part_edges, params.shared_joint_px)
     else:
         parents = {root: None}

@@ -300,8 +300,11 @@ def test_parts_without_joints_fail_with_the_groups_named():
         size=(640, 480),
     )
     graph = detect_pivots(tracks, PivotParams(world=False))
-    with pytest.raises(NodeError, match=r"separate groups \{left\}; \{right\}"):
+    with pytest.raises(NodeError, match=r"separate groups \{left\}; \{right\}") as failed:
         build_doll(tracks, graph, DollParams())
+    # ... and says how to go on
+    assert "unjoined: drop keeps the root's group" in str(failed.value), failed.value
+    assert "track.hinged between pivot.detect and doll.build" in str(failed.value)
 
 
 def test_lost_frames_interpolated_in_pose_and_reported(figure_tracks, ctx):
