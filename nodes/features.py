@@ -3,12 +3,9 @@ pyramidal Lucas-Kanade between two crops. Image coordinates (px, x right, y down
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from nodes.track import TrackParams
+from nodes.track_params import TrackParams
 
 
 def harris_corners(

@@ -392,7 +392,8 @@ def carried_polygons(
     ``frame`` by track.parts' tracker (default parameters) from the first of those frames, and
     what was left out: parts it loses on the way, or all of them where it cannot track them
     (its message)."""
-    from nodes.track import TrackParams, track_parts
+    from nodes.track import track_parts
+    from nodes.track_params import TrackParams
 
     start = min(fitted_on.values())
     rows = {n: f - start for n, f in fitted_on.items() if f > start}

@@ -22,10 +22,8 @@ kept, as grey images.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
 from nodes.crops import bbox, inside, raster
@@ -41,6 +39,7 @@ from nodes.features import harris_corners, lucas_kanade, reference_points
 from nodes.geometry import polygon_area, polygon_iou
 from nodes.kalman import PoseKalman
 from nodes.parallel import prefetch
+from nodes.redetect import redetect
 from nodes.rigid import (
     apply,
     compose,
@@ -50,246 +49,8 @@ from nodes.rigid import (
     similarity_params,
 )
 from nodes.silhouette import ColourModel, colour_model, silhouette_match
+from nodes.track_params import TrackParams
 from nodes.types import Contours, PartTracks
-
-
-class TrackParams(BaseModel):
-    """Parameters of track.parts."""
-
-    max_corners: int = Field(
-        120,
-        ge=8,
-        le=2000,
-        description="Harris corners kept per part",
-        json_schema_extra={"unit": "1"},
-    )
-    corner_quality: float = Field(
-        0.005,
-        ge=1e-4,
-        le=0.5,
-        description="Harris response threshold, as a fraction of the part's strongest corner",
-        json_schema_extra={"unit": "1"},
-    )
-    min_corner_strength: float = Field(
-        5e-4,
-        ge=0.0,
-        le=1.0,
-        description="absolute floor on a corner's Shi-Tomasi strength (cv2.cornerMinEigenVal, 5x5 "
-        "block, grey scaled to [0, 1]); sensor noise on a flat region stays below 2e-4",
-        json_schema_extra={"unit": "1"},
-    )
-    corner_spacing: float = Field(
-        4.0,
-        ge=1,
-        le=50,
-        description="minimum distance between corners",
-        json_schema_extra={"unit": "px"},
-    )
-    grid_spacing: int = Field(
-        6,
-        ge=0,
-        le=100,
-        description="spacing of the textured grid points added to the corners for the refinement "
-        "against frame 0 (0: corners only)",
-        json_schema_extra={"unit": "px"},
-    )
-    max_points: int = Field(
-        160,
-        ge=8,
-        le=5000,
-        description="points per part aligned against frame 0",
-        json_schema_extra={"unit": "1"},
-    )
-    min_corners: int = Field(
-        5,
-        ge=3,
-        le=500,
-        description="a part needs this many corners or textured points on its first frame "
-        "(else: no texture to track)",
-        json_schema_extra={"unit": "1"},
-    )
-    window: int = Field(
-        13,
-        ge=5,
-        le=61,
-        description="Lucas-Kanade window side (odd)",
-        json_schema_extra={"unit": "px"},
-    )
-    pyramid_levels: int = Field(
-        3,
-        ge=0,
-        le=6,
-        description="Lucas-Kanade pyramid levels above full size",
-        json_schema_extra={"unit": "1"},
-    )
-    ransac_px: float = Field(
-        1.5,
-        ge=0.1,
-        le=20,
-        description="RANSAC inlier distance of the inter-frame similarity",
-        json_schema_extra={"unit": "px"},
-    )
-    refine_px: float = Field(
-        0.8,
-        ge=0.05,
-        le=10,
-        description="RANSAC inlier distance of the refinement against frame 0",
-        json_schema_extra={"unit": "px"},
-    )
-    refine_passes: int = Field(
-        2,
-        ge=0,
-        le=5,
-        description="warp-and-align passes against frame 0 per frame",
-        json_schema_extra={"unit": "1"},
-    )
-    allow_scale: bool = Field(
-        True,
-        description="fit similarities (rotation, uniform scale, shift); false: rigid motions",
-        json_schema_extra={"unit": "bool"},
-    )
-    margin: float = Field(
-        24.0,
-        ge=4,
-        le=400,
-        description="region-of-interest margin around a part",
-        json_schema_extra={"unit": "px"},
-    )
-    min_inliers: int = Field(
-        6,
-        ge=3,
-        le=500,
-        description="fewer inliers than this: the part is lost",
-        json_schema_extra={"unit": "1"},
-    )
-    min_inlier_fraction: float = Field(
-        0.15,
-        ge=0.0,
-        le=1.0,
-        description="inliers / usable corners below this: the part is lost",
-        json_schema_extra={"unit": "1"},
-    )
-    min_visible: float = Field(
-        0.25,
-        ge=0.0,
-        le=1.0,
-        description="fraction of the part's corners inside the frame and unoccluded; below: lost",
-        json_schema_extra={"unit": "1"},
-    )
-    min_spread: float = Field(
-        0.2,
-        ge=0.0,
-        le=1.0,
-        description="the inliers must spread (RMS about their centroid) over at least this "
-        "fraction of the part's RMS radius, or the rotation is too poorly pinned: lost",
-        json_schema_extra={"unit": "1"},
-    )
-    same_part_iou: float = Field(
-        0.85,
-        ge=0.3,
-        le=1.0,
-        description="two outlines overlapping more than this (IoU) are the same part: an error",
-        json_schema_extra={"unit": "1"},
-    )
-    max_photometric: float = Field(
-        3.0,
-        ge=1.0,
-        le=100.0,
-        description="a fit whose mean grey error exceeds this many times the part's usual error "
-        "(plus 4 grey levels) is not the part: lost",
-        json_schema_extra={"unit": "1"},
-    )
-    search_px_per_frame: float = Field(
-        8.0,
-        ge=0,
-        le=500,
-        description="a lost part is searched within margin + this x frames lost of its prediction",
-        json_schema_extra={"unit": "px/frame"},
-    )
-    track_correlation: float = Field(
-        0.5,
-        ge=-1.0,
-        le=1.0,
-        description="below this correlation of warped reference and pixels the part is lost",
-        json_schema_extra={"unit": "1"},
-    )
-    recover_correlation: float = Field(
-        0.7,
-        ge=0.0,
-        le=1.0,
-        description="a lost part is found again only where its warped reference correlates "
-        "this well "
-        "(zero-mean normalised cross-correlation) with the pixels",
-        json_schema_extra={"unit": "1"},
-    )
-    refresh_below: float = Field(
-        0.45,
-        ge=0.0,
-        le=1.0,
-        description="re-anchor a part's reference appearance when its inlier fraction falls below "
-        "this x its first-frames value while it still clearly matches, on at least 2 x "
-        "min_inliers inliers (0: never)",
-        json_schema_extra={"unit": "1"},
-    )
-    jump_px: float = Field(
-        4.0,
-        gt=0,
-        le=500,
-        description="a result this far from the Kalman prediction is cross-checked against it",
-        json_schema_extra={"unit": "px"},
-    )
-    kalman_jerk: float = Field(
-        2.0,
-        gt=0,
-        le=1000,
-        description="Kalman process noise: std of the jerk of the centroid",
-        json_schema_extra={"unit": "px/frame^3"},
-    )
-    kalman_measurement: float = Field(
-        0.3,
-        gt=0,
-        le=100,
-        description="Kalman measurement noise of the centroid",
-        json_schema_extra={"unit": "px"},
-    )
-    min_overlap: int = Field(
-        40,
-        ge=1,
-        le=100000,
-        description="overlap between two parts needed before their depth order is voted on",
-        json_schema_extra={"unit": "px^2"},
-    )
-    silhouette: Literal["off", "fallback", "prefer"] = Field(
-        "off",
-        description="follow a part by its colour silhouette (its frame-0 hue-saturation "
-        "back-projection, against the scene's colours, template-matched near the prediction: a "
-        "translation, rotation and scale carried; lost when that fails too): 'fallback' where its "
-        "appearance does not match, 'prefer' wherever the silhouette matches (a part whose "
-        "texture is unreliable, such as a ball spinning on its string)",
-    )
-    silhouette_score: float = Field(
-        0.5,
-        ge=0.0,
-        le=1.0,
-        description="a silhouette match needs this fraction of the part's frame-0 back-projection "
-        "score inside its outline",
-        json_schema_extra={"unit": "1"},
-    )
-    silhouette_jump_px: float = Field(
-        10.0,
-        gt=0,
-        le=500,
-        description="a silhouette match this far from the Kalman prediction is not taken: lost",
-        json_schema_extra={"unit": "px"},
-    )
-    threads: int = Field(
-        1,
-        ge=0,
-        le=64,
-        description="OpenCV threads while tracking (0: OpenCV's default); restored afterwards",
-        json_schema_extra={"unit": "1"},
-    )
-
 
 # silhouette tracking (TrackParams.silhouette): a silhouette fit's centroid is noisier than an
 # appearance fit's; its Kalman update uses this x the measurement noise (measured on
@@ -1010,60 +771,22 @@ class Tracker:
         return Fit(A, n_inl, n_used, resid, photo, visible, zncc, tracked, spread)
 
     def _search(self, state: PartState, gray: np.ndarray, A_pred: np.ndarray) -> list[np.ndarray]:
-        """Re-detection of a lost part around its predicted position.
-
-        Its own frame-0 pixels, at the predicted rotation and +-12, +-24 degrees from it, are
-        matched (masked mean squared difference, on a reduced image) over a window that grows with
-        the time it has been lost. Returns the two best placements.
-        """
-        import cv2
-
+        """Re-detection of a lost part around its predicted position (``redetect``), over a
+        window that grows with the time it has been lost."""
         ref_mask, box0, _pts = self._reference_mask(state)
         frames_lost = self.frame - state.lost_since + 1
         radius = self.params.margin + self.params.search_px_per_frame * frames_lost
-        centre_now = apply(A_pred, state.centre)
-        scored = []
-        for degrees in (0.0, 12.0, -12.0, 24.0, -24.0):
-            theta = np.deg2rad(degrees)
-            c, sn = np.cos(theta), np.sin(theta)
-            turn = np.array([[c, -sn, 0.0], [sn, c, 0.0]])
-            turn[:, 2] = centre_now - turn[:, :2] @ centre_now
-            A = compose(turn, A_pred)
-            poly = apply(A, state.polygon)
-            lo = np.floor(poly.min(0))
-            tw, th = (np.ceil(poly.max(0) - lo).astype(int) + 1).tolist()
-            if tw < 8 or th < 8:
-                continue
-            x0, y0, x1, y1 = bbox(poly, radius, self.size)
-            if x1 - x0 <= tw or y1 - y0 <= th:
-                continue
-            scale = 1.0 if min(tw, th) < 24 else 0.5 if min(tw, th) < 48 else 0.25
-            A_t = A.copy()
-            A_t[:, 2] -= lo
-            templ = cv2.warpAffine(state.ref_image, A_t, (tw, th))
-            A_m = A_t.copy()
-            A_m[:, 2] += A[:, :2] @ np.array(box0[:2], np.float64)
-            tmask = cv2.warpAffine(ref_mask, A_m, (tw, th), flags=cv2.INTER_NEAREST)
-            if scale != 1.0:
-                templ, tmask = (
-                    cv2.resize(im, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-                    for im in (templ, tmask)
-                )
-                area = cv2.resize(
-                    gray[y0:y1, x0:x1], None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA
-                )
-            else:
-                area = gray[y0:y1, x0:x1]
-            n_mask = np.count_nonzero(tmask)
-            if templ.shape[0] >= area.shape[0] or templ.shape[1] >= area.shape[1] or n_mask < 9:
-                continue
-            res = cv2.matchTemplate(area, templ, cv2.TM_SQDIFF, mask=tmask)
-            min_val, _maxv, min_loc, _maxloc = cv2.minMaxLoc(res)
-            found = A.copy()
-            found[:, 2] += np.array(min_loc, float) / scale + [x0, y0] - lo
-            scored.append((min_val / n_mask, found))
-        scored.sort(key=lambda item: item[0])
-        return [A for _score, A in scored[:2]]
+        return redetect(
+            gray,
+            state.ref_image,
+            ref_mask,
+            box0,
+            state.polygon,
+            state.centre,
+            A_pred,
+            radius,
+            self.size,
+        )
 
     def _vote_depth(self, gray: np.ndarray, current: dict[str, np.ndarray]) -> None:
         """Where two found parts overlap, the one whose warped reference matches is in front
