@@ -26,7 +26,8 @@ from codec_noise import encoder_threads  # noqa: E402
 from test_track import bvh_walker_tracks, errors, rms  # noqa: E402
 
 from nodes.hinge import HingeParams, hinge_parts  # noqa: E402
-from nodes.pivots import PivotParams, detect_pivots  # noqa: E402
+from nodes.pivot_params import PivotParams  # noqa: E402
+from nodes.pivots import detect_pivots  # noqa: E402
 
 FAR = ("thigh_L", "shin_L", "foot_L", "upper_arm_L", "forearm_L")
 

@@ -27,7 +27,8 @@ from doll_truth import child_length, truth_and_tracks  # noqa: E402
 
 from nodes.doll import DollParams, build_doll  # noqa: E402
 from nodes.kinematics import world_pivots  # noqa: E402
-from nodes.pivots import PivotParams, detect_pivots  # noqa: E402
+from nodes.pivot_params import PivotParams  # noqa: E402
+from nodes.pivots import detect_pivots  # noqa: E402
 
 FIGURES = ["metronome", "pendulum", "contraption", "lamp", "walker"]
 

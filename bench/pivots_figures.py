@@ -27,7 +27,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 from doll_truth import truth_and_tracks  # noqa: E402
 
 from nodes.doll import DollParams, build_doll, doll_exchange  # noqa: E402
-from nodes.pivots import PivotParams, detect_pivots, interior_points, pivot_svd_role  # noqa: E402
+from nodes.pivot_estimators import pivot_svd_role  # noqa: E402
+from nodes.pivot_params import PivotParams  # noqa: E402
+from nodes.pivots import detect_pivots, interior_points  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 

@@ -31,7 +31,8 @@ def main() -> None:
     from nodes.deform import DeformParams, run_deform
     from nodes.doll import DollParams, run_doll_build
     from nodes.kinematics import forward_kinematics
-    from nodes.pivots import PivotParams, run_pivot_detect
+    from nodes.pivot_params import PivotParams
+    from nodes.pivots import run_pivot_detect
     from nodes.render import contact_sheet, render_clip
     from nodes.snake import run_snake_fit
     from nodes.snake_params import SnakeParams

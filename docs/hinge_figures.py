@@ -21,7 +21,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from nodes.hinge import HingeParams, hinge_parts  # noqa: E402
-from nodes.pivots import PivotParams, detect_pivots  # noqa: E402
+from nodes.pivot_params import PivotParams  # noqa: E402
+from nodes.pivots import detect_pivots  # noqa: E402
 from nodes.synth import SynthParams, synthesize  # noqa: E402
 from nodes.track import TrackParams, track_parts  # noqa: E402
 from nodes.transforms import apply_transforms  # noqa: E402

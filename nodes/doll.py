@@ -43,9 +43,10 @@ from nodes.depth_cues import MIN_VOTE_MARGIN, depth_graph
 from nodes.doll_fit import fit_pose
 from nodes.geometry import overlap_area, polygon_area, polygon_centroid
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
-from nodes.pivots import WORLD, arc_angles, centroid_path, tracked_frames
+from nodes.pivots import tracked_frames
 from nodes.transforms import apply_transforms, transform_angles
-from nodes.types import PartTracks, PivotGraph
+from nodes.types import WORLD, PartTracks, PivotGraph
+from nodes.world_pivot import arc_angles, centroid_path
 
 
 class DollParams(BaseModel):

@@ -15,9 +15,9 @@ from nodes.hinge_joints import joint_candidates, overlap_centre, with_hinge_edge
 from nodes.hinge_samples import blurred_grey, covered, possibly_nearer
 from nodes.hinge_score import hinge_fits, off_joint
 from nodes.hinge_types import Candidate, HingeParams, Refit
-from nodes.pivots import WORLD, polygons_touch
+from nodes.pivots import polygons_touch
 from nodes.transforms import transform_angles
-from nodes.types import PartTracks
+from nodes.types import WORLD, PartTracks
 
 
 def chain_candidates(

@@ -11,9 +11,10 @@ import numpy as np
 
 from nodes.hinge_score import evaluate_candidates, solve_candidate
 from nodes.hinge_types import Candidate, HingeParams
-from nodes.pivots import WORLD, pivot_global, signed_distance
+from nodes.pivot_estimators import pivot_global
+from nodes.pivots import signed_distance
 from nodes.transforms import apply_transforms, transform_angles
-from nodes.types import PartTracks
+from nodes.types import WORLD, PartTracks
 
 
 def motion_joint(

@@ -96,6 +96,9 @@ class PartTracks:
         return next(iter(self.transforms.values())).shape[0]
 
 
+WORLD = "world"  # the pseudo-part in PivotGraph edges: a pivot fixed in the image
+
+
 @dataclass
 class PivotGraph:
     """Candidate joints between parts (and the pseudo-part ``world``), one edge per pair.

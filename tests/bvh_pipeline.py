@@ -10,7 +10,8 @@ from nodes.doll import DollParams, build_doll
 from nodes.geometry import polygon_iou
 from nodes.hinge import HingeParams, hinge_parts
 from nodes.outline_motion import RefineParams, refine_outlines
-from nodes.pivots import PivotParams, detect_pivots
+from nodes.pivot_params import PivotParams
+from nodes.pivots import detect_pivots
 from nodes.snake import run_snake_fit
 from nodes.snake_geometry import visible_fractions
 from nodes.snake_params import SnakeParams

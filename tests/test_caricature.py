@@ -162,7 +162,8 @@ def test_root_plant_needs_a_doll_rooted_at_its_trunk() -> None:
 
     from engine.registry import NodeError
     from nodes.doll import DollParams, build_doll
-    from nodes.pivots import PivotParams, detect_pivots
+    from nodes.pivot_params import PivotParams
+    from nodes.pivots import detect_pivots
 
     _truth, tracks = truth_and_tracks("walker", frames=60, noise_px=0.3)
     doll, pose, _ = build_doll(

@@ -25,7 +25,8 @@ from nodes.doll import (
     run_doll_save,
 )
 from nodes.kinematics import forward_kinematics, world_pivots
-from nodes.pivots import PivotParams, detect_pivots
+from nodes.pivot_params import PivotParams
+from nodes.pivots import detect_pivots
 from nodes.types import PartTracks
 
 FIGURES = ["metronome", "pendulum", "contraption", "lamp", "walker"]

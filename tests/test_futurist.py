@@ -96,7 +96,8 @@ def test_limbs_do_not_depend_on_the_dolls_root() -> None:
 
     from nodes.doll import DollParams, build_doll
     from nodes.futurist import limb_chain
-    from nodes.pivots import PivotParams, detect_pivots
+    from nodes.pivot_params import PivotParams
+    from nodes.pivots import detect_pivots
 
     _truth, tracks = truth_and_tracks("walker", frames=60, noise_px=0.3)
     graph = detect_pivots(tracks, PivotParams())

@@ -15,7 +15,8 @@ from nodes.hinge_samples import cached_greys, reference_samples
 from nodes.hinge_score import unreachable_from_fits
 from nodes.hinge_slack import joint_from_motions, slack_pose
 from nodes.hinge_types import HingeParams, Refit
-from nodes.pivots import PivotParams, detect_pivots
+from nodes.pivot_params import PivotParams
+from nodes.pivots import detect_pivots
 from nodes.synth import synthesize
 from nodes.track import TrackParams, track_parts
 from nodes.transforms import apply_transforms, transform_angles

@@ -16,17 +16,11 @@ import pytest
 from doll_truth import child_length, truth_and_tracks
 
 from nodes.kinematics import rotation
-from nodes.pivots import (
-    WORLD,
-    PivotParams,
-    detect_pivots,
-    fixed_points_svd,
-    pivot_global,
-    run_pivot_detect,
-    signed_distance,
-)
+from nodes.pivot_estimators import fixed_points_svd, pivot_global
+from nodes.pivot_params import PivotParams
+from nodes.pivots import detect_pivots, run_pivot_detect, signed_distance
 from nodes.transforms import apply_transforms, compose_transforms
-from nodes.types import PartTracks
+from nodes.types import WORLD, PartTracks
 
 FIGURES = ["metronome", "pendulum", "contraption", "lamp", "walker"]
 
@@ -243,7 +237,7 @@ def test_module_does_not_load_heavy_libraries():
 # --- world pivots from the arc of the centroid --------------------------------------------------
 def test_fit_circle_on_a_short_noisy_arc():
     """A 20 deg arc of a 1500 px circle (the real bauble's geometry), 1 px noise."""
-    from nodes.pivots import fit_circle
+    from nodes.world_pivot import fit_circle
 
     rng = np.random.default_rng(7)
     centre, radius = np.array([330.0, -1300.0]), 1500.0

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
-from nodes.pivots import PivotParams, detect_pivots
+from nodes.pivot_params import PivotParams
+from nodes.pivots import detect_pivots
 
 DATA = Path(__file__).parent / "data"
 

@@ -62,7 +62,8 @@ def recover(
 ):
     """The chain from the outlines' frame (the contours JSON's "frame") for ``frames`` frames;
     ``fit`` False: the outlines are used as the polygons, without snake.fit."""
-    from nodes.pivots import PivotParams, detect_pivots
+    from nodes.pivot_params import PivotParams
+    from nodes.pivots import detect_pivots
     from nodes.track import TrackParams, track_parts
 
     contours = load_contours(DATA / f"{clip}.{outlines}.json")
