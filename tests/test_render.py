@@ -10,7 +10,9 @@ import pytest
 from engine.registry import NodeError
 from nodes.background import dilate, extract_sprites, fill_polygons, plate_from_polygons
 from nodes.kinematics import forward_kinematics, world_points
-from nodes.render import PartDeformation, RenderParams, render_clip, run_render
+from nodes.render import render_clip, run_render
+from nodes.render_params import RenderParams
+from nodes.render_sprites import PartDeformation
 from nodes.types import Deformation, Image, Overlay, Sprites
 from nodes.video import Video, probe
 from tests.render_clip import SENTINEL_BGR, make_clip
@@ -161,7 +163,7 @@ def test_strokes_are_hidden_by_nearer_parts_only(clip, tmp_path):
 
 
 def test_stroke_width_and_alpha_follow_the_points(tmp_path):
-    from nodes.render import Stroke, stroke_coverage
+    from nodes.render_strokes import Stroke, stroke_coverage
 
     pts = np.array([[10.0, 20.0], [110.0, 20.0]])
     s = Stroke(pts, np.array([2.0, 10.0]), np.array([1.0, 0.5]), np.zeros(3), False, 0)
@@ -316,7 +318,7 @@ def test_moved_part_keeps_the_footages_light_with_live_texture(tmp_path):
     """Flickering light: a moved part drawn from the current frame's own pixels follows the
     flicker; drawn from the sprite (one frame's light) it would not."""
     from nodes.kinematics import world_points
-    from nodes.render import CompositeSettings
+    from nodes.render_frame import CompositeSettings
     from nodes.video import VideoWriter
     from tests.render_clip import background, render_truth_frame, swing_pose, two_part_doll
 
