@@ -64,6 +64,35 @@ def _deformed_local(pf: PartFrame, x0: int, y0: int, w: int, h: int) -> np.ndarr
     return pf.deformation.inverse((grid - pf.t_new) @ pf.R_new)  # R^T (p - t), then undeform
 
 
+def _affine_rgba(image: np.ndarray, M: np.ndarray, w: int, h: int) -> np.ndarray:
+    """``image`` (BGRA) under the 2x3 map ``M`` into a (h, w) box, bilinear, transparent outside."""
+    import cv2
+
+    return cv2.warpAffine(
+        image,
+        M,
+        (w, h),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(0, 0, 0, 0),
+    )
+
+
+def _remap_rgba(image: np.ndarray, maps: np.ndarray) -> np.ndarray:
+    """``image`` (BGRA) sampled at ``maps`` ((h, w, 2) float32 x, y), bilinear, transparent
+    outside."""
+    import cv2
+
+    return cv2.remap(
+        image,
+        maps[..., 0],
+        maps[..., 1],
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=(0, 0, 0, 0),
+    )
+
+
 def _warp_sprite(
     sprite: PreparedSprite,
     pf: PartFrame,
@@ -74,31 +103,16 @@ def _warp_sprite(
     local: np.ndarray | None = None,
 ) -> np.ndarray:
     """The part's premultiplied BGRA at its new pose in the box at (x0, y0), float32 (h, w, 4)."""
-    import cv2
 
     if pf.deformation is None:
         M = np.empty((2, 3))
         M[:, :2] = pf.R_new
         M[:, 2] = pf.t_new - pf.R_new @ sprite.origin - (x0, y0)
-        return cv2.warpAffine(
-            sprite.premul,
-            M,
-            (w, h),
-            flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=(0, 0, 0, 0),
-        )
+        return _affine_rgba(sprite.premul, M, w, h)
     if local is None:
         local = _deformed_local(pf, x0, y0, w, h)
     maps = (local + sprite.origin).astype(np.float32)
-    return cv2.remap(
-        sprite.premul,
-        maps[..., 0],
-        maps[..., 1],
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=(0, 0, 0, 0),
-    )
+    return _remap_rgba(sprite.premul, maps)
 
 
 def _live_layer(
@@ -118,7 +132,6 @@ def _live_layer(
     visible in the source, that visibility in the alpha channel. Returns it warped into the box at
     (x0, y0) of the new pose, float32 (h, w, 4).
     """
-    import cv2
 
     ox, oy = roi_origin
     if pf.deformation is None:
@@ -126,25 +139,11 @@ def _live_layer(
         M = np.empty((2, 3))
         M[:, :2] = A
         M[:, 2] = A @ (ox, oy) + pf.t_new - A @ pf.t_src - (x0, y0)
-        return cv2.warpAffine(
-            src_rgba,
-            M,
-            (w, h),
-            flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=(0, 0, 0, 0),
-        )
+        return _affine_rgba(src_rgba, M, w, h)
     if local is None:
         local = _deformed_local(pf, x0, y0, w, h)
     maps = (local @ pf.R_src.T + pf.t_src - (ox, oy)).astype(np.float32)
-    return cv2.remap(
-        src_rgba,
-        maps[..., 0],
-        maps[..., 1],
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=(0, 0, 0, 0),
-    )
+    return _remap_rgba(src_rgba, maps)
 
 
 def _soft_hole(
