@@ -20,6 +20,7 @@ NODE_MODULES = [
     "nodes.caricature",
     "nodes.gait",
     "nodes.plot",
+    "nodes.plot_tracks",
     "nodes.background",
     "nodes.render",
     "nodes.augment",

@@ -1,5 +1,6 @@
 # What `make demo` runs: a synthetic metronome -> recovered doll -> anticipation, drag bending and
-# streak-lines -> MP4, side-by-side MP4 and contact sheet under out/demo/.
+# streak-lines -> MP4, side-by-side MP4 and contact sheet under out/demo/, with a sheet of what was
+# tracked (the rough outlines, the tracked polygons, the pivots) to look at first.
 pipeline: demo
 nodes:
   clip:     {type: synth.figure, params: {figure: metronome, frames: 150, seed: 1, noise_sigma: 3}}
@@ -8,6 +9,9 @@ nodes:
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   refine:   {type: snake.refine, inputs: {video: clip.video, tracks: track}}
   doll:     {type: doll.build, inputs: {tracks: refine, pivots: pivots}}
+  tracked:  {type: plot.tracks, inputs: {video: clip.video, tracks: refine, pivots: pivots,
+                                         contours: clip.contours},
+             params: {path: ../out/demo/tracks.png}}
   snap:     {type: cue.anticipation, preset: snappy, inputs: {pose: doll.pose}}
   bend:     {type: cue.deform, params: {bend_gain: 0.01, max_bend: 0.2}, inputs: {doll: doll.doll, pose: snap.pose}}
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: snap.pose}}
