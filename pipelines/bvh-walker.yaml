@@ -24,5 +24,7 @@ nodes:
   refine:   {type: snake.refine, inputs: {video: clip.video, tracks: hinged.tracks}}
   doll:     {type: doll.build, inputs: {tracks: refine, pivots: hinged.pivots},
              params: {unjoined: drop}}
+  tracked:  {type: plot.tracks, inputs: {video: clip.video, tracks: refine, pivots: hinged.pivots},
+             params: {path: ../out/bvh-walker/tracks.png}}
   save:     {type: doll.save, inputs: {doll: doll.doll, pose: doll.pose},
              params: {path: ../out/bvh-walker/doll.json}}

@@ -17,6 +17,8 @@ nodes:
              max_photometric: 6.0}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}
+  tracked:  {type: plot.tracks, inputs: {video: clip, tracks: track, contours: outline},
+             params: {path: ../out/metronome/tracks.png}}
   # the bauble swings slowly (|theta''| peaks near 1.2 rad/s^2 at the turning points; the default
   # threshold, 10, suits the synthetic metronome): windows where it exceeds 0.5 (every turning point of the damped swing)
   windup:   {type: cue.anticipation, preset: windup, inputs: {pose: doll.pose},

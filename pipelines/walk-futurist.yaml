@@ -27,6 +27,9 @@ nodes:
   hinged:   {type: track.hinged, inputs: {video: clip, tracks: track, pivots: pivots}}
   doll:     {type: doll.build, inputs: {tracks: hinged.tracks, pivots: hinged.pivots},
              params: {root: shin_near, unjoined: drop}}
+  # what was tracked (green) or lost (red), and the joints: look here before the still
+  tracked:  {type: plot.tracks, inputs: {video: clip, tracks: hinged.tracks, pivots: hinged.pivots},
+             params: {path: ../out/walk-futurist/tracks.png}}
   phases:   {type: gait.phases, inputs: {pose: doll.pose, doll: doll.doll}}
   still:
     type: futurist.still
