@@ -4,9 +4,9 @@ Tiles evenly spaced over the tracked frames (the first and the last included): e
 polygon at its pose, green where it was found and red where it was lost (the coasting
 prediction, or track.hinged's guess left lost), its name on the first tile; the accepted pivots
 (``pivots``, optional) as white crosses where the parts carry them; the outlines (``contours``,
-optional, e.g. the rough outlines before snake.fit) in yellow on the tile of their frame. Tiles
-are cropped to the box every part spans over the clip and scaled to ``tile_width_px``.
-Coordinates: image px of the tracks' clip (x right, y down).
+optional, e.g. the rough outlines before snake.fit) in yellow on the tile of the frame each was
+drawn on (a tile is added for it). Tiles are cropped to the box the parts span on the frames they
+were found on, and scaled to ``tile_width_px``. Coordinates: image px of the tracks' clip (x right, y down).
 """
 
 from __future__ import annotations
@@ -143,19 +143,18 @@ def tracks_sheet(
     """The contact sheet (BGR uint8) of ``tracks`` over ``video``'s frames (module doc)."""
     rows = tile_rows(len(tracks), params.frames)
     box = crop_box(tracks, params.margin_px, params.crop)
-    outline_row = None if contours is None else int(contours.frame) - tracks.start_frame
-    if outline_row is not None and 0 <= outline_row < len(tracks) and outline_row not in rows:
-        rows = sorted(rows + [outline_row])
+    # each outline on the row of the frame it was drawn on (a part outlined later: its own)
+    outlines: dict[int, dict[str, np.ndarray]] = {}
+    for name, polygon in contours.parts.items() if contours is not None else ():
+        row = contours.frame_of(name) - tracks.start_frame
+        if 0 <= row < len(tracks):
+            outlines.setdefault(row, {})[name] = np.asarray(polygon, float)
+    rows = sorted(set(rows) | set(outlines))
     tiles = []
     for i, row in enumerate(rows):
         frame = video.frame(tracks.start_frame + row)
-        outlines = (
-            {n: np.asarray(p, float) for n, p in contours.parts.items()}
-            if contours is not None and row == outline_row
-            else None
-        )
         tile = draw_tile(
-            frame, row, tracks, box, params.tile_width_px, pivots, outlines, names=i == 0
+            frame, row, tracks, box, params.tile_width_px, pivots, outlines.get(row), names=i == 0
         )
         tiles.append((tracks.start_frame + row, tile))
     return contact_sheet(tiles, params.columns)

@@ -74,6 +74,36 @@ def test_sheet_draws_each_part_where_tracked_found_green_lost_red(tmp_path, ctx)
     assert [tracks.lost["beater"][r] for r in rows] == [False, False, True, True]
 
 
+def test_each_outline_on_the_frame_it_was_drawn_on(tmp_path, ctx) -> None:
+    """An outline drawn on a later frame (part_frames) gets a tile of its own frame, and is drawn
+    in yellow there; the others on the outlines' frame."""
+    from nodes.types import Contours
+
+    video, contours, _truth = render_clip(tmp_path / "m.mp4", metronome_parts(), 12)
+    tracks = track_parts(video.frames(), contours.parts, TrackParams(), fps=video.fps)
+    drawn = {n: np.asarray(p, float) + 3.0 for n, p in contours.parts.items()}  # off the parts
+    later = Contours(drawn, frame=0, part_frames={"beater": 5})
+    params = TrackPlotParams(frames=2, columns=3, tile_width_px=240)
+    image = run_plot_tracks(ctx, params, video, tracks, contours=later)["image"].pixels
+    x0, y0, x1, y1 = crop_box(tracks, params.margin_px, True)
+    scale = params.tile_width_px / (x1 - x0)
+    # rows 0 and 11, and 5 for the beater: three tiles in one row
+    assert image.shape[1] == GAP + 3 * (params.tile_width_px + GAP), image.shape
+    for name, k in (("base", 0), ("beater", 1)):
+        poly = drawn[name]
+        mids = 0.5 * (poly + np.roll(poly, -1, axis=0))
+        ox, oy = GAP + k * (params.tile_width_px + GAP), GAP
+        hits = [image_is_yellow(image, x, y) for x, y in (mids - (x0, y0)) * scale + (ox, oy)]
+        assert all(hits), (name, hits)
+
+
+def image_is_yellow(sheet: np.ndarray, x: float, y: float) -> bool:
+    """Whether a pixel within 1 px of (x, y) is yellow (BGR: green and red high, blue low)."""
+    xi, yi = int(round(x)), int(round(y))
+    patch = sheet[yi - 1 : yi + 2, xi - 1 : xi + 2].astype(int)
+    return bool(((patch[..., 1] > 150) & (patch[..., 2] > 150) & (patch[..., 0] < 90)).any())
+
+
 def test_tracks_of_another_clip_are_an_error(tmp_path, ctx) -> None:
     video, contours, _ = render_clip(tmp_path / "m.mp4", metronome_parts(), 6)
     tracks = track_parts(video.frames(), contours.parts, TrackParams(), fps=video.fps)
