@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, OutputFile, node
 from nodes.kinematics import Doll, PoseTrajectory, forward_kinematics, limb_parts
+from nodes.png import write_png
 from nodes.types import Events, Image
 
 BGR = tuple[float, float, float]
@@ -805,18 +806,5 @@ def run_futurist(
         f"futurist: {summary['hulls']} hulls, {summary['streaks']} streaks; {summary['source']}"
     )
     if params.path:
-        write_png(params.path, pixels)
+        write_png(params.path, pixels, "futurist.still")
     return {"image": Image(pixels)}
-
-
-def write_png(path: str, pixels: np.ndarray) -> None:
-    """Write a PNG atomically (temp file beside it, then rename)."""
-    import cv2
-
-    from engine.fsutil import atomic_output
-
-    ok, buf = cv2.imencode(".png", pixels)
-    if not ok:
-        raise NodeError(f"{path}: cannot encode the still as PNG")
-    with atomic_output(path) as tmp:
-        tmp.write_bytes(buf.tobytes())

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.fsutil import atomic_output
 from engine.registry import NodeError, OutputFile, node
+from nodes.png import write_png
 
 
 class PlotParams(BaseModel):
@@ -152,13 +152,10 @@ def render_pose_plot(
 )
 def run_plot_pose(ctx, params: PlotParams, pose, after=None, events=None):
     """Before/after curves of pose columns with windows, landmarks, turning points and phases."""
-    import cv2
 
     from nodes.types import Image
 
     pixels = render_pose_plot(pose, after, events, params)
     if params.path:
-        with atomic_output(params.path) as tmp:
-            if not cv2.imwrite(str(tmp), pixels):
-                raise NodeError(f"plot.pose: cannot write PNG {params.path}")
+        write_png(params.path, pixels, "plot.pose")
     return {"image": Image(pixels)}

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.fsutil import atomic_output
 from engine.registry import NodeError, OutputFile, node
+from nodes.png import write_png
 from nodes.render import contact_sheet
 from nodes.transforms import apply_transforms
 from nodes.types import WORLD, Contours, PartTracks, PivotGraph
@@ -177,7 +177,6 @@ def run_plot_tracks(
     ctx, params: TrackPlotParams, video, tracks: PartTracks, pivots=None, contours=None
 ):
     """Contact sheet of the tracked polygons (found / lost), the pivots and the outlines."""
-    import cv2
 
     from nodes.types import Image
 
@@ -193,8 +192,6 @@ def run_plot_tracks(
         )
     pixels = tracks_sheet(video, tracks, params, pivots, contours)
     if params.path:
-        with atomic_output(params.path) as tmp:
-            if not cv2.imwrite(str(tmp), pixels):
-                raise NodeError(f"plot.tracks: cannot write PNG {params.path}")
+        write_png(params.path, pixels, "plot.tracks")
         ctx.log(f"wrote {params.path}")
     return {"image": Image(pixels)}

@@ -31,6 +31,7 @@ import numpy as np
 
 from engine.registry import NodeError, node
 from nodes.kinematics import Doll, PoseTrajectory, world_transforms
+from nodes.png import write_png
 from nodes.render_frame import (
     CompositeSettings,
     PartFrame,
@@ -329,7 +330,6 @@ def run_render(
     from the video when not wired. Writes an H.264 MP4 (and optionally a side-by-side MP4 and a
     contact-sheet PNG).
     """
-    import cv2
 
     from engine.fsutil import atomic_output
     from engine.types import hash_file
@@ -369,11 +369,9 @@ def run_render(
             shutil.move(sbs_tmp, tmp)
         ctx.log(f"wrote {params.side_by_side}")
     if params.contact_sheet and stats["thumbs"]:
-        ok, buf = cv2.imencode(".png", contact_sheet(stats["thumbs"]))
-        if not ok:
-            raise NodeError(f"contact_sheet {params.contact_sheet}: cannot encode PNG")
-        with atomic_output(params.contact_sheet) as tmp:
-            tmp.write_bytes(buf.tobytes())
+        write_png(
+            params.contact_sheet, contact_sheet(stats["thumbs"]), "render.video contact_sheet"
+        )
         ctx.log(f"wrote {params.contact_sheet}")
     ctx.log(
         f"rendered {stats['frames']} frames; {stats['rerendered_frames']} re-composited, "
