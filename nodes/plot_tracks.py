@@ -110,7 +110,7 @@ def draw_tile(
     for poly in (outlines or {}).values():
         cv2.polylines(tile, [to_tile(poly)], True, OUTLINE, 1, cv2.LINE_AA, SHIFT)
     for name in tracks.names:
-        poly = tracks.polygons(name)[row]
+        poly = apply_transforms(tracks.transforms[name][row : row + 1], tracks.reference[name])[0]
         colour = LOST if tracks.lost[name][row] else FOUND
         cv2.polylines(tile, [to_tile(poly)], True, colour, 1, cv2.LINE_AA, SHIFT)
         if names:  # white on a dark rim: legible over any texture

@@ -103,7 +103,6 @@ def _warp_sprite(
     local: np.ndarray | None = None,
 ) -> np.ndarray:
     """The part's premultiplied BGRA at its new pose in the box at (x0, y0), float32 (h, w, 4)."""
-
     if pf.deformation is None:
         M = np.empty((2, 3))
         M[:, :2] = pf.R_new
@@ -132,7 +131,6 @@ def _live_layer(
     visible in the source, that visibility in the alpha channel. Returns it warped into the box at
     (x0, y0) of the new pose, float32 (h, w, 4).
     """
-
     ox, oy = roi_origin
     if pf.deformation is None:
         A = pf.R_new @ pf.R_src.T
