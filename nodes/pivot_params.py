@@ -40,10 +40,11 @@ class PivotParams(BaseModel):
         json_schema_extra={"unit": "px"},
     )
     margin_px: float = Field(
-        6.0,
+        8.0,
         ge=0,
         le=200,
-        description="parts' polygons are grown by this for the inside test",
+        description="parts' polygons are grown by this for the inside test (a frontal shoulder "
+        "lies up to 4.2 px outside the torso's outline, a fitted outline adds 1-2)",
         json_schema_extra={"unit": "px"},
     )
     min_inside: float = Field(

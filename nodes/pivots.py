@@ -415,7 +415,7 @@ def detect_pivots(tracks: PartTracks, params: PivotParams) -> PivotGraph:
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "pivot.detect",
-    version=3,
+    version=4,
     params=PivotParams,
     inputs={"tracks": "PartTracks"},
     outputs={"pivots": "PivotGraph"},

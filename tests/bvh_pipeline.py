@@ -16,6 +16,7 @@ from nodes.snake import run_snake_fit
 from nodes.snake_geometry import visible_fractions
 from nodes.snake_params import SnakeParams
 from nodes.synth import synthesize
+from nodes.synth_params import SynthParams
 from nodes.track import TrackParams, track_parts
 from nodes.transforms import apply_transforms
 from tests.test_track import bvh_walker_params
@@ -39,13 +40,42 @@ def once_per_seed(tmp_path_factory, prefix: str, make: Callable[[Path, int], obj
 def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.SimpleNamespace:
     """pipelines/bvh-walker.yaml but snake.refine (the doll is built on track.hinged's tracks):
     rough outlines, the far arm's on FAR_ARM_ROW -> snake.fit -> track.parts -> pivot.detect ->
-    track.hinged -> doll.build, on seed ``seed``. Returns video, truth, fitted (Contours),
-    tracks, hinged, hinge_report, doll, pose, doll_report."""
-    quiet = types.SimpleNamespace(log=lambda *a: None, progress=lambda *a, **k: None)
+    track.hinged -> doll.build, on seed ``seed``. Returns run_chain's namespace."""
     far_arm = dict.fromkeys(("upper_arm_L", "forearm_L"), FAR_ARM_ROW)
     video, rough, truth = synthesize(
         bvh_walker_params(shared_data, seed, outline_frames=far_arm), tmp_path
     )
+    return run_chain(video, rough, truth)
+
+
+def frontal_wave_params(shared_data: Path, seed: int) -> SynthParams:
+    """synth.figure's mocap figure driven by the in-place wave (byebye_normal: both arms raised
+    and waved, the legs still), seen from the front as plane ``auto`` picks: 60 frames, 640x480,
+    noise 3, H.264."""
+    return SynthParams(
+        figure="bvh",
+        width=640,
+        height=480,
+        frames=60,
+        noise_sigma=3.0,
+        bvh_path=str(shared_data / "mocap_bandai" / "dataset-1_byebye_normal_001.bvh"),
+        seed=seed,
+    )
+
+
+def run_frontal_wave(shared_data: Path, tmp_path: Path, seed: int) -> types.SimpleNamespace:
+    """The bvh-walker chain on the frontal wave (every part outlined on frame 0), the doll rooted
+    at the torso: ``root: auto`` roots a standing figure at a planted foot, the part turning
+    least (docs/pivots.md "Root"). Returns run_chain's namespace."""
+    video, rough, truth = synthesize(frontal_wave_params(shared_data, seed), tmp_path)
+    return run_chain(video, rough, truth, root="torso")
+
+
+def run_chain(video, rough, truth, root: str = "auto") -> types.SimpleNamespace:
+    """snake.fit -> track.parts -> pivot.detect -> track.hinged -> doll.build with their
+    defaults (but ``unjoined: drop`` and ``root``) on a synth.figure clip. Returns video, truth,
+    fitted (Contours), tracks, hinged, hinge_report, doll, pose, doll_report."""
+    quiet = types.SimpleNamespace(log=lambda *a: None, progress=lambda *a, **k: None)
     fitted = run_snake_fit(quiet, SnakeParams(), video=video, contours=rough)["polygons"]
     rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
     tracks = track_parts(video.frames(), fitted.parts, TrackParams(), part_rows=rows)
@@ -53,7 +83,9 @@ def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.Simp
     hinged, hinged_graph, hinge_report = hinge_parts(
         lambda a, b: video.frames(a, b), tracks, graph, HingeParams()
     )
-    doll, pose, doll_report = build_doll(hinged, hinged_graph, DollParams(unjoined="drop"))
+    doll, pose, doll_report = build_doll(
+        hinged, hinged_graph, DollParams(unjoined="drop", root=root)
+    )
     return types.SimpleNamespace(
         video=video,
         truth=truth,

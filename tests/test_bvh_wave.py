@@ -1,0 +1,73 @@
+"""The bvh-walker chain on a frontal wave (tests/bvh_pipeline.py ``run_frontal_wave``): the mocap
+figure driven by byebye_normal, both arms raised and waved, the legs still, seen from the front.
+Every part outlined on frame 0, through snake.fit, measured against the truth, seeds 0-2."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.bvh_pipeline import once_per_seed, run_frontal_wave
+from tests.test_bvh_pipeline import motion_bound_misses
+from tests.test_hinge import far_joint_errors
+
+
+@pytest.fixture(scope="module")
+def wave_runs(shared_data, tmp_path_factory):
+    """seed -> run_frontal_wave's run, each seed run once for the module."""
+    return once_per_seed(
+        tmp_path_factory,
+        "bvh_wave_",
+        lambda path, seed: run_frontal_wave(shared_data, path, seed),
+    )
+
+
+def true_parents(truth) -> dict[str, str | None]:
+    return {p.name: p.parent for p in truth.doll.parts}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
+    """Seeds 0 and 1: all 11 parts in the doll, each on its true parent, every joint within the
+    issue's bound (2 px or 2% of the child's length; measured 22 Dec, worst: seed 0 1.79 px, the
+    near shoulder; seed 1 1.97, the near shoulder), the FK residual within the walker's 2.5 px.
+
+    The frontal shoulders lie outside the torso's outline (the true joint up to 4.2 px beyond the
+    true polygon; 6.1 px beyond snake.fit's on seed 0): with pivot.detect's margin_px at 6 the
+    near shoulder was refused ("inside both parts in 0% of frames") and the near arm dropped on
+    seed 0; 8 since pivot.detect v4 (docs/pivots.md, step 5)."""
+    run = wave_runs(seed)
+    assert run.doll_report["dropped"] == []
+    assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
+    joints = far_joint_errors(run.truth, run.hinged, run.doll, run.pose)
+    over = {n: round(e, 2) for n, (e, bound) in joints.items() if e > bound}
+    assert over == {}, over
+    assert run.doll_report["fk_residual_px"]["rms"] <= 2.5, run.doll_report["fk_residual_px"]
+
+
+@pytest.mark.slow
+def test_frontal_wave_motions_within_the_walker_bounds(wave_runs) -> None:
+    """Every part within the walker bounds (1.5 deg, 2.5 px RMS) where track.hinged finds it, on
+    seed 0; on seed 1 all but the far forearm, which swings through 170 deg in 20 frames, is lost
+    by track.parts on 52 frames and hinged on its elbow: 3.0 deg over 50 frames (measured 22
+    Dec; bound asserted: 4)."""
+    assert motion_bound_misses(wave_runs(0).truth, wave_runs(0).hinged) == {}
+    misses = motion_bound_misses(wave_runs(1).truth, wave_runs(1).hinged)
+    assert set(misses) <= {"forearm_L"}, misses
+    if misses:
+        _frames, degrees, _px = misses["forearm_L"]
+        assert degrees <= 4.0, misses
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="measured 22 Dec (track.parts v7, pivot.detect v4): seed 2's near upper arm, 10 px "
+    "wide, loses its points under the near forearm folded over it (32 -> 6 by frame 26), is lost "
+    "on 38 frames and 'recovered' twice onto look-alikes, the near thigh (frame 37, 120 px off) "
+    "and the far upper arm (frame 51): the shoulder lies inside both parts on 86% of the 22 "
+    "frames both are tracked (min_inside 90%), and doll.build drops the near arm",
+)
+def test_frontal_wave_seed_2_keeps_the_near_arm(wave_runs) -> None:
+    run = wave_runs(2)
+    assert run.doll_report["dropped"] == []
