@@ -16,10 +16,9 @@ from nodes.snake import run_snake_fit
 from nodes.snake_geometry import visible_fractions
 from nodes.snake_params import SnakeParams
 from nodes.synth import synthesize
-from nodes.synth_params import SynthParams
 from nodes.track import TrackParams, track_parts
 from nodes.transforms import apply_transforms
-from tests.test_track import bvh_walker_params
+from tests.test_track import bvh_walker_params, mocap_figure_params
 
 FAR_ARM_ROW = 8  # the pipeline outlines the far arm here, where the forearm shows
 
@@ -48,26 +47,14 @@ def run_bvh_pipeline(shared_data: Path, tmp_path: Path, seed: int) -> types.Simp
     return run_chain(video, rough, truth)
 
 
-def frontal_wave_params(shared_data: Path, seed: int) -> SynthParams:
-    """synth.figure's mocap figure driven by the in-place wave (byebye_normal: both arms raised
-    and waved, the legs still), seen from the front as plane ``auto`` picks: 60 frames, 640x480,
-    noise 3, H.264."""
-    return SynthParams(
-        figure="bvh",
-        width=640,
-        height=480,
-        frames=60,
-        noise_sigma=3.0,
-        bvh_path=str(shared_data / "mocap_bandai" / "dataset-1_byebye_normal_001.bvh"),
-        seed=seed,
-    )
-
-
 def run_frontal_wave(shared_data: Path, tmp_path: Path, seed: int) -> types.SimpleNamespace:
-    """The bvh-walker chain on the frontal wave (every part outlined on frame 0), the doll rooted
+    """The bvh-walker chain on the frontal wave (the in-place byebye_normal: both arms raised and
+    waved, the legs still; plane ``auto`` sees it from the front; every part outlined on frame
+    0), the doll rooted
     at the torso: ``root: auto`` roots a standing figure at a planted foot, the part turning
     least (docs/pivots.md "Root"). Returns run_chain's namespace."""
-    video, rough, truth = synthesize(frontal_wave_params(shared_data, seed), tmp_path)
+    params = mocap_figure_params(shared_data, "dataset-1_byebye_normal_001.bvh", seed)
+    video, rough, truth = synthesize(params, tmp_path)
     return run_chain(video, rough, truth, root="torso")
 
 

@@ -186,19 +186,24 @@ def test_synth_walker_accuracy_where_found(synth_tracks):
         assert found >= (0.99 if not name.endswith("_far") else 0.6), (name, found)
 
 
-def bvh_walker_params(shared_data, seed: int = 0, **extra) -> SynthParams:
-    """synth.figure's mocap walker as the bvh tests render it: 60 frames, 640x480, noise 3."""
-    bvh = shared_data / "mocap_bandai" / "dataset-1_walk_normal_001.bvh"
+def mocap_figure_params(shared_data, motion: str, seed: int = 0, **extra) -> SynthParams:
+    """synth.figure's mocap figure driven by ``motion`` (a BVH file of ../shared/data's
+    mocap_bandai) as the bvh tests render it: 60 frames, 640x480, noise 3."""
     return SynthParams(
         figure="bvh",
         width=640,
         height=480,
         frames=60,
         noise_sigma=3.0,
-        bvh_path=str(bvh),
+        bvh_path=str(shared_data / "mocap_bandai" / motion),
         seed=seed,
         **extra,
     )
+
+
+def bvh_walker_params(shared_data, seed: int = 0, **extra) -> SynthParams:
+    """synth.figure's mocap walker (the Bandai normal walk) as the bvh tests render it."""
+    return mocap_figure_params(shared_data, "dataset-1_walk_normal_001.bvh", seed, **extra)
 
 
 def bvh_walker_tracks(shared_data, tmp_path, seed: int = 0):
