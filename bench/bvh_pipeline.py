@@ -13,9 +13,13 @@ child's length, IoU >= 0.90 for parts at least half visible on their outline's f
 - the doll: parents right or not, its FK residual against the tracks it was built on,
   overlapping pairs (truth) in the wrong depth order and those doll.build reports open.
 
+``--motion wave``: the frontal wave instead (``run_frontal_wave``: byebye_normal seen from the
+front, every part outlined on frame 0, the doll rooted at the torso; tests/test_bvh_wave.py holds
+seeds 0-2), written to bench/results/bvh_pipeline_wave.json.
+
 Prints a summary per seed and writes bench/results/bvh_pipeline.json. About 40 s a seed.
 
-    .venv/bin/python bench/bvh_pipeline.py [--seeds 0 1 2 3 4]
+    .venv/bin/python bench/bvh_pipeline.py [--seeds 0 1 2 3 4] [--motion walk|wave]
 """
 
 from __future__ import annotations
@@ -37,16 +41,17 @@ from doll_truth import overlapping_pairs  # noqa: E402
 from test_hinge import far_joint_errors  # noqa: E402
 from test_track import motion_errors, rms  # noqa: E402
 
-from tests.bvh_pipeline import outline_ious, run_bvh_pipeline  # noqa: E402
+from tests.bvh_pipeline import outline_ious, run_bvh_pipeline, run_frontal_wave  # noqa: E402
 from tests.test_bvh_pipeline import motion_bound_misses  # noqa: E402
 
 IOU_BOUND, MIN_VISIBLE = 0.90, 0.5
+RUNS = {"walk": run_bvh_pipeline, "wave": run_frontal_wave}  # --motion
 
 
-def measure(seed: int, workdir: Path) -> dict:
+def measure(seed: int, workdir: Path, motion: str = "walk") -> dict:
     """The figures of one seed (see the module docstring)."""
     started = time.perf_counter()
-    run = run_bvh_pipeline(ROOT.parent / "shared" / "data", workdir, seed)
+    run = RUNS[motion](ROOT.parent / "shared" / "data", workdir, seed)
     fitted, refined, shown = outline_ious(run)
     joints = far_joint_errors(run.truth, run.hinged, run.doll, run.pose)
     parts = {}
@@ -96,14 +101,15 @@ def measure(seed: int, workdir: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
-    parser.add_argument(
-        "--out", type=Path, default=ROOT / "bench" / "results" / "bvh_pipeline.json"
-    )
+    parser.add_argument("--motion", choices=sorted(RUNS), default="walk")
+    parser.add_argument("--out", type=Path, help="default bench/results/bvh_pipeline[_wave].json")
     args = parser.parse_args()
+    suffix = "" if args.motion == "walk" else f"_{args.motion}"
+    args.out = args.out or ROOT / "bench" / "results" / f"bvh_pipeline{suffix}.json"
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
-            r = measure(seed, Path(tmp) / str(seed))
+            r = measure(seed, Path(tmp) / str(seed), args.motion)
             results.append(r)
             print(
                 f"seed {seed}: parents {'right' if r['parents_right'] else 'WRONG'}, dropped "
@@ -125,7 +131,10 @@ def main() -> None:
                 )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(
-        json.dumps({"machine": platform.platform(), "seeds": results}, indent=1) + "\n"
+        json.dumps(
+            {"machine": platform.platform(), "motion": args.motion, "seeds": results}, indent=1
+        )
+        + "\n"
     )
     print(f"wrote {args.out}")
 
