@@ -57,6 +57,11 @@ from nodes.types import Contours, PartTracks
 # pendulum_globe: 5 and 10 give the same track; 1 lost the ball at its turning points with an
 # earlier mean-shift variant)
 SILHOUETTE_NOISE = 5.0
+# a lost part coming back onto pixels another found part explains better: refused when that part
+# covers this share of the recovered polygon (docs/tracking.md "Recoveries onto another part")
+RECOVERY_OVERLAP = 0.6
+# ... when it comes back more than this many of its radii from where it was predicted
+FAR_RECOVERY = 3.0
 
 
 # --- per-part state -------------------------------------------------------------------------------
@@ -86,6 +91,7 @@ class PartState:
     mask_cache: dict = field(default_factory=dict)
     colour: ColourModel | None = None  # silhouette: the colour model of its first frame
     silhouette_frames: int = 0  # frames followed by the silhouette
+    refused: list = field(default_factory=list)  # (frame, part) recoveries onto that part refused
 
     @property
     def radius(self) -> float:
@@ -552,6 +558,15 @@ class Tracker:
                     # under any depth hypothesis: more likely that part's pixels pulled the fit onto
                     # a look-alike; flag it lost rather than jump silently
                     best = (best[0], False, best[2], best[3])
+        if best is not None and best[1] and state.lost:
+            # a recovery far from the prediction onto another found part's pixels: a look-alike
+            jump = np.linalg.norm(apply(best[2].A - A_pred, state.centre[None]))
+            taken = None
+            if jump > FAR_RECOVERY * state.radius:
+                taken = self._pixels_of_another_part(state, gray, best[2].A, placed)
+            if taken is not None:
+                state.refused.append((self.start + self.frame, taken))
+                best = (best[0], False, best[2], best[3])
         if best is None:
             return False, Fit(state.A), 0.0
         _key, found, fit, conf = best
@@ -563,6 +578,35 @@ class Tracker:
             state.correlation = 0.9 * state.correlation + 0.1 * fit.correlation
             state.inlier_fraction = 0.9 * state.inlier_fraction + 0.1 * frac
         return found, fit, conf
+
+    def _pixels_of_another_part(
+        self, state: PartState, gray: np.ndarray, A: np.ndarray, placed: dict[str, np.ndarray]
+    ) -> str | None:
+        """The found part whose pixels a lost part's recovery at A would take, or None: one not
+        believed in front of it that covers at least RECOVERY_OVERLAP of the recovered polygon,
+        where its own frame-0 appearance matches the pixels clearly better (``front_by_error``).
+        A look-alike (the other arm; a limb of the same checker) can pass the recovery's
+        correlation test, but those pixels are explained by a part found there on its own."""
+        poly = apply(A, state.polygon)
+        area = polygon_area(poly)
+        for o, other in self.parts.items():
+            if o == state.name or other.lost or self.confidence[o][-1] < 0.5:
+                continue
+            if self.in_front(o, state.name):  # it hides the part there: the fit masked it out
+                continue
+            poly_o = placed.get(o)
+            A_o = other.A
+            if poly_o is None:
+                poly_o = apply(A_o, other.polygon)
+            found = overlap_errors(gray, state.ref_image, other.ref_image, poly, poly_o, A, A_o)
+            if found is None:
+                continue
+            n_overlap, n_info, e_me, e_other = found
+            if n_overlap < RECOVERY_OVERLAP * area or n_info < SMALL_OVERLAP_PX:
+                continue
+            if front_by_error(e_me, e_other) < 0:
+                return o
+        return None
 
     def _depth_hypotheses(
         self,
@@ -853,6 +897,14 @@ class Tracker:
                     f"{self.frame + 1} frames"
                 )
         for s in self.parts.values():
+            if s.refused:
+                events.append(
+                    f"part {s.name!r}: {len(s.refused)} recoveries refused, onto another part "
+                    "whose appearance explains those pixels better (frame, part): "
+                    + ", ".join(f"{f} {o!r}" for f, o in s.refused[:5])
+                    + (" ..." if len(s.refused) > 5 else "")
+                )
+        for s in self.parts.values():
             if s.lost:
                 events.append(
                     f"part {s.name!r}: lost at frame {self.start + s.lost_since} and not found "
@@ -954,7 +1006,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=7,
+    version=8,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

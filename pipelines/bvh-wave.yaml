@@ -5,8 +5,8 @@
 # docs/pivots.md "Root"). Then the arms' motion exaggerated (cue.exaggerate on the arm columns,
 # from frame 12, where the wave starts), streak-lines on the forearms, and the figure re-rendered
 # waving harder.
-# Measured on seeds 0-2 (tests/test_bvh_wave.py): seeds 0 and 1 give all 11 parts on their true
-# parents, every joint within 2 px; on seed 2 the near arm is dropped (docs/pivots.md).
+# Measured on seeds 0-2 (tests/test_bvh_wave.py): all 11 parts on their true parents; every joint
+# within 2 px on seeds 0 and 1, seed 2's near shoulder 3.9 px off (docs/pivots.md).
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-wave
 nodes:

@@ -26,23 +26,37 @@ def true_parents(truth) -> dict[str, str | None]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
-    """Seeds 0 and 1: all 11 parts in the doll, each on its true parent, every joint within the
-    issue's bound (2 px or 2% of the child's length; measured 22 Dec, worst: seed 0 1.79 px, the
-    near shoulder; seed 1 1.97, the near shoulder), the FK residual within the walker's 2.5 px.
+    """Seeds 0-2: all 11 parts in the doll, each on its true parent, the FK residual within the
+    walker's 2.5 px (measured 22 Dec: 2.11 / 2.18 / 1.94 px RMS).
 
     The frontal shoulders lie outside the torso's outline (the true joint up to 4.2 px beyond the
     true polygon; 6.1 px beyond snake.fit's on seed 0): with pivot.detect's margin_px at 6 the
     near shoulder was refused ("inside both parts in 0% of frames") and the near arm dropped on
-    seed 0; 8 since pivot.detect v4 (docs/pivots.md, step 5)."""
+    seed 0; 8 since pivot.detect v4 (docs/pivots.md, step 5). On seed 2 the near upper arm, lost
+    on frame 27, came back onto the near thigh (frame 37, 120 px off) and the far upper arm
+    (frame 51), the shoulder then lay inside both parts on 86% of frames and the near arm was
+    dropped; track.parts v8 refuses such recoveries (docs/tracking.md "Recoveries onto another
+    part")."""
     run = wave_runs(seed)
     assert run.doll_report["dropped"] == []
     assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
-    joints = far_joint_errors(run.truth, run.hinged, run.doll, run.pose)
-    over = {n: round(e, 2) for n, (e, bound) in joints.items() if e > bound}
-    assert over == {}, over
     assert run.doll_report["fk_residual_px"]["rms"] <= 2.5, run.doll_report["fk_residual_px"]
+
+
+def joints_over_the_bound(run) -> dict[str, float]:
+    """The doll's joints further from the truth than the issue's bound: child -> median px."""
+    joints = far_joint_errors(run.truth, run.hinged, run.doll, run.pose)
+    return {n: round(e, 2) for n, (e, bound) in joints.items() if e > bound}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_frontal_wave_joints_within_the_bound(wave_runs, seed) -> None:
+    """Seeds 0 and 1: every joint within the issue's bound (2 px or 2% of the child's length;
+    measured 22 Dec, worst: seed 0 1.79 px, seed 1 1.97, the near shoulder both)."""
+    assert joints_over_the_bound(wave_runs(seed)) == {}
 
 
 @pytest.mark.slow
@@ -62,12 +76,11 @@ def test_frontal_wave_motions_within_the_walker_bounds(wave_runs) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 22 Dec (track.parts v7, pivot.detect v4): seed 2's near upper arm, 10 px "
-    "wide, loses its points under the near forearm folded over it (32 -> 6 by frame 26), is lost "
-    "on 38 frames and 'recovered' twice onto look-alikes, the near thigh (frame 37, 120 px off) "
-    "and the far upper arm (frame 51): the shoulder lies inside both parts on 86% of the 22 "
-    "frames both are tracked (min_inside 90%), and doll.build drops the near arm",
+    reason="measured 22 Dec (track.parts v8, pivot.detect v4): seed 2's joints, median px over "
+    "found frames: near shoulder 3.87, far elbow 3.79, far knee 3.46, near hip 2.41 (bound 2). "
+    "The legs barely turn (4-19 deg at the knees) and the near upper arm is lost on 38 frames "
+    "(10 px wide, its points under the near forearm folded over it: 32 -> 6 by frame 26), so "
+    "their motions pin the joints loosely (docs/pivots.md 'The frontal wave')",
 )
-def test_frontal_wave_seed_2_keeps_the_near_arm(wave_runs) -> None:
-    run = wave_runs(2)
-    assert run.doll_report["dropped"] == []
+def test_frontal_wave_seed_2_joints_within_the_bound(wave_runs) -> None:
+    assert joints_over_the_bound(wave_runs(2)) == {}
