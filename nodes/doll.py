@@ -411,8 +411,29 @@ def build_doll(
         "fk_residual_px": residual,
         "interpolated_frames": interpolated,
         "dropped": dropped,
+        "root_advice": root_advice(tracks, parents, params.root),
     }
     return doll, pose, report
+
+
+def root_advice(tracks: PartTracks, parents: dict[str, str | None], requested: str) -> str | None:
+    """What to set when ``root: auto`` picked an end of the tree while another part joins three
+    or more (a standing figure's planted foot, which turns least, over its torso; the lamp's base,
+    an end whose neighbour joins two, gets none), or None."""
+    root = next(n for n, p in parents.items() if p is None)
+    joins = {
+        n: sum(1 for m, p in parents.items() if p == n) + (p is not None)
+        for n, p in parents.items()
+    }
+    hub = max(joins, key=lambda n: (joins[n], -world_rotation_rms(tracks, n)))
+    if requested != "auto" or joins[root] > 1 or joins[hub] < 3:
+        return None
+    turns = {n: np.degrees(world_rotation_rms(tracks, n)) for n in (root, hub)}
+    return (
+        f"root {root!r} (auto: the part turning least, {turns[root]:.1f} deg RMS) is an end of the "
+        f"tree; {hub!r} joins {joins[hub]} parts and turns {turns[hub]:.1f} deg RMS: if it is "
+        f"the body (a figure standing on {root!r}), set root: {hub}"
+    )
 
 
 def votes_from_loss(
@@ -519,6 +540,8 @@ def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGra
     tree = ", ".join(f"{p.name}<-{p.parent}" for p in doll.parts[1:]) or "single part"
     hung = " (hung from the world)" if doll.hung_from_world() else ""
     ctx.log(f"root {report['root']!r}{hung}; {tree}")
+    if report["root_advice"]:
+        ctx.log(report["root_advice"])
     fk = report["fk_residual_px"]
     ctx.log(f"FK reproduces the tracked polygons to {fk['rms']:.2f} px RMS, {fk['max']:.2f} px max")
     if report["root_angle"] == "arc":

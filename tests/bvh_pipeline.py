@@ -61,7 +61,7 @@ def run_frontal_wave(shared_data: Path, tmp_path: Path, seed: int) -> types.Simp
 def run_chain(video, rough, truth, root: str = "auto") -> types.SimpleNamespace:
     """snake.fit -> track.parts -> pivot.detect -> track.hinged -> doll.build with their
     defaults (but ``unjoined: drop`` and ``root``) on a synth.figure clip. Returns video, truth,
-    fitted (Contours), tracks, hinged, hinge_report, doll, pose, doll_report."""
+    fitted (Contours), tracks, hinged, hinged_graph, hinge_report, doll, pose, doll_report."""
     quiet = types.SimpleNamespace(log=lambda *a: None, progress=lambda *a, **k: None)
     fitted = run_snake_fit(quiet, SnakeParams(), video=video, contours=rough)["polygons"]
     rows = {n: fitted.frame_of(n) for n in fitted.part_frames}
@@ -79,6 +79,7 @@ def run_chain(video, rough, truth, root: str = "auto") -> types.SimpleNamespace:
         fitted=fitted,
         tracks=tracks,
         hinged=hinged,
+        hinged_graph=hinged_graph,
         hinge_report=hinge_report,
         doll=doll,
         pose=pose,

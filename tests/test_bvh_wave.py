@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import pytest
 
+from nodes.doll import DollParams, build_doll
 from tests.bvh_pipeline import once_per_seed, run_frontal_wave
 from tests.test_bvh_pipeline import motion_bound_misses
 from tests.test_hinge import far_joint_errors
@@ -43,6 +44,19 @@ def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
     assert run.doll_report["dropped"] == []
     assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
     assert run.doll_report["fk_residual_px"]["rms"] <= 2.5, run.doll_report["fk_residual_px"]
+
+
+@pytest.mark.slow
+def test_frontal_wave_root_auto_says_to_set_the_torso(wave_runs) -> None:
+    """root auto roots the standing figure at a planted foot (it turns least: measured 22 Dec on
+    seed 0, 0.9 deg RMS against the torso's 5.2) and says what to set: the torso, which joins 4
+    parts."""
+    run = wave_runs(0)
+    _doll, _pose, report = build_doll(run.hinged, run.hinged_graph, DollParams(unjoined="drop"))
+    assert report["root"] in ("foot_L", "foot_R"), report["root"]
+    assert report["parents"]["torso"] is not None
+    assert "set root: torso" in report["root_advice"], report["root_advice"]
+    assert run.doll_report["root_advice"] is None  # the run's own doll: root torso, requested
 
 
 def joints_over_the_bound(run) -> dict[str, float]:

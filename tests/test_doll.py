@@ -38,6 +38,8 @@ def check_recovery(truth, tracks, method: str = "global") -> dict:
     doll, pose, report = build_doll(tracks, graph, DollParams())
     true_parent = {p.name: p.parent for p in truth.doll.parts}
     assert report["parents"] == true_parent, f"parents {report['parents']} != {true_parent}"
+    # root auto picked the true root: nothing to advise (the lamp's base is an end too)
+    assert report["root_advice"] is None, report["root_advice"]
     true_depth = {p.name: p.depth for p in truth.doll.parts}
     for a, b in overlapping_pairs(truth):
         got = np.sign(report["depth"][a] - report["depth"][b])
