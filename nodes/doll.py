@@ -14,7 +14,8 @@ Structure (docs/pivots.md):
   grandparent;
 - root (``root: auto``): the part that turns least in the world (RMS of its world angle since the
   first frame), ties (within 0.5 deg) broken by the most pivot edges; it hangs from the world when
-  it has an accepted world pivot;
+  it has an accepted world pivot scoring at least HANG_MIN_SCORE (a pendulum's; else its position
+  is tracked and the report's ``weak_world_pivot`` holds the score);
 - root angle: its tracked world rotation; for a root hung from the world by an arc-fitted pivot
   (pivot.detect ``source: arc``: a bob that spins on its string or shows no rotation to track), the
   angle of its centroid about the pivot instead, so FK swings the centroid along the arc (the FK
@@ -78,6 +79,12 @@ class DollParams(BaseModel):
         "(for the pairs the log calls unordered: the video shows no overlap of theirs)",
         json_schema_extra={"unit": "part names"},
     )
+
+
+# a root hangs from its world pivot only when that edge scores this (pendulums: the synth bob 0.93,
+# pendulum_bauble 0.90, pendulum_globe 0.85; the frontal wave's torso, swaying about its hips and
+# not about one world point, 0.16: hung there its FK residual was 2.9 px RMS, 8.7 max)
+HANG_MIN_SCORE = 0.5
 
 
 # --- structure ---------------------------------------------------------------------------------
@@ -290,6 +297,9 @@ def build_doll(
     else:
         parents = {root: None}
     world_edge = next((e for e in accepted if e["a"] == WORLD and e["b"] == root), None)
+    weak_world_edge = None
+    if world_edge is not None and world_edge["score"] < HANG_MIN_SCORE:
+        weak_world_edge, world_edge = world_edge, None
     in_front = checked_in_front(params.in_front, names, dropped)
     order = topological_parts(parents, names)
 
@@ -412,6 +422,7 @@ def build_doll(
         "interpolated_frames": interpolated,
         "dropped": dropped,
         "root_advice": root_advice(tracks, parents, params.root),
+        "weak_world_pivot": None if weak_world_edge is None else weak_world_edge["score"],
     }
     return doll, pose, report
 
@@ -523,7 +534,7 @@ def doll_exchange(doll: Doll, pose: PoseTrajectory | None = None) -> dict:
 # --- node wrappers -------------------------------------------------------------------------------
 @node(
     "doll.build",
-    version=5,
+    version=6,
     params=DollParams,
     inputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"doll": "Doll", "pose": "PoseTrajectory"},
@@ -542,6 +553,12 @@ def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGra
     ctx.log(f"root {report['root']!r}{hung}; {tree}")
     if report["root_advice"]:
         ctx.log(report["root_advice"])
+    if report["weak_world_pivot"] is not None:
+        ctx.log(
+            f"root {report['root']!r}: its world pivot scores {report['weak_world_pivot']:.2f}, "
+            f"under {HANG_MIN_SCORE} (a pendulum's score 0.85 or more): not hung from it, its "
+            "position is tracked"
+        )
     fk = report["fk_residual_px"]
     ctx.log(f"FK reproduces the tracked polygons to {fk['rms']:.2f} px RMS, {fk['max']:.2f} px max")
     if report["root_angle"] == "arc":

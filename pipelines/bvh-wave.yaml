@@ -6,7 +6,7 @@
 # from frame 12, where the wave starts), streak-lines on the forearms, and the figure re-rendered
 # waving harder.
 # Measured on seeds 0-2 (tests/test_bvh_wave.py): all 11 parts on their true parents; every joint
-# within 2 px on seeds 0 and 1, seed 2's near shoulder 3.9 px off (docs/pivots.md).
+# within 2 px on seeds 0 and 1; seed 2's far elbow and knee 3.6-3.7 px off (docs/pivots.md).
 # The clip is rendered from CC BY-NC 4.0 mocap (Bandai Namco Research).
 pipeline: bvh-wave
 nodes:

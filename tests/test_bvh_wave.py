@@ -29,8 +29,11 @@ def true_parents(truth) -> dict[str, str | None]:
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
-    """Seeds 0-2: all 11 parts in the doll, each on its true parent, the FK residual within the
-    walker's 2.5 px (measured 22 Dec: 2.11 / 2.18 / 1.94 px RMS).
+    """Seeds 0-2: all 11 parts in the doll, each on its true parent, the FK residual within 1 px
+    RMS (measured 22 Dec: 0.57 / 0.49 / 0.35). The torso turns about its hips, not about one
+    world point: pivot.detect accepts a world pivot for it 80 px above the hips, but at a score of
+    0.16 (a pendulum's: 0.85-0.93), so since doll.build v6 it is not hung there; hung, its FK
+    residual was 2.9 px RMS (8.7 max) and the doll's 2.1.
 
     The frontal shoulders lie outside the torso's outline (the true joint up to 4.2 px beyond the
     true polygon; 6.1 px beyond snake.fit's on seed 0): with pivot.detect's margin_px at 6 the
@@ -43,7 +46,9 @@ def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
     run = wave_runs(seed)
     assert run.doll_report["dropped"] == []
     assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
-    assert run.doll_report["fk_residual_px"]["rms"] <= 2.5, run.doll_report["fk_residual_px"]
+    assert not run.doll.hung_from_world()
+    assert run.doll_report["weak_world_pivot"] < 0.5, run.doll_report["weak_world_pivot"]
+    assert run.doll_report["fk_residual_px"]["rms"] <= 1.0, run.doll_report["fk_residual_px"]
 
 
 @pytest.mark.slow
@@ -69,7 +74,7 @@ def joints_over_the_bound(run) -> dict[str, float]:
 @pytest.mark.parametrize("seed", [0, 1])
 def test_frontal_wave_joints_within_the_bound(wave_runs, seed) -> None:
     """Seeds 0 and 1: every joint within the issue's bound (2 px or 2% of the child's length;
-    measured 22 Dec, worst: seed 0 1.79 px, seed 1 1.97, the near shoulder both)."""
+    measured 22 Dec, worst: seed 0 1.71 px, the far shoulder; seed 1 1.79, the far knee)."""
     assert joints_over_the_bound(wave_runs(seed)) == {}
 
 
@@ -90,8 +95,8 @@ def test_frontal_wave_motions_within_the_walker_bounds(wave_runs) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 22 Dec (track.parts v8, pivot.detect v4): seed 2's joints, median px over "
-    "found frames: near shoulder 3.87, far elbow 3.79, far knee 3.46, near hip 2.41 (bound 2). "
+    reason="measured 22 Dec (track.parts v8, pivot.detect v4, doll.build v6): seed 2's joints, "
+    "median px over found frames: far elbow 3.66, far knee 3.57, near shoulder 2.93 (bound 2). "
     "The legs barely turn (4-19 deg at the knees) and the near upper arm is lost on 38 frames "
     "(10 px wide, its points under the near forearm folded over it: 32 -> 6 by frame 26), so "
     "their motions pin the joints loosely (docs/pivots.md 'The frontal wave')",
