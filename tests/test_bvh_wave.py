@@ -97,8 +97,9 @@ def test_frontal_wave_motions_within_the_walker_bounds(wave_runs) -> None:
     strict=True,
     reason="measured 22 Dec (track.parts v8, pivot.detect v4, doll.build v6): seed 2's joints, "
     "median px over found frames: far elbow 3.66, far knee 3.57, near shoulder 2.93 (bound 2). "
-    "The legs barely turn (4-19 deg at the knees) and the near upper arm is lost on 38 frames "
-    "(10 px wide, its points under the near forearm folded over it: 32 -> 6 by frame 26), so "
+    "The legs barely turn (4-19 deg at the knees), track.parts loses the near upper arm on 40 "
+    "frames (10 px wide, its points under the near forearm folded over it: 32 -> 6 by frame 26; "
+    "track.hinged finds it on all but 1) and the far forearm on 54 (so does track.hinged), so "
     "their motions pin the joints loosely (docs/pivots.md 'The frontal wave')",
 )
 def test_frontal_wave_seed_2_joints_within_the_bound(wave_runs) -> None:
