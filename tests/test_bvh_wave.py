@@ -40,12 +40,15 @@ def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
     near shoulder was refused ("inside both parts in 0% of frames") and the near arm dropped on
     seed 0; 8 since pivot.detect v4 (docs/pivots.md, step 5). On seed 2 the near upper arm, lost
     on frame 27, came back onto the near thigh (frame 37, 120 px off) and the far upper arm
-    (frame 51), the shoulder then lay inside both parts on 86% of frames and the near arm was
-    dropped; track.parts v8 refuses such recoveries (docs/tracking.md "Recoveries onto another
-    part")."""
+    (frame 51; true outlines), the shoulder then lay inside both parts on 86% of frames and the
+    near arm was dropped; track.parts v8 refuses such recoveries (docs/tracking.md "Recoveries
+    onto another part") and lists them in its events."""
     run = wave_runs(seed)
     assert run.doll_report["dropped"] == []
     assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
+    if seed == 2:  # track.parts says so (measured: frames 29 and 30, onto the near thigh)
+        refused = [e for e in run.tracks.meta["events"] if "recoveries refused" in e]
+        assert any("'upper_arm_R'" in e and "'thigh_R'" in e for e in refused), refused
     assert not run.doll.hung_from_world()
     assert run.doll_report["weak_world_pivot"] < 0.5, run.doll_report["weak_world_pivot"]
     assert run.doll_report["fk_residual_px"]["rms"] <= 1.0, run.doll_report["fk_residual_px"]
