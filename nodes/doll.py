@@ -431,15 +431,14 @@ def root_advice(tracks: PartTracks, parents: dict[str, str | None], requested: s
     """What to set when ``root: auto`` picked an end of the tree while another part joins three
     or more (a standing figure's planted foot, which turns least, over its torso; the lamp's base,
     an end whose neighbour joins two, gets none), or None."""
-    root = next(n for n, p in parents.items() if p is None)
-    joins = {
-        n: sum(1 for m, p in parents.items() if p == n) + (p is not None)
-        for n, p in parents.items()
-    }
-    hub = max(joins, key=lambda n: (joins[n], -world_rotation_rms(tracks, n)))
-    if requested != "auto" or joins[root] > 1 or joins[hub] < 3:
+    if requested != "auto":
         return None
-    turns = {n: np.degrees(world_rotation_rms(tracks, n)) for n in (root, hub)}
+    root = next(n for n, p in parents.items() if p is None)
+    joins = {n: list(parents.values()).count(n) + (p is not None) for n, p in parents.items()}
+    if joins[root] > 1 or max(joins.values()) < 3:
+        return None
+    turns = {n: np.degrees(world_rotation_rms(tracks, n)) for n in joins}
+    hub = max(joins, key=lambda n: (joins[n], -turns[n]))
     return (
         f"root {root!r} (auto: the part turning least, {turns[root]:.1f} deg RMS) is an end of the "
         f"tree; {hub!r} joins {joins[hub]} parts and turns {turns[hub]:.1f} deg RMS: if it is "

@@ -561,10 +561,9 @@ class Tracker:
         if best is not None and best[1] and state.lost:
             # a recovery far from the prediction onto another found part's pixels: a look-alike
             jump = np.linalg.norm(apply(best[2].A - A_pred, state.centre[None]))
-            taken = None
-            if jump > FAR_RECOVERY * state.radius:
-                taken = self._pixels_of_another_part(state, gray, best[2].A, placed)
-            if taken is not None:
+            far = jump > FAR_RECOVERY * state.radius
+            taken = far and self._pixels_of_another_part(state, gray, best[2].A, placed)
+            if taken:
                 state.refused.append((self.start + self.frame, taken))
                 best = (best[0], False, best[2], best[3])
         if best is None:

@@ -22,10 +22,6 @@ def wave_runs(shared_data, tmp_path_factory):
     )
 
 
-def true_parents(truth) -> dict[str, str | None]:
-    return {p.name: p.parent for p in truth.doll.parts}
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
@@ -45,7 +41,9 @@ def test_frontal_wave_doll_through_snake(wave_runs, seed) -> None:
     onto another part") and lists them in its events."""
     run = wave_runs(seed)
     assert run.doll_report["dropped"] == []
-    assert {p.name: p.parent for p in run.doll.parts} == true_parents(run.truth)
+    assert {p.name: p.parent for p in run.doll.parts} == {
+        p.name: p.parent for p in run.truth.doll.parts
+    }
     if seed == 2:  # track.parts says so (measured: frames 29 and 30, onto the near thigh)
         refused = [e for e in run.tracks.meta["events"] if "recoveries refused" in e]
         assert any("'upper_arm_R'" in e and "'thigh_R'" in e for e in refused), refused
