@@ -23,6 +23,8 @@ Coordinates: image px of the tracks' first frame (x right, y down); angles in ra
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from engine.registry import NodeError, node
@@ -194,9 +196,16 @@ def hinge_parts(
     """Re-fit every part's lost frames as a hinge on a neighbour; returns new tracks, a pivot
     graph with the hinge joints added, and a report. ``video_frames(start, stop)`` yields frames."""
     video_frames = cached_greys(video_frames)
+    tracks, pivots, named = without_untracked(tracks, pivots, params.untracked)
+    tracks = with_in_front(tracks, params.in_front)
     greys = appearance_greys(video_frames, tracks)
     nearer = possibly_nearer(list(tracks.names), tracks.occlusion)
     refit = start_refit(video_frames, tracks, pivots, greys, nearer, params)
+    refit.untracked.update(named)
+    refit.report["messages"][:0] = list(named.values()) + [
+        f"depth: {a!r} in front of {b!r} where they overlap, as in_front says"
+        for a, b in params.in_front
+    ]
     samples: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def samples_of(part: str) -> tuple[np.ndarray, np.ndarray]:
@@ -210,13 +219,62 @@ def hinge_parts(
     slack_refit(video_frames, refit, tracks, greys, params)
     unseen = count_unseen_as_lost(refit, tracks, points, params)
     report_unhinged(refit, tracks, points, unseen, params)
-    out = hinged_tracks(refit, tracks, video_frames, greys, samples_of, params)
+    out = with_in_front(
+        hinged_tracks(refit, tracks, video_frames, greys, samples_of, params), params.in_front
+    )
     graph = PivotGraph(
         names=list(pivots.names),
         edges=refit.edges,
         messages=list(pivots.messages) + refit.report["messages"],
     )
     return out, graph, refit.report
+
+
+def without_untracked(
+    tracks: PartTracks, pivots: PivotGraph, names: list[str]
+) -> tuple[PartTracks, PivotGraph, dict[str, str]]:
+    """The tracks with ``names``' frames but their appearance rows flagged lost and their
+    occlusion votes dropped (their poses are no evidence, the user says), the pivot graph without
+    the joints found from those poses, and {part: what was dropped} for the report."""
+    if not names:
+        return tracks, pivots, {}
+    lost, confidence = dict(tracks.lost), dict(tracks.confidence)
+    occlusion = np.array(tracks.occlusion, float)
+    why = {}
+    for n in names:
+        row = np.arange(len(tracks)) == tracks.appearance_row(n)
+        was = np.asarray(tracks.lost[n], bool)
+        lost[n] = ~row | was
+        confidence[n] = np.where(row, tracks.confidence[n], 0.0)
+        i = tracks.names.index(n)
+        votes = int(occlusion[i].sum() + occlusion[:, i].sum())
+        occlusion[i, :] = occlusion[:, i] = 0
+        why[n] = (
+            f"part {n!r}: named in untracked: its {int((~row & ~was).sum())} tracked frames "
+            f"count as lost, its {votes} occlusion votes are dropped"
+        )
+    edges = [dict(e) for e in pivots.edges]
+    for e in edges:
+        if e["accepted"] and {e["a"], e["b"]} & set(names):
+            e["accepted"] = False
+            e["why"] = f"no pivot: found from poses named in untracked; was: {e['why']}"
+    return (
+        dataclasses.replace(tracks, lost=lost, confidence=confidence, occlusion=occlusion),
+        dataclasses.replace(pivots, edges=edges),
+        why,
+    )
+
+
+def with_in_front(tracks: PartTracks, pairs: list[tuple[str, str]]) -> PartTracks:
+    """The tracks with each pair [a, b]'s occlusion votes set so that a leads b by the margin at
+    which an order is believed (MIN_VOTE_MARGIN), where they do not already."""
+    if not pairs:
+        return tracks
+    occlusion = np.array(tracks.occlusion, float)
+    for a, b in pairs:
+        i, j = tracks.names.index(a), tracks.names.index(b)
+        occlusion[i, j] = max(occlusion[i, j], occlusion[j, i] + MIN_VOTE_MARGIN)
+    return dataclasses.replace(tracks, occlusion=occlusion)
 
 
 def start_refit(
@@ -352,12 +410,14 @@ def hinge_rounds(
         )
         # a chain's child waits for the chain, which is judged with this round's other hinges
         # in place (they may cover the child)
-        children = {c.child for c in pending}
-        for p in [p for p in chosen if p not in children]:
+        # (and so does a named untracked link's own hinge: the chain may take it)
+        waiting = {c.child for c in pending} | {c.hidden for c in pending}
+        for p in [p for p in chosen if p not in waiting]:
             apply_hinge(refit, chosen.pop(p), tracks, params)
             progressed = True
         for chain in best_chains(pending, chosen, video_frames, tracks, refit, samples_of, params):
             chosen.pop(chain.child, None)
+            chosen.pop(chain.hidden, None)
             apply_chain(refit, chain, tracks, params)
             progressed = True
         for best in chosen.values():
@@ -444,6 +504,8 @@ def hinged_tracks(
     # riding on the torso: "in front of" the near upper arm, 8 to 5, and of the far forearm)
     occlusion = np.asarray(tracks.occlusion).copy()
     for x, why in refit.untracked.items():
+        if x in params.untracked:
+            continue  # dropped before the hinges (without_untracked); in_front may have set some
         i = names.index(x)
         cast = int(occlusion[i].sum() + occlusion[:, i].sum())
         if cast:
@@ -508,7 +570,7 @@ def hinged_tracks(
 # --- node wrapper ------------------------------------------------------------------------------
 @node(
     "track.hinged",
-    version=18,
+    version=19,
     params=HingeParams,
     inputs={"video": "Video", "tracks": "PartTracks", "pivots": "PivotGraph"},
     outputs={"tracks": "PartTracks", "pivots": "PivotGraph"},
@@ -520,6 +582,20 @@ def run_track_hinged(ctx, params: HingeParams, video, tracks: PartTracks, pivots
             f"track.hinged: the tracks cover frames {tracks.start_frame}.."
             f"{tracks.start_frame + len(tracks) - 1} but the video has {video.frame_count}"
         )
+    named = {"untracked": params.untracked, "in_front": [n for p in params.in_front for n in p]}
+    for param, names in named.items():
+        unknown = sorted(set(names) - set(tracks.names))
+        if unknown:
+            raise NodeError(
+                f"track.hinged: {param} names {', '.join(map(repr, unknown))}, which the tracks "
+                f"do not hold (parts: {', '.join(tracks.names)})"
+            )
+    for a, b in params.in_front:
+        if a == b or (b, a) in params.in_front:
+            raise NodeError(
+                f"track.hinged: in_front [{a!r}, {b!r}] "
+                + ("pairs a part with itself" if a == b else f"contradicts [{b!r}, {a!r}]")
+            )
     out, graph, report = hinge_parts(lambda a, b: video.frames(a, b), tracks, pivots, params)
     for m in report["messages"]:
         ctx.log(m)

@@ -38,7 +38,7 @@ def chain_candidates(
     bounding-box diagonal apart."""
     ref = {n: np.asarray(tracks.reference[n], float) for n in tracks.names}
     for p in sorted(todo):
-        if len(samples_of(p)[0]) >= params.min_points:
+        if len(samples_of(p)[0]) >= params.min_points and p not in params.untracked:
             continue
         for n in sorted(done):
             if not polygons_touch(ref[p], ref[n], params.margin_px):
@@ -294,11 +294,17 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
         )
         refit.todo.discard(part)
         refit.done.add(part)
+    unmatched = (
+        "is named in untracked"
+        if chain.hidden in params.untracked
+        else "has too few pixels of its own to match"
+    )
     refit.report["messages"].append(
         f"parts {chain.hidden!r} and {chain.child!r}: hinged as a chain on {chain.parent!r} "
         f"({chain.source}; shoulder ({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) px, "
-        f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} has too few "
-        f"pixels of its own to match, {chain.child!r}'s pixels pin both angles; found on "
+        f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} "
+        f"{unmatched}, "
+        f"{chain.child!r}'s pixels pin both angles; found on "
         f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels); of "
         f"{chain.child!r}'s tracked frames {int(corrected.sum())} re-fitted and "
         f"{int(demoted.sum())} flagged lost (their elbow is more than "

@@ -92,6 +92,19 @@ class HingeParams(BaseModel):
         "re-fits its hinged frames with the joint free within this distance (px) of where the "
         "parent carries it: the parent's pose is a hinge's guess too (0 = off)",
     )
+    untracked: list[str] = Field(
+        default_factory=list,
+        description="parts whose track.parts poses are no evidence (bare, thin limbs it loses "
+        "onto look-alikes): only their outline's frame is kept; they are hinged on every other "
+        "frame, pivot.detect's joints with them and their occlusion votes are dropped",
+    )
+    in_front: list[tuple[str, str]] = Field(
+        default_factory=list,
+        description="pairs [a, b] ordered by hand, a in front of b where they overlap, whatever "
+        "track.parts' occlusion votes (a's pixels over b are matched, b's under a are hidden); "
+        "written into the output's votes, so doll.build orders them the same way",
+        json_schema_extra={"unit": "part names"},
+    )
 
 
 @dataclass

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from engine.registry import NodeError
-from nodes.hinge import hinge_parts, run_track_hinged
+from nodes.hinge import hinge_parts, run_track_hinged, without_untracked
 from nodes.hinge_geometry import hinge_transforms
 from nodes.hinge_joints import overlap_centre
 from nodes.hinge_path import distinct_minimum, smooth_path
@@ -292,6 +292,51 @@ def test_node_rejects_tracks_longer_than_the_video(bvh_walker, ctx) -> None:
     short = type(video)(**{**vars(video), "frame_count": 30})
     with pytest.raises(NodeError, match="tracks cover frames 0..59 but the video has 30"):
         run_track_hinged(ctx, HingeParams(), short, tracks, detect_pivots(tracks, PivotParams()))
+
+
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        (dict(untracked=["arm"]), "untracked names 'arm', which the tracks do not hold"),
+        (dict(in_front=[("torso", "wing")]), "in_front names 'wing', which the tracks"),
+        (dict(in_front=[("torso", "torso")]), r"in_front \['torso', 'torso'\] pairs a part"),
+        (
+            dict(in_front=[("torso", "thigh_L"), ("thigh_L", "torso")]),
+            r"in_front \['torso', 'thigh_L'\] contradicts \['thigh_L', 'torso'\]",
+        ),
+    ],
+)
+def test_node_rejects_untracked_and_in_front_it_cannot_apply(
+    bvh_walker, ctx, params, message
+) -> None:
+    video, _truth, tracks, *_ = bvh_walker
+    with pytest.raises(NodeError, match=message):
+        run_track_hinged(
+            ctx, HingeParams(**params), video, tracks, detect_pivots(tracks, PivotParams())
+        )
+
+
+def test_without_untracked_keeps_only_the_outline_row_and_drops_the_evidence(bvh_walker) -> None:
+    _video, _truth, tracks, *_ = bvh_walker
+    graph = detect_pivots(tracks, PivotParams())
+    named = ["forearm_R"]
+    out, out_graph, why = without_untracked(tracks, graph, named)
+    i = tracks.names.index("forearm_R")
+    assert np.flatnonzero(~out.lost["forearm_R"]).tolist() == [0]
+    assert np.all(out.confidence["forearm_R"][1:] == 0)
+    assert not out.occlusion[i].any() and not out.occlusion[:, i].any()
+    assert tracks.occlusion[i].any() or tracks.occlusion[:, i].any()  # there were votes to drop
+    was = [e["accepted"] and "forearm_R" in (e["a"], e["b"]) for e in graph.edges]
+    assert any(was)
+    for e, before, dropped in zip(out_graph.edges, graph.edges, was, strict=True):
+        if dropped:
+            assert not e["accepted"], e
+            assert e["why"].startswith("no pivot: found from poses named in untracked"), e
+        else:
+            assert e == before
+    others = [n for n in tracks.names if n not in named]
+    assert all(np.array_equal(out.lost[n], tracks.lost[n]) for n in others)
+    assert "forearm_R" in why and "occlusion votes are dropped" in why["forearm_R"]
 
 
 @pytest.mark.slow
