@@ -219,6 +219,53 @@ def part_speed(polygons: np.ndarray) -> np.ndarray:
     return step.max(1)
 
 
+# a frame's texels show the part as on the first row when their median grey differs by at most
+# this (grey levels): measured on the real bauble, 2-6 at the swing's end on the first frame's
+# side, 19 at the other end (the light); on the wave's misplaced arms 25-110
+SAME_TEXELS_GREY = 12.0
+
+
+def texel_disagreement(
+    video,
+    start_frame: int,
+    rows: np.ndarray,
+    world: dict[str, tuple[np.ndarray, np.ndarray]],
+    plans: dict[str, dict],
+    seen: dict[str, dict[int, np.ndarray]],
+) -> dict[str, dict[int, float]]:
+    """Per part, per candidate pose row: the median |grey - grey on rows[0]| (grey levels) of the
+    part's texels visible on both (``seen``), sampled into its sprite frame by the pose
+    (``world``); NaN where they share under half the part. One streamed pass over the clip."""
+    import cv2
+
+    wanted = {start_frame + int(r): int(r) for r in rows}
+    first: dict[str, np.ndarray] = {}
+    out: dict[str, dict[int, float]] = {name: {} for name in plans}
+    lo, hi = min(wanted), max(wanted) + 1
+    for i, frame in enumerate(video.frames(lo, hi), start=lo):
+        if i not in wanted:
+            continue
+        r = wanted[i]
+        grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(np.float32)
+        for name, plan in plans.items():
+            R, t = world[name]
+            texels = cv2.warpAffine(
+                grey,
+                sprite_to_image(R[r], t[r], plan["origin"]),
+                plan["size"],
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
+            if name not in first:
+                first[name] = texels
+            both = seen[name][r] & seen[name][int(rows[0])]
+            if both.sum() < 0.5 * plan["inside"].sum():
+                out[name][r] = float("nan")
+            else:
+                out[name][r] = float(np.median(np.abs(texels - first[name])[both]))
+    return out
+
+
 def extract_sprites(
     video,
     doll: Doll,
@@ -231,7 +278,8 @@ def extract_sprites(
     matte_band_px: float = 5.0,
     matte_threshold: float = 25.0,
 ) -> tuple[dict[str, dict], dict]:
-    """Each part's BGRA sprite in its local frame, from the least occluded frames.
+    """Each part's BGRA sprite in its local frame, from the least occluded frames (of those, the
+    least moving among the frames whose texels look as on the pose's first row).
 
     For every part, candidate rows are ranked by how many of its texels are visible (inside the
     image, not under a nearer part dilated by ``occluder_margin_px``); texels are taken greedily
@@ -247,6 +295,7 @@ def extract_sprites(
     H, W = video.height, video.width
 
     plans: dict[str, dict] = {}
+    seen: dict[str, dict[int, np.ndarray]] = {}
     for part in doll.parts:
         (sw, sh), origin = sprite_frame(part.polygon, pad_px)
         inside = fill_polygons((sh, sw), [part.polygon + origin]) > 0
@@ -266,29 +315,39 @@ def extract_sprites(
                 hidden = [(polys[q.name][r] - t[r]) @ R[r] + origin for q in nearer]
                 ok &= ~(dilate(fill_polygons((sh, sw), hidden), occluder_margin_px) > 0)
             visible[int(r)] = ok
-        # among frames that show about as much (within 1% of the part), take the one where the
-        # part moves least: the least motion blur
+        seen[part.name] = visible
+        plans[part.name] = {"size": (sw, sh), "origin": origin, "inside": inside}
+    disagreement = texel_disagreement(video, pose.start_frame, rows, world, plans, seen)
+    for part in doll.parts:
+        plan, visible = plans[part.name], seen[part.name]
+        sw, sh = plan["size"]
+        inside = plan["inside"]
+        # among frames that show about as much (within 1% of the part), those whose texels look
+        # as on the pose's first row (the outlines' frame: track.parts starts there): elsewhere
+        # the pose is a tracker's, and a few px off on a thin part leave the sprite holding the
+        # ground (wave_arms_frontal's 7 px arms, least moving where they hang along the torso
+        # or cross overhead: there 15-36% of three arm sprites were dark skin, 25-110 grey
+        # levels off the first row's; tests/test_wave_real.py); among those the frame where the
+        # part moves least: the least motion blur (the real bauble's first frame is its fastest)
         speed = part_speed(polys[part.name])
         quantum = max(1, int(0.01 * inside.sum()))
+        alike = {r: not d > SAME_TEXELS_GREY for r, d in disagreement[part.name].items()}
         chosen: list[int] = []
         have = np.zeros((sh, sw), bool)
         for _ in range(max_frames):
             gains = {r: int((m & ~have).sum()) for r, m in visible.items() if r not in chosen}
             if not gains:
                 break
-            best = max(gains, key=lambda r: (gains[r] // quantum, -speed[r], gains[r], -r))
+            best = max(
+                gains, key=lambda r: (gains[r] // quantum, alike[r], -speed[r], gains[r], -r)
+            )
             if gains[best] == 0:
                 break
             chosen.append(best)
             have |= visible[best]
-        plans[part.name] = {
-            "size": (sw, sh),
-            "origin": origin,
-            "inside": inside,
-            "chosen": chosen,
-            "visible": {r: visible[r] for r in chosen},
-            "matte_rows": [],
-        }
+        plan["chosen"] = chosen
+        plan["visible"] = {r: visible[r] for r in chosen}
+        plan["matte_rows"] = []
         if matte_frames > 0:
             step = max(1, len(rows) // matte_frames)
             plans[part.name]["matte_rows"] = [int(r) for r in rows[::step][:matte_frames]]

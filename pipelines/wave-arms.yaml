@@ -11,8 +11,9 @@
 # torso and found on 208 (right) and 219 (left) of the 243 frames, the hand there within 4.3 and
 # 3.0 px of the frame's hand, median; the doll's hands, lost frames interpolated, 6.5 and 3.4 px
 # (tests/test_wave_real.py; docs/hinge.md "Real waving arms").
-# No cue is rendered here: the arms' outlines hold sand around the 7 px arms (snake.fit's IoU
-# 0.67-0.71), which a re-render carries along as pale patches.
+# No cue is rendered here: overhead the shoulders lift (the rigid torso does not), so the forearms
+# end short of the raised hands and an erase leaves the hands behind, and the plate above the head
+# is inpainted (docs/hinge.md "Real waving arms").
 pipeline: wave-arms
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/wave_arms_frontal/waving.avi}}

@@ -197,3 +197,22 @@ def test_wave_doll_hangs_each_arm_from_the_torso(shared_data: Path) -> None:
     posed = {s: summary(e) for s, e in hand_errors(hands, doll_hands(doll, pose, start)).items()}
     assert posed["R"][0] <= 8.5 and posed["R"][1] >= 0.88, posed
     assert posed["L"][0] <= 5.0 and posed["L"][1] >= 0.88, posed
+
+
+def test_wave_arm_sprites_hold_the_arm(shared_data: Path) -> None:
+    """The render's sprites of the arms come from frames whose texels look as on the outlines'
+    frame: dark skin (grey < 120) on 68-85% of each arm sprite's opaque texels (from the
+    least-moving frames alone, as before 25 Dec, 15-36% for three of the four: the arms hang along
+    the torso or cross overhead there, and a few px of pose error leave sand)."""
+    from nodes.background import extract_sprites
+    from nodes.doll import DollParams, build_doll
+
+    video, _, hinged, graph, _ = recover_wave(shared_data)
+    doll, pose, _ = build_doll(hinged, graph, DollParams(root="torso"))
+    sprites, info = extract_sprites(video, doll, pose)
+    dark = {}
+    for arm in ARMS:
+        rgba = sprites[arm]["rgba"]
+        grey = cv2.cvtColor(np.ascontiguousarray(rgba[..., :3]), cv2.COLOR_BGR2GRAY)
+        dark[arm] = float(np.mean(grey[rgba[..., 3] > 128] < 120))
+    assert all(share >= 0.55 for share in dark.values()), (dark, info)
