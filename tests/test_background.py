@@ -97,27 +97,50 @@ def test_sprites_match_the_part_textures(clip):
     sprites, info = extract_sprites(video, doll, pose)
     assert info["arm"]["coverage"] == 1.0
     assert info["body"]["coverage"] > 0.9  # the arm always hides the pivot area
-    for name, poly, tex in (
-        ("arm", ARM, lambda loc: arm_texture(loc, False)),
-        ("body", BODY, body_texture),
-    ):
-        s = sprites[name]
-        rgba, origin = s["rgba"], np.array(s["origin"])
-        h, w = rgba.shape[:2]
-        uu, vv = np.meshgrid(np.arange(w), np.arange(h))
-        local = np.stack([uu - origin[0], vv - origin[1]], -1).astype(float)
-        # texels well inside the outline, away from the checker's edges (compression blurs them)
-        inner = fill_polygons((h, w), [poly + origin]) > 0
-        from nodes.background import dilate
-
-        inner &= ~(dilate((~inner).astype(np.uint8) * 255, 2) > 0)
-        if name == "arm":  # and 2 px from the checker's colour edges (yuv420p halves chroma)
-            edge = np.minimum(local % 6, 6 - local % 6).min(-1)
-            inner &= edge >= 2
-        err = np.abs(rgba[..., :3].astype(float) - tex(local)).max(2)
+    for name in ("arm", "body"):
+        err, inner = texture_error(sprites[name], name)
         assert np.median(err[inner]) < 6, (name, np.median(err[inner]))
+        rgba = sprites[name]["rgba"]
         assert rgba[..., 3][inner].min() == 255
         assert rgba[0, 0, 3] == 0  # outside the outline: transparent
+
+
+def texture_error(sprite: dict, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per texel, the largest channel difference from the part's true texture (grey levels), and
+    the texels to judge: 2 px inside the outline and, on the arm, 2 px from the checker's colour
+    edges (compression blurs them; yuv420p halves chroma)."""
+    from nodes.background import dilate
+
+    poly, tex = {"arm": (ARM, lambda loc: arm_texture(loc, False)), "body": (BODY, body_texture)}[
+        name
+    ]
+    rgba, origin = sprite["rgba"], np.array(sprite["origin"])
+    h, w = rgba.shape[:2]
+    uu, vv = np.meshgrid(np.arange(w), np.arange(h))
+    local = np.stack([uu - origin[0], vv - origin[1]], -1).astype(float)
+    inner = fill_polygons((h, w), [poly + origin]) > 0
+    inner &= ~(dilate((~inner).astype(np.uint8) * 255, 2) > 0)
+    if name == "arm":
+        inner &= np.minimum(local % 6, 6 - local % 6).min(-1) >= 2
+    return np.abs(rgba[..., :3].astype(float) - tex(local)).max(2), inner
+
+
+def test_sprites_skip_a_still_frame_whose_pose_is_off(clip):
+    """The arm's least-moving row given a pose 9 deg off (as a tracker may be where a limb turns
+    back): its texels disagree with the first row's, so the sprite comes from another frame and
+    still matches the texture (the least-moving rule alone took that row)."""
+    from nodes.background import part_speed
+
+    video, doll, pose, _ = clip
+    still = int(np.argmin(part_speed(forward_kinematics(doll, pose)["arm"])[1:-1])) + 1
+    values = pose.values.copy()
+    values[still, pose.columns.index("arm.theta")] += np.radians(9.0)
+    off = pose.with_values(values)
+    assert np.argmin(part_speed(forward_kinematics(doll, off)["arm"])[1:-1]) + 1 == still
+    sprites, info = extract_sprites(video, doll, off)
+    assert still not in info["arm"]["rows"], info["arm"]
+    err, inner = texture_error(sprites["arm"], "arm")
+    assert np.median(err[inner]) < 6, np.median(err[inner])
 
 
 def test_plate_node_accepts_tracks_or_doll_and_pose(clip, ctx):
