@@ -302,8 +302,7 @@ def apply_chain(refit: Refit, chain: Chain, tracks: PartTracks, params: HingePar
     refit.report["messages"].append(
         f"parts {chain.hidden!r} and {chain.child!r}: hinged as a chain on {chain.parent!r} "
         f"({chain.source}; shoulder ({chain.shoulder[0]:.1f}, {chain.shoulder[1]:.1f}) px, "
-        f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} "
-        f"{unmatched}, "
+        f"elbow ({chain.elbow[0]:.1f}, {chain.elbow[1]:.1f}) px): {chain.hidden!r} {unmatched}, "
         f"{chain.child!r}'s pixels pin both angles; found on "
         f"{int(chain.found.sum())} frames (cost {chain.score:.1f} grey levels); of "
         f"{chain.child!r}'s tracked frames {int(corrected.sum())} re-fitted and "
