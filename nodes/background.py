@@ -613,7 +613,7 @@ class SpriteParams(BaseModel):
 
 @node(
     "sprites.extract",
-    version=1,
+    version=2,
     params=SpriteParams,
     inputs={"video": "Video", "doll": "Doll", "pose": "PoseTrajectory"},
     outputs={"sprites": "Sprites"},

@@ -293,7 +293,7 @@ def render_clip(
 
 @node(
     "render.video",
-    version=1,
+    version=2,
     params=RenderParams,
     inputs={
         "video": "Video",

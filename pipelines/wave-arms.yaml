@@ -2,7 +2,8 @@
 # local testing only; keep its outputs to yourself). A man faces the camera and swings both bare
 # arms from his sides to crossed overhead. Outlines drawn on frame 0 (tests/data): the torso with
 # the head and the sleeves, each arm split at the elbow -> snake.fit -> track.parts -> pivot.detect
-# -> track.hinged -> snake.refine -> doll.build (rooted at the torso) -> the doll's arm angles.
+# -> track.hinged -> snake.refine -> doll.build (rooted at the torso) -> the doll's arm angles
+# and streak-lines behind the hands, rendered.
 # track.parts follows the torso (the silhouette fallback holds it while the arms go overhead: lost
 # on 1 of 243 frames, 93 without) but not the thin, untextured arms; so track.hinged is told to
 # take no pose of theirs as evidence (untracked), that they pass in front of the torso (in_front)
@@ -11,9 +12,11 @@
 # torso and found on 208 (right) and 219 (left) of the 243 frames, the hand there within 4.3 and
 # 3.0 px of the frame's hand, median; the doll's hands, lost frames interpolated, 6.5 and 3.4 px
 # (tests/test_wave_real.py; docs/hinge.md "Real waving arms").
-# No cue is rendered here: overhead the shoulders lift (the rigid torso does not), so the forearms
-# end short of the raised hands and an erase leaves the hands behind, and the plate above the head
-# is inpainted (docs/hinge.md "Real waving arms").
+# The cue here is streak-lines behind the hands, drawn over the footage as it is (the pose is the
+# recovered one: nothing is erased or re-drawn). A pose cue (cue.exaggerate) re-rendered is still
+# wrong overhead: the shoulders lift (the rigid torso does not), so the forearms end short of the
+# raised hands and the erase leaves the hands behind, and the plate above the head is inpainted
+# (docs/hinge.md "Real waving arms").
 pipeline: wave-arms
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/wave_arms_frontal/waving.avi}}
@@ -47,5 +50,14 @@ nodes:
       columns: [upper_arm_R.theta, forearm_R.theta, upper_arm_L.theta, forearm_L.theta]
       title: "real wave: the doll's arm angles (lost frames interpolated)"
       path: ../out/wave-arms/arms.png
+  streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: doll.pose},
+             params: {parts: [forearm_R, forearm_L]}}
+  render:
+    type: render.video
+    inputs: {video: clip, doll: doll.doll, pose: doll.pose, source_pose: doll.pose, streaks: streaks}
+    params:
+      path: ../out/wave-arms/streaks.mp4
+      side_by_side: ../out/wave-arms/streaks-side-by-side.mp4
+      contact_sheet: ../out/wave-arms/streaks-contact.png
   save:     {type: doll.save, inputs: {doll: doll.doll, pose: doll.pose},
              params: {path: ../out/wave-arms/doll.json}}
