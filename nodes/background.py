@@ -350,10 +350,8 @@ def extract_sprites(
         plan["matte_rows"] = []
         if matte_frames > 0:
             step = max(1, len(rows) // matte_frames)
-            plans[part.name]["matte_rows"] = [int(r) for r in rows[::step][:matte_frames]]
-            plans[part.name]["visible"].update(
-                {r: visible[r] for r in plans[part.name]["matte_rows"]}
-            )
+            plan["matte_rows"] = [int(r) for r in rows[::step][:matte_frames]]
+            plan["visible"].update({r: visible[r] for r in plan["matte_rows"]})
 
     needed = sorted({r for p in plans.values() for r in p["chosen"] + p["matte_rows"]})
     frames = (

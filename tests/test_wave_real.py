@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from nodes.transforms import apply_transforms
 from tests.test_real_footage import WALKER, recover
 
 ARMS = [f"{link}_{side}" for side in "RL" for link in ("upper_arm", "forearm")]
@@ -98,11 +99,7 @@ def start_hands(hands: list[list[np.ndarray]]) -> dict[str, np.ndarray]:
 
 def tracked_hands(tracks, start: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The frame-0 hands carried by each side's forearm transform: side -> (T, 2) px."""
-    return {
-        s: np.einsum("tij,j->ti", tracks.transforms[f"forearm_{s}"][:, :, :2], start[s])
-        + tracks.transforms[f"forearm_{s}"][:, :, 2]
-        for s in "RL"
-    }
+    return {s: apply_transforms(tracks.transforms[f"forearm_{s}"], start[s])[:, 0] for s in "RL"}
 
 
 def doll_hands(doll, pose, start: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -146,6 +143,15 @@ def test_wave_torso_followed_while_the_arms_go_overhead(shared_data: Path) -> No
 
 
 @functools.cache
+def wave_doll(shared_data: Path):
+    """doll.build (rooted at the torso) on the hinged tracks: (doll, pose, report)."""
+    from nodes.doll import DollParams, build_doll
+
+    _, _, hinged, graph, _ = recover_wave(shared_data)
+    return build_doll(hinged, graph, DollParams(root="torso"))
+
+
+@functools.cache
 def wave_hands(shared_data: Path) -> tuple[list[list[np.ndarray]], dict[str, np.ndarray]]:
     """The hands found in each frame about the hinged torso, and the frame-0 hands by side."""
     video, _, hinged, _, _ = recover_wave(shared_data)
@@ -179,10 +185,7 @@ def test_wave_hands_followed_by_the_hinged_chains(shared_data: Path) -> None:
 def test_wave_doll_hangs_each_arm_from_the_torso(shared_data: Path) -> None:
     """The doll: each arm on the torso, in front of it; its hands posed by the doll's pose (lost
     frames interpolated) measured R 6.5 px median, 93% within 20 px; L 3.4 px, 94%."""
-    from nodes.doll import DollParams, build_doll
-
-    _, _, hinged, graph, _ = recover_wave(shared_data)
-    doll, pose, report = build_doll(hinged, graph, DollParams(root="torso"))
+    doll, pose, report = wave_doll(shared_data)
     parents = {p.name: p.parent for p in doll.parts}
     assert parents == {
         "torso": None,
@@ -205,10 +208,9 @@ def test_wave_arm_sprites_hold_the_arm(shared_data: Path) -> None:
     least-moving frames alone, as before 25 Dec, 15-36% for three of the four: the arms hang along
     the torso or cross overhead there, and a few px of pose error leave sand)."""
     from nodes.background import extract_sprites
-    from nodes.doll import DollParams, build_doll
 
-    video, _, hinged, graph, _ = recover_wave(shared_data)
-    doll, pose, _ = build_doll(hinged, graph, DollParams(root="torso"))
+    video, *_ = recover_wave(shared_data)
+    doll, pose, _ = wave_doll(shared_data)
     sprites, info = extract_sprites(video, doll, pose)
     dark = {}
     for arm in ARMS:
