@@ -293,7 +293,7 @@ def render_clip(
 
 @node(
     "render.video",
-    version=2,
+    version=3,
     params=RenderParams,
     inputs={
         "video": "Video",

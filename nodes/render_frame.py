@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.registry import NodeError
-from nodes.background import dilate, erode, fill_polygons
+from nodes.background import dilate, fill_polygons
 from nodes.render_sprites import PartDeformation, PreparedSprite
 from nodes.render_strokes import Stroke, stroke_coverage
 
@@ -236,8 +236,7 @@ def composite_frame(
             # where the source frame shows this part, carry its own pixels along (same lighting,
             # blur and grain as the footage); the sprite fills what the source hides
             nearer = [src_outline[n] for n in parts if sprites[n].depth < sprites[name].depth]
-            seen = fill_polygons((h, w), [src_outline[name] - (x0, y0)])
-            seen = erode(seen, 1.0)
+            seen = dilate(fill_polygons((h, w), [src_outline[name] - (x0, y0)]), 2.0)
             if nearer:
                 hidden = fill_polygons((h, w), [p - (x0, y0) for p in nearer])
                 seen[dilate(hidden, settings.erase_margin_px) > 0] = 0

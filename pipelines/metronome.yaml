@@ -1,6 +1,6 @@
 # A real pendulum as a metronome: the red bauble of ../../shared/data/pendulum_bauble (see its
 # SOURCE.txt; local testing only) -> drawn polygon -> track.parts -> pivot.detect (world pivot
-# from the arc of the bob's centroid, ~1400 px above the frame) -> doll.build (hung from the world,
+# from the arc of the bob's centroid, ~1320 px above the frame) -> doll.build (hung from the world,
 # angle from the arc) -> cue.anticipation (windup) -> render.video. Output under ../out/metronome/.
 pipeline: metronome
 nodes:
@@ -12,9 +12,11 @@ nodes:
   track:
     type: track.parts
     inputs: {video: clip, polygons: outline}
-    # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost in 0-5 of 305 frames)
+    # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost 0 of 305 frames); rigid, with
+    # the colour silhouette where the blurred ball's few corners fail (similarities shrank it with
+    # the blur, and the erase left a dark ring where it had been)
     params: {window: 21, pyramid_levels: 4, track_correlation: 0.1, recover_correlation: 0.4,
-             max_photometric: 6.0}
+             max_photometric: 6.0, allow_scale: false, silhouette: fallback}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}
   doll:     {type: doll.build, inputs: {tracks: track, pivots: pivots}}
   tracked:  {type: plot.tracks, inputs: {video: clip, tracks: track, contours: outline},

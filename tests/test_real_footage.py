@@ -21,15 +21,21 @@ from nodes.snake_params import SnakeParams
 
 DATA = Path(__file__).parent / "data"
 # smooth, fast bobs: a wider LK window, one more pyramid level, laxer correlation while tracking and
-# when recovering (measured with the current track.parts: FAST_BOB without the two correlation
-# settings loses the bauble in 276 of 305 frames; with them in 0-5, centroid within 4.4 px
-# median, 9.9 px max, of the red pixels' centroid, which leaves out the metal cap)
+# when recovering (FAST_BOB without the two correlation settings loses the bauble in 276 of 305
+# frames), rigid motions, and the colour silhouette where the appearance fails. Measured 25 Dec
+# against the red pixels' centroid (which leaves out the metal cap; offset by frame 0's): lost 0,
+# centroid within 0.53 px median, 2.6 px max (the silhouette takes the 192 frames where the blurred
+# ball's 13 corners no longer match rigidly). With similarities instead (the setting until 25 Dec):
+# lost 0, but the polygon shrank to 0.81-1.06 of its size with the blur, centroid 2.5 px median,
+# 6.1 px max, and the world pivot came out 212 px (13% of the pendulum) from the red arc's centre.
 FAST_BOB = dict(
     window=21,
     pyramid_levels=4,
     track_correlation=0.1,
     recover_correlation=0.4,
     max_photometric=6.0,
+    allow_scale=False,
+    silhouette="fallback",
 )
 # a ball that spins on its string: its texture never looks like the reference frame again, so no
 # correlation floor while tracking, and rigid motions (similarities shrink the polygon to a point:
@@ -209,6 +215,49 @@ def test_pendulum_world_pivot_above_frame(
     assert np.allclose(doll.root.pivot, pivot)
     centroid_rms = report["fk_residual_px"]["root_centroid_rms"]
     assert centroid_rms <= 0.01 * edge["radius_px"], f"FK centroid off by {centroid_rms:.1f} px"
+
+
+def red_centroids(video) -> np.ndarray:
+    """(T, 2) image px: per frame, the centroid of the bauble's red pixels (``red_mask``)."""
+    centres = []
+    for frame in video.frames():
+        ys, xs = np.nonzero(red_mask(frame))
+        centres.append([xs.mean(), ys.mean()])
+    return np.array(centres)
+
+
+def circle_through(points: np.ndarray) -> tuple[np.ndarray, float]:
+    """Algebraic least-squares circle (centre px, radius px) through (N, 2) points."""
+    x, y = points.T
+    cx, cy, k = np.linalg.lstsq(np.c_[2 * x, 2 * y, np.ones(len(x))], x * x + y * y, rcond=None)[0]
+    return np.array([cx, cy]), float(np.sqrt(k + cx * cx + cy * cy))
+
+
+def test_bauble_pivot_on_the_red_arc(shared_data: Path) -> None:
+    """The bauble's world pivot against the centre of the circle through its red pixels'
+    centroids (a truth from colour alone, independent of track.parts): within 3% of the
+    pendulum's length (the issue's synthetic bound), and the tracked centroid on the red one.
+    Measured 25 Dec: pivot 8.6 px from the red arc's centre (0.55% of its 1570 px radius),
+    centroid 0.53 px median; with similarity tracking (before): 212 px (13%), 2.5 px."""
+    video, _, tracks, graph = recover(
+        shared_data,
+        "pendulum_bauble",
+        "pendulum_bauble/pendulum_bauble.mp4",
+        outlines="polygons",
+        fit=False,
+        **FAST_BOB,
+    )
+    red = red_centroids(video)
+    centre, radius = circle_through(red)
+    edge = world_edge(graph)
+    assert edge["accepted"], "; ".join(graph.messages)
+    off = float(np.hypot(*(np.asarray(edge["pivot"], float) - centre)))
+    assert off <= 0.03 * radius, f"pivot {off:.0f} px from the red arc's centre (r {radius:.0f})"
+    tracked = tracks.polygons("bob").mean(axis=1)
+    found = ~tracks.lost["bob"]
+    error = np.hypot(*(tracked - (tracked[0] - red[0]) - red).T)[found]
+    assert np.median(error) <= 1.0, f"centroid {np.median(error):.2f} px median from the red one"
+    assert error.max() <= 4.0, f"centroid up to {error.max():.1f} px from the red one"
 
 
 def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:

@@ -381,3 +381,45 @@ def test_a_pose_starting_later_in_the_clip_renders_those_frames(clip, tmp_path):
     assert right.mean() < 0.6 * wrong.mean(), (right.mean(), wrong.mean())
     with pytest.raises(NodeError, match="source_pose"):
         render_clip(video, doll, pose, part, tmp_path / "bad.mp4")
+
+
+def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_path):
+    """Real footage, the doll metronome.yaml renders (drawn polygon, FAST_BOB, the arc's pivot)
+    swung 0.04 rad further: the 1-4 px around the moved bauble's red body differ from the clean
+    plate no more than around the source's own bauble. Its outline is drawn ~2 px loose, so the
+    wall at the polygon's edge comes along; from the current frame it matches the wall nearby,
+    from the sprite's frame (the far, darker side of the wall) it drew a dark ring. Measured 25
+    Dec (per frame the 90th percentile of |frame - plate| over the ring): median 38 grey levels
+    against the source's 35, 18 of 305 frames more than 15 worse; with the edge's outer px from
+    the sprite (before): median 86, 233 frames."""
+    from nodes.doll import DollParams, build_doll
+    from nodes.kinematics import PoseTrajectory
+    from tests.test_real_footage import FAST_BOB, recover, red_mask
+
+    video, _, tracks, graph = recover(
+        shared_data,
+        "pendulum_bauble",
+        "pendulum_bauble/pendulum_bauble.mp4",
+        outlines="polygons",
+        fit=False,
+        **FAST_BOB,
+    )
+    doll, source, _ = build_doll(tracks, graph, DollParams())
+    values = source.values.copy()
+    values[:, source.columns.index("bob.theta")] += 0.04  # ~60 px along the arc
+    new = PoseTrajectory(source.columns, values, source.fps)
+    plate, _ = plate_from_polygons(video, forward_kinematics(doll, source), 0)
+    out = tmp_path / "swung.mp4"
+    render_clip(video, doll, new, source, out, plate=plate, crf=16)
+
+    def ring_difference(frame: np.ndarray) -> float:
+        red = red_mask(frame).astype(np.uint8) * 255
+        ring = (dilate(red, 4) > 0) & ~(dilate(red, 1) > 0)
+        ring[: int(np.percentile(np.nonzero(red)[0], 5)) + 2] = False  # the cap is not red
+        return float(np.percentile(np.abs(frame.astype(float) - plate).max(2)[ring], 90))
+
+    rendered = np.array([ring_difference(f) for f in open_video(out).frames()])
+    own = np.array([ring_difference(f) for f in video.frames()])
+    assert len(rendered) == len(own) == len(source)
+    assert np.median(rendered) <= np.median(own) + 8, (np.median(rendered), np.median(own))
+    assert (rendered > own + 15).mean() <= 0.1, int((rendered > own + 15).sum())
