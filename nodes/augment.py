@@ -24,24 +24,11 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import NodeError, node
+from nodes.geometry import resample_closed
 from nodes.kinematics import Doll, PoseTrajectory, world_transforms
 from nodes.types import Overlay
 
 # --- geometry --------------------------------------------------------------------------------
-
-
-def resample_closed(polygon: np.ndarray, spacing: float) -> np.ndarray:
-    """Points every ``spacing`` px of arc length around a closed polygon (K, 2) -> (M, 2)."""
-    poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
-    closed = np.vstack([poly, poly[:1]])
-    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    perimeter = arc[-1]
-    if perimeter <= 0:
-        return poly[:1].copy()
-    count = max(3, int(round(perimeter / max(spacing, 1e-6))))
-    s = np.arange(count) * (perimeter / count)
-    return np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], axis=1)
 
 
 def resample_open(path: np.ndarray, spacing: float) -> np.ndarray:

@@ -681,7 +681,7 @@ def paint_still(
     rear_spans = cycles.intervals.get(cycles.rear_foot, []) if cycles.rear_foot else near_spans
     traces = []
     if rear and params.streak_opacity > 0 and params.streak_count > 0:
-        from nodes.augment import resample_closed
+        from nodes.geometry import resample_closed
 
         for name in rear:
             local = resample_closed(doll.part(name).polygon, params.streak_spacing)

@@ -1,5 +1,5 @@
-"""Exact geometry of polygons in image px: area centroid, and (shapely) the areas of intersections
-and unions."""
+"""Exact geometry of polygons in image px: area centroid, arc-length resampling, and (shapely)
+the areas of intersections and unions."""
 
 from __future__ import annotations
 
@@ -24,6 +24,20 @@ def polygon_area(polygon: np.ndarray) -> float:
     points down)."""
     x, y = polygon[:, 0], polygon[:, 1]
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def resample_closed(polygon: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every ``spacing`` px of arc length around a closed polygon (K, 2) -> (M, 2), from
+    its first vertex; at least 8 points (a polygon of no length: its first vertex)."""
+    poly = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+    ring = np.vstack([poly, poly[:1]])
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(ring, axis=0).T))])
+    total = arc[-1]
+    if total <= 0:
+        return poly[:1].copy()
+    count = max(8, int(round(total / max(spacing, 1e-6))))
+    s = np.linspace(0.0, total, count, endpoint=False)
+    return np.stack([np.interp(s, arc, ring[:, 0]), np.interp(s, arc, ring[:, 1])], axis=1)
 
 
 def bbox_diagonal(polygon: np.ndarray) -> float:

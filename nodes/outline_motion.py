@@ -24,8 +24,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from engine.registry import NodeError, node
 from nodes.depth_cues import depth_graph
-from nodes.geometry import polygon_area
-from nodes.snake_geometry import bilinear, resample_closed, simplify
+from nodes.geometry import polygon_area, resample_closed
+from nodes.snake_geometry import bilinear, simplify
 from nodes.snake_offset import bridge_fill, circular_interp, smooth_normals
 from nodes.types import PartTracks
 

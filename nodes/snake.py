@@ -35,13 +35,12 @@ from __future__ import annotations
 import numpy as np
 
 from engine.registry import NodeError, node
-from nodes.geometry import polygon_area
+from nodes.geometry import polygon_area, resample_closed
 from nodes.snake_geometry import (
     bilinear,
     edge_map,
     rasterise,
     remove_loops,
-    resample_closed,
     simplify,
 )
 from nodes.snake_offset import fit_outlines_jointly

@@ -9,17 +9,6 @@ import numpy as np
 from nodes.geometry import polygon_area
 
 
-def resample_closed(polygon: np.ndarray, spacing: float) -> np.ndarray:
-    """Points every ``spacing`` px (arc length) along a closed polygon; at least 8 points."""
-    ring = np.vstack([polygon, polygon[:1]])
-    seg = np.hypot(*np.diff(ring, axis=0).T)
-    arc = np.concatenate([[0.0], np.cumsum(seg)])
-    total = arc[-1]
-    count = max(8, int(round(total / spacing)))
-    s = np.linspace(0.0, total, count, endpoint=False)
-    return np.stack([np.interp(s, arc, ring[:, 0]), np.interp(s, arc, ring[:, 1])], axis=1)
-
-
 def rasterise(polygon: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """Boolean (h, w) mask of a polygon (sub-pixel vertices, anti-aliasing off)."""
     import cv2

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from nodes.geometry import polygon_area
-from nodes.snake_geometry import bilinear, cut_reversed_loops, edge_map, rasterise, resample_closed
+from nodes.geometry import polygon_area, resample_closed
+from nodes.snake_geometry import bilinear, cut_reversed_loops, edge_map, rasterise
 from nodes.snake_params import SnakeParams
 
 # A rough outline runs 6-15 px outside its part, roughly parallel to its boundary, so the part's

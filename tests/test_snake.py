@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from engine.registry import NodeError
-from nodes.geometry import polygon_iou
+from nodes.geometry import polygon_iou, resample_closed
 from nodes.snake import fit_contours, fit_part, internal_row, run_snake_fit, solve_circulant
-from nodes.snake_geometry import cut_reversed_loops, rasterise, remove_loops, resample_closed
+from nodes.snake_geometry import cut_reversed_loops, rasterise, remove_loops
 from nodes.snake_offset import circular_interp, colour_index, depth_order, fit_outlines_jointly
 from nodes.snake_params import SnakeParams
 from nodes.types import Contours

@@ -13,10 +13,9 @@ import pytest
 from doll_truth import confident_tracks
 
 from engine.registry import NodeError
-from nodes.geometry import polygon_iou
+from nodes.geometry import polygon_iou, resample_closed
 from nodes.outline_motion import RefineParams, nearer_parts, refine_outlines, run_snake_refine
 from nodes.rigid import apply
-from nodes.snake_geometry import resample_closed
 from nodes.types import PartTracks
 from nodes.video import Video
 
