@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.registry import NodeError
-from nodes.background import dilate, fill_polygons
+from nodes.background import dilate, erode, fill_polygons
 from nodes.render_sprites import PartDeformation, PreparedSprite
 from nodes.render_strokes import Stroke, stroke_coverage
 
@@ -31,6 +31,37 @@ class CompositeSettings:
     erase_margin_px: float = 3.0
     feather_px: float = 1.0
     live_texture: bool = True
+
+
+# A moved part's outline is drawn a little loose, so its rim holds the wall behind it: rim pixels
+# this like the clean plate (grey levels, largest channel; codec noise is ~4) are that wall, not
+# the part, and are left out at the new place; fully left out at PLATE_ALIKE, kept from UNLIKE.
+RIM_BAND_PX = 8.0
+PLATE_ALIKE, PLATE_UNLIKE = 6.0, 16.0
+_LIKENESS = np.clip(
+    (PLATE_UNLIKE - np.arange(256)) / (PLATE_UNLIKE - PLATE_ALIKE), 0.0, 1.0
+).astype(np.float32)
+
+
+def plate_likeness(
+    source: np.ndarray, plate: np.ndarray, outline: np.ndarray, band_px: float = RIM_BAND_PX
+) -> np.ndarray:
+    """float32 (h, w) in [0, 1]: how much each pixel of uint8 BGR ``source`` looks like the uint8
+    ``plate`` (1: within PLATE_ALIKE grey levels, largest channel; 0: PLATE_UNLIKE or more apart),
+    counted only where the wall reaches in from outside the filled uint8 ``outline`` through such
+    pixels, and at most ``band_px`` deep: a part's own pixels that look like the wall, further
+    in, stay the part."""
+    import cv2
+
+    b, g, r = cv2.split(cv2.absdiff(source, plate))
+    difference = cv2.max(cv2.max(b, g), r)
+    alike = _LIKENESS[difference]
+    alike[erode(outline, band_px) > 0] = 0.0
+    wall = (alike > 0).astype(np.uint8)
+    _count, labels = cv2.connectedComponents(wall, connectivity=4)
+    reached = np.unique(labels[(outline == 0) & (wall > 0)])
+    alike[~np.isin(labels, reached) | (wall == 0)] = 0.0
+    return alike
 
 
 def _box_union(boxes, width: int, height: int) -> tuple[int, int, int, int] | None:
@@ -235,14 +266,19 @@ def composite_frame(
         if pf.changed and settings.live_texture:
             # where the source frame shows this part, carry its own pixels along (same lighting,
             # blur and grain as the footage); the sprite fills what the source hides
+            # (and where it shows the wall inside the outline, the part is not drawn: the new
+            # place's own background shows there)
             nearer = [src_outline[n] for n in parts if sprites[n].depth < sprites[name].depth]
-            seen = dilate(fill_polygons((h, w), [src_outline[name] - (x0, y0)]), 2.0)
+            outline = fill_polygons((h, w), [src_outline[name] - (x0, y0)])
+            seen = dilate(outline, 2.0)
             if nearer:
                 hidden = fill_polygons((h, w), [p - (x0, y0) for p in nearer])
                 seen[dilate(hidden, settings.erase_margin_px) > 0] = 0
             vis = seen.astype(np.float32)[..., None] / 255.0
+            wall = plate_likeness(source[y0:y1, x0:x1], plate[y0:y1, x0:x1], outline)
+            wall = wall[..., None] * vis
             live = _live_layer(
-                np.concatenate([src_roi * vis, vis], axis=2),
+                np.concatenate([src_roi * vis, vis, wall], axis=2),
                 sprites[name],
                 pf,
                 (x0, y0),
@@ -250,6 +286,8 @@ def composite_frame(
                 local=local,
             )
             rgb = a * live[..., :3] + (1 - live[..., 3:4]) * rgb
+            part = 1 - live[..., 4:5]
+            rgb, a = rgb * part, a * part
         if not pf.changed:
             # its own source pixels, except where a changed nearer part hid it
             nearer = [holes[n] for n in changed if sprites[n].depth < sprites[name].depth]

@@ -311,7 +311,9 @@ def test_real_clip_bauble_moved_leaves_no_trace(shared_data, tmp_path):
         kept.append(red(frame).sum() / red(original).sum())
     assert left_red <= 3, f"{left_red} red pixels left outside the moved bauble"
     assert left_dark <= 3, f"{left_dark} dark pixels left outside the moved bauble"
-    assert 0.9 < min(kept) and max(kept) < 1.1, kept  # the whole bauble, at its new place
+    # the whole bauble, at its new place; its reddish fringe mixes with the new place's wall
+    # (measured 25 Dec: 0.905-0.973; 0.911-0.989 before the wall inside the circle was left out)
+    assert 0.88 < min(kept) and max(kept) < 1.1, kept
 
 
 def test_moved_part_keeps_the_footages_light_with_live_texture(tmp_path):
@@ -389,9 +391,10 @@ def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_pa
     plate no more than around the source's own bauble. Its outline is drawn ~2 px loose, so the
     wall at the polygon's edge comes along; from the current frame it matches the wall nearby,
     from the sprite's frame (the far, darker side of the wall) it drew a dark ring. Measured 25
-    Dec (per frame the 90th percentile of |frame - plate| over the ring): median 38 grey levels
-    against the source's 35, 18 of 305 frames more than 15 worse; with the edge's outer px from
-    the sprite (before): median 86, 233 frames."""
+    Dec (per frame the 90th percentile of |frame - plate| over the ring): median 38-39 grey
+    levels against the source's 35, 18-24 of 305 frames more than 15 worse (24 since the wall in
+    the outline is left out, which this ring barely sees: the bauble moves 60 px along a gentle
+    wall gradient); with the edge's outer px from the sprite (before): median 86, 233 frames."""
     from nodes.doll import DollParams, build_doll
     from nodes.kinematics import PoseTrajectory
     from tests.test_real_footage import FAST_BOB, recover, red_mask
@@ -423,3 +426,51 @@ def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_pa
     assert len(rendered) == len(own) == len(source)
     assert np.median(rendered) <= np.median(own) + 8, (np.median(rendered), np.median(own))
     assert (rendered > own + 15).mean() <= 0.1, int((rendered > own + 15).sum())
+
+
+def test_loose_outline_rim_shows_the_new_places_background(tmp_path):
+    """A disc outlined 5 px loose (as drawn by hand) over a wall that brightens 0.6 grey levels
+    per px to the right, moved 60 px right: the band 2-5 px outside the disc, inside its outline,
+    shows the new place's wall, as rendered directly, not the wall carried from the old place
+    (36 grey levels darker). Measured 25 Dec, mean |error| (largest channel) over the band per
+    frame: 8.4-9.0; carrying the old place's wall (before): 43.9-45.3."""
+    from nodes.background import erode
+    from nodes.kinematics import Doll, Part, PoseTrajectory
+    from nodes.video import VideoWriter
+
+    W, H, T = 320, 160, 6
+    x = np.arange(W, dtype=np.float64)[None, :, None]
+    wall = np.broadcast_to(40 + 0.6 * x, (H, W, 3))
+    disc_r, centre0 = 20.0, np.array([100.0, 80.0])
+
+    def frame_at(cx: float) -> np.ndarray:
+        yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+        inside = np.clip(disc_r + 0.5 - np.hypot(xx - cx, yy - centre0[1]), 0, 1)[..., None]
+        red = np.array([40.0, 40.0, 220.0])
+        return np.clip(np.round(wall * (1 - inside) + red * inside), 0, 255).astype(np.uint8)
+
+    shifts = np.linspace(0, 10, T)  # the source moves a little, so the plate sees behind it
+    path = tmp_path / "disc.mp4"
+    with VideoWriter(path, 25.0, W, H, crf=12) as writer:
+        for s in shifts:
+            writer.write(frame_at(centre0[0] + s))
+    video = Video(path, 25.0, W, H, T)
+    angles = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    loose = np.stack([np.cos(angles), np.sin(angles)], 1) * (disc_r + 5)
+    doll = Doll([Part("disc", None, loose, None, depth=0)], 25.0)
+    source = PoseTrajectory(
+        doll.pose_columns(), np.c_[centre0[0] + shifts, np.full(T, centre0[1]), np.zeros(T)], 25.0
+    )
+    values = source.values.copy()
+    values[:, 0] += 60
+    out = tmp_path / "moved.mp4"
+    render_clip(video, doll, source.with_values(values), source, out, crf=12)
+    errors = []
+    for r, frame in enumerate(open_video(out).frames()):
+        expect = frame_at(values[r, 0]).astype(float)
+        outline = fill_polygons((H, W), [loose + values[r, :2]])
+        disc = fill_polygons((H, W), [loose * (disc_r + 1) / (disc_r + 5) + values[r, :2]])
+        rim = (erode(outline, 0.5) > 0) & ~(dilate(disc, 1.0) > 0)
+        errors.append(np.abs(frame[rim].astype(float) - expect[rim]).max(1).mean())
+    # the codec's own error on this wall is most of what is left
+    assert max(errors) <= 15.0, np.round(errors, 1)
