@@ -1,20 +1,22 @@
 # A real pendulum as a metronome: the red bauble of ../../shared/data/pendulum_bauble (see its
-# SOURCE.txt; local testing only) -> drawn polygon -> track.parts -> pivot.detect (world pivot
-# from the arc of the bob's centroid, ~1320 px above the frame) -> doll.build (hung from the world,
-# angle from the arc) -> cue.anticipation (windup) -> render.video. Output under ../out/metronome/.
+# SOURCE.txt; local testing only) -> rough outline -> snake.fit -> track.parts -> pivot.detect
+# (world pivot from the arc of the bob's centroid, ~1320 px above the frame) -> doll.build (hung
+# from the world, angle from the arc) -> cue.anticipation (windup) -> render.video. Output under
+# ../out/metronome/.
 pipeline: metronome
 nodes:
   clip:     {type: video.read, params: {path: ../../shared/data/pendulum_bauble/pendulum_bauble.mp4}}
-  # the bauble and its cap drawn on frame 0, used as the polygon: snake.fit under development leaves
-  # the cap (the only texture besides the highlight) out (docs/pivots.md); to use it instead, add
-  #   fit: {type: snake.fit, inputs: {video: clip, contours: outline}}  with pendulum_bauble.contours.json
-  outline:  {type: contours.load, params: {path: ../tests/data/pendulum_bauble.polygons.json}}
+  # a rough outline drawn on frame 0 ~10 px outside the bauble and its metal cap, following both
+  # (the cap is the bob's only texture besides its highlight; an outline that does not follow it
+  # lets the snake cut it off, and the re-rendered bauble then leaves its cap behind)
+  outline:  {type: contours.load, params: {path: ../tests/data/pendulum_bauble.contours.json}}
+  fit:      {type: snake.fit, inputs: {video: clip, contours: outline}}
   track:
     type: track.parts
-    inputs: {video: clip, polygons: outline}
+    inputs: {video: clip, polygons: fit}
     # a smooth, fast bob (tests/test_real_footage.py FAST_BOB: lost 0 of 305 frames); rigid, with
     # the colour silhouette where the blurred ball's few corners fail (similarities shrank it with
-    # the blur, and the erase left a dark ring where it had been)
+    # the blur and put the world pivot 13% of the pendulum off)
     params: {window: 21, pyramid_levels: 4, track_correlation: 0.1, recover_correlation: 0.4,
              max_photometric: 6.0, allow_scale: false, silhouette: fallback}
   pivots:   {type: pivot.detect, inputs: {tracks: track}}

@@ -92,22 +92,45 @@ def red_mask(frame: np.ndarray, threshold: float = 50) -> np.ndarray:
     return (r - np.maximum(g, b)) > threshold
 
 
+def bauble_and_cap(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """bool masks (H, W) of the bauble with its cap, and of the cap alone: the body is its red
+    pixels at half the body's red contrast (a blurred edge's true position); the cap, the pixels
+    more than 40 grey levels (largest channel) from the wall's median within 12 px of the body's
+    centre column, from 20 px above the body's top to 4 px below it; with the body, the
+    connected piece."""
+    import cv2
+
+    b, g, r = (frame[..., i].astype(int) for i in range(3))
+    contrast = r - np.maximum(g, b)
+    body = red_mask(frame, 0.5 * float(np.median(contrast[red_mask(frame)])))
+    ys, xs = np.nonzero(body)
+    wall = np.median(frame[~body].reshape(-1, 3), axis=0)
+    rows = np.arange(frame.shape[0])[:, None]
+    cap = np.abs(frame.astype(int) - wall).max(axis=2) > 40
+    cap &= (rows > ys.min() - 20) & (rows < ys.min() + 4)
+    cap &= np.abs(np.arange(frame.shape[1])[None] - xs.mean()) < 12
+    _, labels = cv2.connectedComponents((body | cap).astype(np.uint8))
+    both = labels == labels[int(ys.mean()), int(xs.mean())]
+    return both, cap & both & ~body
+
+
 def test_snake_wraps_the_real_bauble(shared_data: Path) -> None:
-    """The fitted outline against the bauble's body, its edge taken at half the body's red contrast
-    (a blurred edge's true position; a stricter threshold puts the truth ~1 px inside, which costs
-    this 25 px bob ~3% IoU)."""
+    """The fitted outline against the bauble with its metal cap (``bauble_and_cap``), from the
+    outline drawn ~10 px outside both (tests/data/pendulum_bauble.contours.json): the issue's
+    IoU bound, and the cap inside the fit (re-rendered at a new pose, a cap left out stays
+    behind). Measured 25 Dec: IoU 0.916, 91% of the cap's pixels inside; from the circle drawn
+    before, which did not follow the cap, 0.878 and 51% (its foot only)."""
+    from nodes.background import fill_polygons
 
     video, _ = read_video(shared_data / "pendulum_bauble" / "pendulum_bauble.mp4", stop=1)
     contours = load_contours(DATA / "pendulum_bauble.contours.json", size=video.size)
     frame = video.frame(0)
     fitted = fit_contours(frame, contours, SnakeParams())["bob"]
-    b, g, r = (frame[..., i].astype(int) for i in range(3))
-    contrast = r - np.maximum(g, b)
-    half = 0.5 * float(np.median(contrast[red_mask(frame)]))
-    iou = polygon_iou(fitted, pixel_outline(red_mask(frame, half)))
-    # measured 0.884 (0.864 against the stricter threshold-50 mask; by rasterised masks, before
-    # 18 Dec, 0.875 and 0.850); the metal cap is left out
-    assert iou >= 0.85, f"snake vs red bauble IoU {iou:.3f}"
+    both, cap = bauble_and_cap(frame)
+    iou = polygon_iou(fitted, pixel_outline(both))
+    assert iou >= 0.90, f"snake vs bauble and cap IoU {iou:.3f}"
+    inside = fill_polygons(both.shape, [fitted]) > 0
+    assert (inside & cap).sum() >= 0.7 * cap.sum(), f"{(inside & cap).sum()} of {cap.sum()} cap px"
 
 
 def test_snake_wraps_the_real_waving_arms(shared_data: Path) -> None:
@@ -233,18 +256,21 @@ def circle_through(points: np.ndarray) -> tuple[np.ndarray, float]:
     return np.array([cx, cy]), float(np.sqrt(k + cx * cx + cy * cy))
 
 
-def test_bauble_pivot_on_the_red_arc(shared_data: Path) -> None:
+@pytest.mark.parametrize("outlines, fit", [("polygons", False), ("contours", True)])
+def test_bauble_pivot_on_the_red_arc(shared_data: Path, outlines: str, fit: bool) -> None:
     """The bauble's world pivot against the centre of the circle through its red pixels'
     centroids (a truth from colour alone, independent of track.parts): within 3% of the
-    pendulum's length (the issue's synthetic bound), and the tracked centroid on the red one.
-    Measured 25 Dec: pivot 8.6 px from the red arc's centre (0.55% of its 1570 px radius),
-    centroid 0.53 px median; with similarity tracking (before): 212 px (13%), 2.5 px."""
+    pendulum's length (the issue's synthetic bound), and the tracked centroid on the red one;
+    from the polygon drawn along the bob, and through snake.fit from the rough outline (as
+    pipelines/metronome.yaml). Measured 25 Dec: pivot 8.6 / 12.0 px from the red arc's centre
+    (0.55 / 0.76% of its 1570 px radius), centroid 0.53 / 0.66 px median; with similarity
+    tracking (before; the drawn polygon): 212 px (13%), 2.5 px."""
     video, _, tracks, graph = recover(
         shared_data,
         "pendulum_bauble",
         "pendulum_bauble/pendulum_bauble.mp4",
-        outlines="polygons",
-        fit=False,
+        outlines=outlines,
+        fit=fit,
         **FAST_BOB,
     )
     red = red_centroids(video)
