@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.registry import NodeError
-from nodes.background import dilate, erode, fill_polygons
+from nodes.background import dilate, fill_polygons
 from nodes.render_sprites import PartDeformation, PreparedSprite
 from nodes.render_strokes import Stroke, stroke_coverage
 
@@ -55,12 +55,16 @@ def plate_likeness(
 
     b, g, r = cv2.split(cv2.absdiff(source, plate))
     difference = cv2.max(cv2.max(b, g), r)
-    alike = _LIKENESS[difference]
-    alike[erode(outline, band_px) > 0] = 0.0
+    alike = cv2.LUT(difference, _LIKENESS)
+    # deeper than band_px (along the axes; a square erodes ~5x faster than a disc)
+    side = 2 * int(round(band_px)) + 1
+    alike[cv2.erode(outline, np.ones((side, side), np.uint8)) > 0] = 0.0
     wall = (alike > 0).astype(np.uint8)
-    _count, labels = cv2.connectedComponents(wall, connectivity=4)
-    reached = np.unique(labels[(outline == 0) & (wall > 0)])
-    alike[~np.isin(labels, reached) | (wall == 0)] = 0.0
+    count, labels = cv2.connectedComponents(wall, connectivity=4)
+    reached = np.zeros(count, bool)
+    reached[labels[(outline == 0) & (wall > 0)]] = True
+    reached[0] = False  # label 0: the pixels unlike the wall
+    alike[~reached[labels]] = 0.0
     return alike
 
 
@@ -158,9 +162,9 @@ def _live_layer(
 ) -> np.ndarray:
     """The source frame's own pixels of a part carried from its source pose to its new pose.
 
-    ``src_rgba`` (ROI of the source, float32 BGRA): colour premultiplied by where the part is
-    visible in the source, that visibility in the alpha channel. Returns it warped into the box at
-    (x0, y0) of the new pose, float32 (h, w, 4).
+    ``src_rgba`` (ROI of the source, float32 BGRA: colour premultiplied by where the part is
+    visible in the source, that visibility in the alpha channel; or any (h, w) map of the ROI).
+    Returns it warped into the box at (x0, y0) of the new pose, float32 (h, w, 4) or (h, w).
     """
     ox, oy = roi_origin
     if pf.deformation is None:
@@ -276,17 +280,12 @@ def composite_frame(
                 seen[dilate(hidden, settings.erase_margin_px) > 0] = 0
             vis = seen.astype(np.float32)[..., None] / 255.0
             wall = plate_likeness(source[y0:y1, x0:x1], plate[y0:y1, x0:x1], outline)
-            wall = wall[..., None] * vis
-            live = _live_layer(
-                np.concatenate([src_roi * vis, vis, wall], axis=2),
-                sprites[name],
-                pf,
-                (x0, y0),
-                *box,
-                local=local,
-            )
+            wall = np.ascontiguousarray(wall * vis[..., 0])
+            carry = (sprites[name], pf, (x0, y0), *box)
+            live = _live_layer(np.concatenate([src_roi * vis, vis], axis=2), *carry, local=local)
             rgb = a * live[..., :3] + (1 - live[..., 3:4]) * rgb
-            part = 1 - live[..., 4:5]
+            # one channel apart: OpenCV warps 4 channels ~3x faster than 5
+            part = 1 - _live_layer(wall, *carry, local=local)[..., None]
             rgb, a = rgb * part, a * part
         if not pf.changed:
             # its own source pixels, except where a changed nearer part hid it
