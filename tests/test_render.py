@@ -474,3 +474,26 @@ def test_loose_outline_rim_shows_the_new_places_background(tmp_path):
         errors.append(np.abs(frame[rim].astype(float) - expect[rim]).max(1).mean())
     # the codec's own error on this wall is most of what is left
     assert max(errors) <= 15.0, np.round(errors, 1)
+
+
+def test_plate_likeness_is_the_wall_reached_from_outside():
+    """The wall matte's rule on a hand-made frame: inside the outline, the plate-like pixels that
+    touch the outside through plate-like pixels count (soft, by grey difference), those walled
+    in by the part's own pixels do not (a hole that shows the part's own wall-coloured paint),
+    nor do any deeper than the band."""
+    from nodes.render_frame import PLATE_ALIKE, PLATE_UNLIKE, plate_likeness
+
+    plate = np.full((60, 60, 3), 150, np.uint8)
+    frame = plate.copy()
+    frame[10:50, 10:50] = 20  # the part
+    frame[12:16, 20:30] = 150  # wall-coloured paint within the band, walled in by the part
+    frame[10:50, 44:50] = 150 + int((PLATE_ALIKE + PLATE_UNLIKE) / 2)  # a loose rim, half alike
+    outline = np.zeros((60, 60), np.uint8)
+    outline[10:50, 10:50] = 255
+    alike = plate_likeness(frame, plate, outline, band_px=8.0)
+    assert np.allclose(alike[20:40, 46:50], 0.5)  # the rim: half as like the wall
+    assert np.all(alike[11:49, 11:44] == 0)  # the part, and the paint walled in by it
+    assert np.all(alike[:5] == 1) and np.all(alike[55:] == 1)  # outside: the wall itself
+    frame[10:50, 10:50] = 150  # all wall-like: only the outer 8 px count
+    alike = plate_likeness(frame, plate, outline, band_px=8.0)
+    assert np.all(alike[10:18, 10:50] == 1) and np.all(alike[19:41, 19:41] == 0)
