@@ -915,6 +915,11 @@ class Tracker:
             advice = lost_part_advice(s.name, lost, total, len(s.ref_points), self.params)
             if advice:
                 events.append(advice)
+            found = ~np.asarray(self.lost[s.name], bool)
+            scales = np.sqrt(np.abs(np.linalg.det(np.stack(self.transforms[s.name])[:, :, :2])))
+            advice = scale_drift_advice(s.name, scales[found], self.params)
+            if advice:
+                events.append(advice)
         return PartTracks(
             names=list(self.names),
             reference={k: self.parts[k].polygon.copy() for k in self.names},
@@ -932,6 +937,26 @@ class Tracker:
 
 
 FEW_POINTS = 30  # a part with fewer textured points than this on its first frame has little texture
+
+# a tracked part whose size varies more than this (largest / smallest scale where found) is told
+# about rigid motions: on the synthetic figures' parts in view the similarity fits stay within
+# 0.95-1.01 (the bvh walker's far side, mis-tracked behind the near one, shrinks to 0.62-0.89 and
+# is told); on the real bauble they shrank the blurred ball to 0.81 (its world pivot 13% off)
+SCALE_DRIFT = 1.15
+
+
+def scale_drift_advice(name: str, scales: np.ndarray, params: TrackParams) -> str | None:
+    """For a part tracked with similarities (``allow_scale``) whose ``scales`` (where found,
+    relative to its outline) vary by more than SCALE_DRIFT: what it means and what to set."""
+    if not params.allow_scale or len(scales) < 2 or scales.max() <= SCALE_DRIFT * scales.min():
+        return None
+    return (
+        f"part {name!r}: its tracked size varies from {scales.min():.2f} to {scales.max():.2f} of "
+        "its outline's. Unless it comes nearer or goes away, that is the tracker giving way to "
+        "blur or a changing look (the doll's parts are rigid): allow_scale: false holds its size, "
+        'with silhouette: fallback for a part that has few corners (docs/tracking.md, "Real '
+        'footage")'
+    )
 
 
 def lost_part_advice(
@@ -1005,7 +1030,7 @@ def track_parts(
 
 @node(
     "track.parts",
-    version=8,
+    version=9,
     params=TrackParams,
     inputs={"video": "Video", "polygons": "Contours"},
     outputs={"tracks": "PartTracks"},

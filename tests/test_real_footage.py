@@ -92,6 +92,20 @@ def red_mask(frame: np.ndarray, threshold: float = 50) -> np.ndarray:
     return (r - np.maximum(g, b)) > threshold
 
 
+def test_bauble_tracked_with_similarities_is_told_of_rigid_motions(shared_data: Path) -> None:
+    """The bauble's former settings (FAST_BOB with similarities, no silhouette): found on every
+    frame but shrunk by the blur, and track.parts says so, naming the setting; with FAST_BOB
+    (rigid) it does not. Measured 25 Dec: scale 0.81-1.06."""
+    similar = dict(FAST_BOB, allow_scale=True, silhouette="off")
+    kwargs = dict(outlines="polygons", fit=False)
+    clip = ("pendulum_bauble", "pendulum_bauble/pendulum_bauble.mp4")
+    _, _, tracks, _ = recover(shared_data, *clip, **kwargs, **similar)
+    told = [e for e in tracks.meta["events"] if "tracked size varies" in e]
+    assert len(told) == 1 and "allow_scale: false" in told[0], tracks.meta["events"]
+    _, _, rigid, _ = recover(shared_data, *clip, **kwargs, **FAST_BOB)
+    assert not [e for e in rigid.meta["events"] if "tracked size varies" in e]
+
+
 def bauble_and_cap(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """bool masks (H, W) of the bauble with its cap, and of the cap alone: the body is its red
     pixels at half the body's red contrast (a blurred edge's true position); the cap, the pixels

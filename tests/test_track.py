@@ -400,6 +400,22 @@ def test_lost_part_advice_names_the_settings_and_their_values():
     assert lost_part_advice("bob", 150, 300, 6, params) is None
 
 
+def test_scale_drift_advice_names_the_range_and_the_setting():
+    """A part tracked with similarities whose size varies as the real bauble's did (0.81-1.06)
+    is told of rigid motions; the synthetic walker's worst part in view (0.949-1.007), rigid
+    tracking, or a single frame: nothing."""
+    from nodes.track import scale_drift_advice
+
+    params = TrackParams()
+    advice = scale_drift_advice("bob", np.array([1.0, 0.86, 0.81, 1.06]), params)
+    assert advice.startswith("part 'bob': its tracked size varies from 0.81 to 1.06"), advice
+    assert "allow_scale: false" in advice and "silhouette: fallback" in advice, advice
+    assert scale_drift_advice("foot_far", np.array([0.949, 1.0, 1.007]), params) is None
+    rigid = TrackParams(allow_scale=False)
+    assert scale_drift_advice("bob", np.array([1.0, 0.81]), rigid) is None
+    assert scale_drift_advice("bob", np.array([0.5]), params) is None
+
+
 def test_part_lost_on_most_frames_gets_advice(tmp_path):
     """A block slides out of the frame by frame ~12 and stays out: lost on most of the 40 frames,
     and the tracker's events say what to try; the post it passes, found throughout, gets none."""
