@@ -194,6 +194,41 @@ def plate_from_polygons(
     return plate, info
 
 
+# A part's outline is drawn a little loose, so its rim holds the wall behind it: rim pixels this
+# like the clean plate (grey levels, largest channel; codec noise is ~4) are that wall, not
+# the part, and are left out at the new place; fully left out at PLATE_ALIKE, kept from UNLIKE.
+RIM_BAND_PX = 8.0
+PLATE_ALIKE, PLATE_UNLIKE = 6.0, 16.0
+_LIKENESS = np.clip(
+    (PLATE_UNLIKE - np.arange(256)) / (PLATE_UNLIKE - PLATE_ALIKE), 0.0, 1.0
+).astype(np.float32)
+
+
+def plate_likeness(
+    source: np.ndarray, plate: np.ndarray, outline: np.ndarray, band_px: float = RIM_BAND_PX
+) -> np.ndarray:
+    """float32 (h, w) in [0, 1]: how much each pixel of uint8 BGR ``source`` looks like the uint8
+    ``plate`` (1: within PLATE_ALIKE grey levels, largest channel; 0: PLATE_UNLIKE or more apart),
+    counted only where the wall reaches in from outside the filled uint8 ``outline`` through such
+    pixels, and at most ``band_px`` deep: a part's own pixels that look like the wall, further
+    in, stay the part."""
+    import cv2
+
+    b, g, r = cv2.split(cv2.absdiff(source, plate))
+    difference = cv2.max(cv2.max(b, g), r)
+    alike = cv2.LUT(difference, _LIKENESS)
+    # deeper than band_px (along the axes; a square erodes ~5x faster than a disc)
+    side = 2 * int(round(band_px)) + 1
+    alike[cv2.erode(outline, np.ones((side, side), np.uint8)) > 0] = 0.0
+    wall = (alike > 0).astype(np.uint8)
+    count, labels = cv2.connectedComponents(wall, connectivity=4)
+    reached = np.zeros(count, bool)
+    reached[labels[(outline == 0) & (wall > 0)]] = True
+    reached[0] = False  # label 0: the pixels unlike the wall
+    alike[~reached[labels]] = 0.0
+    return alike
+
+
 # --- sprites ----------------------------------------------------------------------------------
 def sprite_frame(polygon_local: np.ndarray, pad_px: int) -> tuple[tuple[int, int], np.ndarray]:
     """Sprite size (w, h) and origin (u, v) = sprite pixel of local (0, 0) for a local polygon."""
@@ -277,6 +312,7 @@ def extract_sprites(
     matte_frames: int = 0,
     matte_band_px: float = 5.0,
     matte_threshold: float = 25.0,
+    plate: np.ndarray | None = None,
 ) -> tuple[dict[str, dict], dict]:
     """Each part's BGRA sprite in its local frame, from the least occluded frames (of those, the
     least moving among the frames whose texels look as on the pose's first row).
@@ -284,7 +320,9 @@ def extract_sprites(
     For every part, candidate rows are ranked by how many of its texels are visible (inside the
     image, not under a nearer part dilated by ``occluder_margin_px``); texels are taken greedily
     from up to ``max_frames`` frames (each adding the most still-missing texels). Texels never
-    visible are inpainted and counted in the returned info (``coverage`` per part).
+    visible are inpainted and counted in the returned info (``coverage`` per part). With the
+    clean ``plate`` (uint8 BGR, the clip's size), the wall a loose outline holds on the frame a
+    texel comes from is left out of the alpha (``plate_likeness``).
     """
     import cv2
 
@@ -369,19 +407,25 @@ def extract_sprites(
         R, t = world[part.name]
         texture = np.zeros((sh, sw, 3), np.uint8)
         have = np.zeros((sh, sw), bool)
+        wall = np.zeros((sh, sw), np.float32)
+        inside = plan["inside"]
         for r in plan["chosen"]:
             M = sprite_to_image(R[r], t[r], origin)
+            flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
             warped = cv2.warpAffine(
-                frames[r],
-                M,
-                (sw, sh),
-                flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
-                borderMode=cv2.BORDER_REPLICATE,
+                frames[r], M, (sw, sh), flags=flags, borderMode=cv2.BORDER_REPLICATE
             )
             take = plan["visible"][r] & ~have
             texture[take] = warped[take]
+            if plate is not None:
+                behind = cv2.warpAffine(
+                    plate, M, (sw, sh), flags=flags, borderMode=cv2.BORDER_REPLICATE
+                )
+                alike = plate_likeness(warped, behind, inside.astype(np.uint8) * 255)
+                if not have.any():  # the anti-aliased edge just outside: as on the first frame
+                    wall[~inside] = alike[~inside]
+                wall[take] = alike[take]
             have |= take
-        inside = plan["inside"]
         coverage = float((have & inside).sum() / inside.sum())
         if not have.any():
             raise NodeError(
@@ -413,6 +457,7 @@ def extract_sprites(
             alpha = np.round(alpha * region).astype(np.uint8)
         else:
             rim_fraction = 0.0
+        alpha = np.round(alpha * (1 - wall)).astype(np.uint8)
         sprites[part.name] = {
             "rgba": np.dstack([texture, alpha]),
             "origin": [float(origin[0]), float(origin[1])],
@@ -421,6 +466,7 @@ def extract_sprites(
             "rows": plan["chosen"],
             "coverage": round(coverage, 6),
             "matted_fraction": round(rim_fraction, 6),
+            "wall_fraction": round(float(wall[inside].sum() / inside.sum()), 6),
         }
     return sprites, info
 
@@ -611,13 +657,15 @@ class SpriteParams(BaseModel):
 
 @node(
     "sprites.extract",
-    version=2,
+    version=3,
     params=SpriteParams,
-    inputs={"video": "Video", "doll": "Doll", "pose": "PoseTrajectory"},
+    inputs={"video": "Video", "doll": "Doll", "pose": "PoseTrajectory", "plate": "Image"},
     outputs={"sprites": "Sprites"},
+    optional_inputs=("plate",),
 )
-def run_sprites(ctx, params: SpriteParams, video, doll, pose):
-    """Each part's texture and alpha in its local frame, from frames where nothing covers it."""
+def run_sprites(ctx, params: SpriteParams, video, doll, pose, plate=None):
+    """Each part's texture and alpha in its local frame, from frames where nothing covers it;
+    with the clean `plate`, the wall a loose outline holds is left out of the alpha."""
     from nodes.types import Sprites
 
     if pose.start_frame + len(pose) > video.frame_count:
@@ -625,6 +673,11 @@ def run_sprites(ctx, params: SpriteParams, video, doll, pose):
             f"sprites.extract: pose rows cover clip frames {pose.start_frame}.."
             f"{pose.start_frame + len(pose) - 1} but video {video.path} has "
             f"{video.frame_count} frames"
+        )
+    if plate is not None and plate.pixels.shape[:2] != (video.height, video.width):
+        raise NodeError(
+            f"sprites.extract: plate is {plate.pixels.shape[1]}x{plate.pixels.shape[0]} but "
+            f"video {video.path} is {video.width}x{video.height}"
         )
     parts, info = extract_sprites(
         video,
@@ -635,6 +688,7 @@ def run_sprites(ctx, params: SpriteParams, video, doll, pose):
         params.pad_px,
         params.occluder_margin_px,
         params.matte_frames,
+        plate=None if plate is None else np.ascontiguousarray(plate.pixels[..., :3]),
     )
     for name, i in info.items():
         if i["coverage"] < 0.999:

@@ -220,14 +220,21 @@ def render_clip(
             f"pose: rows cover clip frames {pose.start_frame}..{pose.start_frame + len(pose) - 1}"
             f" but video {video.path} has {video.frame_count} frames"
         )
-    if sprites is None:
-        sprites, _ = extract_sprites(video, doll, source_pose)
-    prepared = prepare_sprites(doll, sprites)
     if plate is not None and plate.shape[:2] != (video.height, video.width):
         raise NodeError(
             f"plate is {plate.shape[1]}x{plate.shape[0]} but video {video.path} is "
             f"{video.width}x{video.height}"
         )
+    if sprites is None:
+        # with the plate, so that the sprites leave out the wall their outlines hold
+        if plate is None:
+            plate, _ = plate_from_polygons(
+                video, forward_kinematics(doll, source_pose), source_pose.start_frame
+            )
+        sprites, _ = extract_sprites(
+            video, doll, source_pose, plate=np.ascontiguousarray(plate[..., :3])
+        )
+    prepared = prepare_sprites(doll, sprites)
     strokes = strokes_by_frame(overlays or [], pose.start_frame)
     plan = list(
         plan_parts(doll, prepared, pose, source_pose, deformation, still_tolerance_px, full_redraw)

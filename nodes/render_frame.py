@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from engine.registry import NodeError
-from nodes.background import dilate, fill_polygons
+from nodes.background import dilate, fill_polygons, plate_likeness
 from nodes.render_sprites import PartDeformation, PreparedSprite
 from nodes.render_strokes import Stroke, stroke_coverage
 
@@ -31,41 +31,6 @@ class CompositeSettings:
     erase_margin_px: float = 3.0
     feather_px: float = 1.0
     live_texture: bool = True
-
-
-# A moved part's outline is drawn a little loose, so its rim holds the wall behind it: rim pixels
-# this like the clean plate (grey levels, largest channel; codec noise is ~4) are that wall, not
-# the part, and are left out at the new place; fully left out at PLATE_ALIKE, kept from UNLIKE.
-RIM_BAND_PX = 8.0
-PLATE_ALIKE, PLATE_UNLIKE = 6.0, 16.0
-_LIKENESS = np.clip(
-    (PLATE_UNLIKE - np.arange(256)) / (PLATE_UNLIKE - PLATE_ALIKE), 0.0, 1.0
-).astype(np.float32)
-
-
-def plate_likeness(
-    source: np.ndarray, plate: np.ndarray, outline: np.ndarray, band_px: float = RIM_BAND_PX
-) -> np.ndarray:
-    """float32 (h, w) in [0, 1]: how much each pixel of uint8 BGR ``source`` looks like the uint8
-    ``plate`` (1: within PLATE_ALIKE grey levels, largest channel; 0: PLATE_UNLIKE or more apart),
-    counted only where the wall reaches in from outside the filled uint8 ``outline`` through such
-    pixels, and at most ``band_px`` deep: a part's own pixels that look like the wall, further
-    in, stay the part."""
-    import cv2
-
-    b, g, r = cv2.split(cv2.absdiff(source, plate))
-    difference = cv2.max(cv2.max(b, g), r)
-    alike = cv2.LUT(difference, _LIKENESS)
-    # deeper than band_px (along the axes; a square erodes ~5x faster than a disc)
-    side = 2 * int(round(band_px)) + 1
-    alike[cv2.erode(outline, np.ones((side, side), np.uint8)) > 0] = 0.0
-    wall = (alike > 0).astype(np.uint8)
-    count, labels = cv2.connectedComponents(wall, connectivity=4)
-    reached = np.zeros(count, bool)
-    reached[labels[(outline == 0) & (wall > 0)]] = True
-    reached[0] = False  # label 0: the pixels unlike the wall
-    alike[~reached[labels]] = 0.0
-    return alike
 
 
 def _box_union(boxes, width: int, height: int) -> tuple[int, int, int, int] | None:

@@ -216,3 +216,36 @@ def test_a_too_wide_outline_is_matted_back_to_the_part(clip):
     assert matted > 0.4  # half the rim: a heuristic, off by default (matte_frames=0)
     assert kept > 0.95
     assert 0.1 < info["arm"]["matted_fraction"] < 0.5
+
+
+def test_sprite_node_leaves_out_the_wall_a_wide_outline_holds(clip, ctx):
+    """The arm outlined 4 px too wide each side, with the clean plate wired in: the rim texels
+    that show the background on their frame (not the body behind the arm) are left out of the
+    alpha, the arm's own texels kept; a plate of another size is refused, naming both. Measured
+    25 Dec: 78% of the rim left out at the hand's end (it swings clear of the body), the core
+    all kept; without the plate none."""
+    from nodes.background import SpriteParams, dilate
+    from nodes.kinematics import Doll, Part
+    from nodes.types import Image
+
+    video, doll, pose, bg = clip
+    wide_arm = ARM + np.array([[-4, -4], [4, -4], [4, 4], [-4, 4]])
+    wide = Doll(
+        [doll.parts[0], Part("arm", "body", wide_arm, doll.parts[1].pivot, depth=0)], doll.fps
+    )
+    out = run_sprites(ctx, SpriteParams(), video, wide, pose, plate=Image(bg))["sprites"]
+    plain = run_sprites(ctx, SpriteParams(), video, wide, pose)["sprites"]
+    rgba, origin = out.parts["arm"]["rgba"], np.array(out.parts["arm"]["origin"])
+    h, w = rgba.shape[:2]
+    true_inside = fill_polygons((h, w), [ARM + origin]) > 0
+    wide_inside = fill_polygons((h, w), [wide_arm + origin]) > 0
+    rim = wide_inside & ~(dilate(true_inside.astype(np.uint8) * 255, 1) > 0)
+    core = true_inside & ~(dilate((~true_inside).astype(np.uint8) * 255, 1) > 0)
+    far = np.arange(h)[:, None] - origin[1] > 70  # the hand's end, clear of the body
+    left_out = (rgba[..., 3][rim & far] < 128).mean()
+    assert left_out > 0.6
+    assert (rgba[..., 3][core] == 255).mean() > 0.98
+    assert plain.meta["parts"]["arm"]["wall_fraction"] == 0.0
+    assert (plain.parts["arm"]["rgba"][..., 3][rim] < 128).mean() < 0.05
+    with pytest.raises(NodeError, match="plate is 160x120 but video"):
+        run_sprites(ctx, SpriteParams(), video, wide, pose, plate=Image(bg[::2, ::2]))

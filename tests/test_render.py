@@ -312,7 +312,7 @@ def test_real_clip_bauble_moved_leaves_no_trace(shared_data, tmp_path):
     assert left_red <= 3, f"{left_red} red pixels left outside the moved bauble"
     assert left_dark <= 3, f"{left_dark} dark pixels left outside the moved bauble"
     # the whole bauble, at its new place; its reddish fringe mixes with the new place's wall
-    # (measured 25 Dec: 0.904-0.980; 0.911-0.989 before the wall inside the circle was left out)
+    # (measured 25 Dec: 0.900-0.984; 0.911-0.989 before the wall inside the circle was left out)
     assert 0.88 < min(kept) and max(kept) < 1.1, kept
 
 
@@ -392,7 +392,7 @@ def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_pa
     wall at the polygon's edge comes along; from the current frame it matches the wall nearby,
     from the sprite's frame (the far, darker side of the wall) it drew a dark ring. Measured 25
     Dec (per frame the 90th percentile of |frame - plate| over the ring): median 38-39 grey
-    levels against the source's 35, 18-19 of 305 frames more than 15 worse (19 since the wall in
+    levels against the source's 35, 18-24 of 305 frames more than 15 worse (24 since the wall in
     the outline is left out, which this ring barely sees: the bauble moves 60 px along a gentle
     wall gradient); with the edge's outer px from the sprite (before): median 86, 233 frames."""
     from nodes.doll import DollParams, build_doll
@@ -428,12 +428,15 @@ def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_pa
     assert (rendered > own + 15).mean() <= 0.1, int((rendered > own + 15).sum())
 
 
-def test_loose_outline_rim_shows_the_new_places_background(tmp_path):
+@pytest.mark.parametrize("full_redraw", [False, True])
+def test_loose_outline_rim_shows_the_new_places_background(tmp_path, full_redraw):
     """A disc outlined 5 px loose (as drawn by hand) over a wall that brightens 0.6 grey levels
     per px to the right, moved 60 px right: the band 2-5 px outside the disc, inside its outline,
     shows the new place's wall, as rendered directly, not the wall carried from the old place
-    (36 grey levels darker). Measured 25 Dec, mean |error| (largest channel) over the band per
-    frame: 8.2-9.9; carrying the old place's wall (before): 43.9-45.3."""
+    (36 grey levels darker); also when the disc is drawn from its sprite (``full_redraw``), whose
+    rim holds the wall of the sprite's frame. Measured 25 Dec, mean |error| (largest channel)
+    over the band per frame: 7.8-9.1 (live pixels) and 9.3-10.6 (sprite); carrying the wall
+    (before): 43.9-45.3 and 44.4-50.4."""
     from nodes.background import erode
     from nodes.kinematics import Doll, Part, PoseTrajectory
     from nodes.video import VideoWriter
@@ -464,7 +467,9 @@ def test_loose_outline_rim_shows_the_new_places_background(tmp_path):
     values = source.values.copy()
     values[:, 0] += 60
     out = tmp_path / "moved.mp4"
-    render_clip(video, doll, source.with_values(values), source, out, crf=12)
+    render_clip(
+        video, doll, source.with_values(values), source, out, crf=12, full_redraw=full_redraw
+    )
     errors = []
     for r, frame in enumerate(open_video(out).frames()):
         expect = frame_at(values[r, 0]).astype(float)
@@ -481,7 +486,7 @@ def test_plate_likeness_is_the_wall_reached_from_outside():
     touch the outside through plate-like pixels count (soft, by grey difference), those walled
     in by the part's own pixels do not (a hole that shows the part's own wall-coloured paint),
     nor do any deeper than the band."""
-    from nodes.render_frame import PLATE_ALIKE, PLATE_UNLIKE, plate_likeness
+    from nodes.background import PLATE_ALIKE, PLATE_UNLIKE, plate_likeness
 
     plate = np.full((60, 60, 3), 150, np.uint8)
     frame = plate.copy()
