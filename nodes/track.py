@@ -955,7 +955,8 @@ def scale_drift_advice(name: str, scales: np.ndarray, params: TrackParams) -> st
         "its outline's. Unless it comes nearer or goes away, that is the tracker giving way to "
         "blur or a changing look (the doll's parts are rigid): allow_scale: false holds its size, "
         'with silhouette: fallback for a part that has few corners (docs/tracking.md, "Real '
-        'footage")'
+        'footage"). A part that turns out of the image plane (a rotor spinning on its shaft) '
+        "fits no 2-D motion: read no pivot from it"
     )
 
 

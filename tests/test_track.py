@@ -410,6 +410,7 @@ def test_scale_drift_advice_names_the_range_and_the_setting():
     advice = scale_drift_advice("bob", np.array([1.0, 0.86, 0.81, 1.06]), params)
     assert advice.startswith("part 'bob': its tracked size varies from 0.81 to 1.06"), advice
     assert "allow_scale: false" in advice and "silhouette: fallback" in advice, advice
+    assert "out of the image plane" in advice, advice
     assert scale_drift_advice("foot_far", np.array([0.949, 1.0, 1.007]), params) is None
     rigid = TrackParams(allow_scale=False)
     assert scale_drift_advice("bob", np.array([1.0, 0.81]), rigid) is None
