@@ -306,13 +306,18 @@ def test_toy_robot_no_pivot_after_snake(shared_data: Path) -> None:
     Edge-only balloon (colour=False): the toy's parts touch parts of the same red and yellow, so
     the colour balloon eats the foot (measured: it keeps 10% of the outline's area).
     """
-    _, polygons, _, graph = recover(
+    _, polygons, tracks, graph = recover(
         shared_data,
         "toy_robot_lego",
         "toy_robot_lego/small_robot.mp4",
         None,
         SnakeParams(colour=False),
     )
+    # its rotor spins on its shaft, out of the image plane: the tracker says so (measured 25 Dec:
+    # scale 0.22-1.16), and that no pivot is to be read from it
+    told = [e for e in tracks.meta["events"] if "tracked size varies" in e]
+    assert [e.split(":")[0] for e in told] == ["part 'propeller'"], tracks.meta["events"]
+    assert "out of the image plane" in told[0]
     assert set(polygons) == {"propeller", "arm", "foot", "body"}
     accepted = [(e["a"], e["b"]) for e in graph.edges if e["accepted"]]
     assert accepted == [], f"pivots claimed on a still toy: {accepted}"
