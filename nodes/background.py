@@ -409,6 +409,7 @@ def extract_sprites(
         have = np.zeros((sh, sw), bool)
         wall = np.zeros((sh, sw), np.float32)
         inside = plan["inside"]
+        outline = inside.astype(np.uint8) * 255
         for r in plan["chosen"]:
             M = sprite_to_image(R[r], t[r], origin)
             flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
@@ -421,7 +422,7 @@ def extract_sprites(
                 behind = cv2.warpAffine(
                     plate, M, (sw, sh), flags=flags, borderMode=cv2.BORDER_REPLICATE
                 )
-                alike = plate_likeness(warped, behind, inside.astype(np.uint8) * 255)
+                alike = plate_likeness(warped, behind, outline)
                 if not have.any():  # the anti-aliased edge just outside: as on the first frame
                     wall[~inside] = alike[~inside]
                 wall[take] = alike[take]

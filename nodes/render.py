@@ -225,26 +225,23 @@ def render_clip(
             f"plate is {plate.shape[1]}x{plate.shape[0]} but video {video.path} is "
             f"{video.width}x{video.height}"
         )
+    plate_f = None if plate is None else np.ascontiguousarray(plate[..., :3])
+
+    def source_plate() -> np.ndarray:
+        polygons = forward_kinematics(doll, source_pose)
+        return plate_from_polygons(video, polygons, source_pose.start_frame)[0]
+
     if sprites is None:
         # with the plate, so that the sprites leave out the wall their outlines hold
-        if plate is None:
-            plate, _ = plate_from_polygons(
-                video, forward_kinematics(doll, source_pose), source_pose.start_frame
-            )
-        sprites, _ = extract_sprites(
-            video, doll, source_pose, plate=np.ascontiguousarray(plate[..., :3])
-        )
+        plate_f = source_plate() if plate_f is None else plate_f
+        sprites, _ = extract_sprites(video, doll, source_pose, plate=plate_f)
     prepared = prepare_sprites(doll, sprites)
     strokes = strokes_by_frame(overlays or [], pose.start_frame)
     plan = list(
         plan_parts(doll, prepared, pose, source_pose, deformation, still_tolerance_px, full_redraw)
     )
-    any_change = any(pf.changed for _, fr in plan for pf in fr.values())
-    if any_change and plate is None:
-        plate, _ = plate_from_polygons(
-            video, forward_kinematics(doll, source_pose), source_pose.start_frame
-        )
-    plate_f = None if plate is None else np.ascontiguousarray(plate[..., :3])
+    if plate_f is None and any(pf.changed for _, fr in plan for pf in fr.values()):
+        plate_f = source_plate()
 
     T = len(pose)
     sheet_rows = set()

@@ -86,6 +86,14 @@ def recover(
     return video, polygons, tracks, detect_pivots(tracks, PivotParams(**(pivots or {})))
 
 
+@functools.cache
+def recover_bauble(shared_data: Path, outlines: str = "polygons", **track):
+    """``recover`` on pendulum_bauble from its polygon drawn along the bob, or (``outlines``
+    "contours") through snake.fit from its rough outline; cached, as several tests read one run."""
+    clip = ("pendulum_bauble", "pendulum_bauble/pendulum_bauble.mp4")
+    return recover(shared_data, *clip, outlines=outlines, fit=outlines == "contours", **track)
+
+
 def red_mask(frame: np.ndarray, threshold: float = 50) -> np.ndarray:
     """Pixels of the red bauble: red above green and blue (BGR) by more than ``threshold``."""
     b, g, r = (frame[..., i].astype(int) for i in range(3))
@@ -96,13 +104,12 @@ def test_bauble_tracked_with_similarities_is_told_of_rigid_motions(shared_data: 
     """The bauble's former settings (FAST_BOB with similarities, no silhouette): found on every
     frame but shrunk by the blur, and track.parts says so, naming the setting; with FAST_BOB
     (rigid) it does not. Measured 25 Dec: scale 0.81-1.06."""
-    similar = dict(FAST_BOB, allow_scale=True, silhouette="off")
-    kwargs = dict(outlines="polygons", fit=False)
-    clip = ("pendulum_bauble", "pendulum_bauble/pendulum_bauble.mp4")
-    _, _, tracks, _ = recover(shared_data, *clip, **kwargs, **similar)
+    _, _, tracks, _ = recover_bauble(
+        shared_data, **dict(FAST_BOB, allow_scale=True, silhouette="off")
+    )
     told = [e for e in tracks.meta["events"] if "tracked size varies" in e]
     assert len(told) == 1 and "allow_scale: false" in told[0], tracks.meta["events"]
-    _, _, rigid, _ = recover(shared_data, *clip, **kwargs, **FAST_BOB)
+    _, _, rigid, _ = recover_bauble(shared_data, **FAST_BOB)
     assert not [e for e in rigid.meta["events"] if "tracked size varies" in e]
 
 
@@ -264,14 +271,15 @@ def red_centroids(video) -> np.ndarray:
 
 
 def circle_through(points: np.ndarray) -> tuple[np.ndarray, float]:
-    """Algebraic least-squares circle (centre px, radius px) through (N, 2) points."""
+    """Algebraic least-squares circle (centre px, radius px) through (N, 2) points: the truth's
+    own few lines, not nodes/world_pivot.fit_circle, which pivot.detect uses."""
     x, y = points.T
     cx, cy, k = np.linalg.lstsq(np.c_[2 * x, 2 * y, np.ones(len(x))], x * x + y * y, rcond=None)[0]
     return np.array([cx, cy]), float(np.sqrt(k + cx * cx + cy * cy))
 
 
-@pytest.mark.parametrize("outlines, fit", [("polygons", False), ("contours", True)])
-def test_bauble_pivot_on_the_red_arc(shared_data: Path, outlines: str, fit: bool) -> None:
+@pytest.mark.parametrize("outlines", ["polygons", "contours"])
+def test_bauble_pivot_on_the_red_arc(shared_data: Path, outlines: str) -> None:
     """The bauble's world pivot against the centre of the circle through its red pixels'
     centroids (a truth from colour alone, independent of track.parts): within 3% of the
     pendulum's length (the issue's synthetic bound), and the tracked centroid on the red one;
@@ -279,14 +287,7 @@ def test_bauble_pivot_on_the_red_arc(shared_data: Path, outlines: str, fit: bool
     pipelines/metronome.yaml). Measured 25 Dec: pivot 8.6 / 12.0 px from the red arc's centre
     (0.55 / 0.76% of its 1570 px radius), centroid 0.53 / 0.66 px median; with similarity
     tracking (before; the drawn polygon): 212 px (13%), 2.5 px."""
-    video, _, tracks, graph = recover(
-        shared_data,
-        "pendulum_bauble",
-        "pendulum_bauble/pendulum_bauble.mp4",
-        outlines=outlines,
-        fit=fit,
-        **FAST_BOB,
-    )
+    video, _, tracks, graph = recover_bauble(shared_data, outlines, **FAST_BOB)
     red = red_centroids(video)
     centre, radius = circle_through(red)
     edge = world_edge(graph)

@@ -397,16 +397,9 @@ def test_real_bauble_moved_keeps_no_outline_of_another_frame(shared_data, tmp_pa
     wall gradient); with the edge's outer px from the sprite (before): median 86, 233 frames."""
     from nodes.doll import DollParams, build_doll
     from nodes.kinematics import PoseTrajectory
-    from tests.test_real_footage import FAST_BOB, recover, red_mask
+    from tests.test_real_footage import FAST_BOB, recover_bauble, red_mask
 
-    video, _, tracks, graph = recover(
-        shared_data,
-        "pendulum_bauble",
-        "pendulum_bauble/pendulum_bauble.mp4",
-        outlines="polygons",
-        fit=False,
-        **FAST_BOB,
-    )
+    video, _, tracks, graph = recover_bauble(shared_data, **FAST_BOB)
     doll, source, _ = build_doll(tracks, graph, DollParams())
     values = source.values.copy()
     values[:, source.columns.index("bob.theta")] += 0.04  # ~60 px along the arc
