@@ -296,6 +296,115 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load_batch(args: argparse.Namespace) -> dict[str, Any]:
+    """Each pipeline file of a batch, loaded and checked; every problem of every file at once."""
+    from engine import batch
+    from engine.errors import Problem
+    from engine.graph import load_graph
+
+    for error in load_plugins(args.debug):
+        _err(f"warning: {error}")
+    problems: list[Problem] = []
+    graphs: dict[str, Any] = {}
+    seen: dict[Path, str] = {}
+    for pipeline in args.pipelines:
+        resolved = Path(pipeline).resolve()
+        if resolved in seen:
+            problems.append(Problem(None, f"{pipeline}: listed twice (as {seen[resolved]})"))
+            continue
+        seen[resolved] = pipeline
+        try:
+            graphs[pipeline] = load_graph(pipeline, _registry(), types=_types(), display=pipeline)
+        except UserError as exc:
+            problems.extend(exc.problems)
+    try:
+        batch.check_batch(graphs)
+    except UserError as exc:
+        problems.extend(exc.problems)
+    if problems:
+        raise UserError(problems)
+    return graphs
+
+
+def cmd_batch(args: argparse.Namespace) -> int:
+    from engine import batch
+    from engine.cache import default_root
+
+    start = time.perf_counter()
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f"--workers {args.workers}: must be at least 1")
+    if args.workers is not None and args.scheduler:
+        raise UserError("--workers starts a local cluster; with --scheduler the cluster is yours")
+    graphs = _load_batch(args)
+    try:
+        import distributed
+    except ImportError:
+        raise UserError(batch.DISTRIBUTED_MISSING) from None
+    cluster = None
+    if args.scheduler:
+        try:
+            client = distributed.Client(args.scheduler, timeout=10)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UserError(f"--scheduler {args.scheduler}: cannot connect: {exc}") from None
+        where = f"the cluster at {args.scheduler}"
+    else:
+        workers = args.workers or min(len(graphs), os.cpu_count() or 1)
+        cluster, client = batch.local_client(workers)
+        where = f"{workers} local worker{'s' if workers > 1 else ''}"
+    width = max(len(p) for p in graphs)
+
+    def show(outcome: batch.Outcome) -> None:
+        if args.quiet and outcome.ok:
+            return
+        counts = ", ".join(f"{n} {status}" for status, n in sorted(outcome.counts().items()))
+        status = "ok" if outcome.ok else "failed"
+        print(f"{status:<7} {outcome.pipeline:<{width}}  {outcome.seconds:7.2f}s  {counts}")
+        for line in outcome.messages:
+            print(f"    {line}")
+        sys.stdout.flush()
+
+    if not args.quiet:
+        count = f"{len(graphs)} pipeline{'s' if len(graphs) > 1 else ''}"
+        print(f"batch: {count} on {where}, cache {default_root(args.cache)}")
+        sys.stdout.flush()
+    try:
+        outcomes = batch.run_batch(list(graphs), default_root(args.cache), client, show)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    seconds = time.perf_counter() - start
+    ok = all(o.ok for o in outcomes)
+    if not args.quiet:
+        _print_output_files(
+            [
+                str(p)
+                for o in outcomes
+                if o.ok
+                for rn in graphs[o.pipeline].nodes.values()
+                for p in rn.output_files.values()
+            ]
+        )
+    if args.json:
+        from engine.fsutil import atomic_write_json
+
+        report = {
+            "ok": ok,
+            "seconds": round(seconds, 4),
+            "pipelines": [o.to_json() for o in outcomes],
+        }
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(args.json, report, fsync=False)
+    if not ok:
+        failed = [o.pipeline for o in outcomes if not o.ok]
+        _err(f"error: {len(failed)} of {len(outcomes)} pipelines failed: {', '.join(failed)}")
+        cache_flag = f" --cache {args.cache}" if args.cache else ""
+        _err("everything else finished and is cached; after fixing, run the batch again")
+        _err(f"(cached work is reused), or one pipeline: cuegraph run {failed[0]}{cache_flag}")
+        return 1
+    return 0
+
+
 def cmd_nodes(args: argparse.Namespace) -> int:
     from engine.schema import nodes_json
 
@@ -543,6 +652,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--quiet", "-q", action="store_true", help="no progress or summary unless a node fails"
     )
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("batch", help="run many pipelines at once on Dask, sharing the cache")
+    p.add_argument("pipelines", nargs="+", metavar="PIPELINE", help="pipeline YAML files")
+    p.add_argument(
+        "--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a local cluster)"
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="local worker processes (default: one per core, at most one per pipeline)",
+    )
+    p.add_argument(
+        "--cache", metavar="DIR", help="cache folder (default $CUEGRAPH_CACHE or .cuegraph/cache)"
+    )
+    p.add_argument("--json", metavar="REPORT", help="write every run's report as one JSON file")
+    p.add_argument("--quiet", "-q", action="store_true", help="print only failed pipelines")
+    p.set_defaults(func=cmd_batch)
 
     p = sub.add_parser("plan", help="show what would run and why")
     _run_flags(p)

@@ -1,0 +1,208 @@
+"""Many pipelines at once on Dask distributed, sharing one cache folder (``cuegraph batch``).
+
+A studio runs one pipeline per shot. The batch checks every pipeline file first (all errors of all
+files at once, before anything runs), refuses pipelines that would write the same file or read a
+file another one writes, then runs each pipeline as one Dask task. The task starts ``cuegraph run``
+in a child process on the worker: a pipeline's nodes keep process-wide state (the no-op memo, the
+progress bar, OpenCV's thread pool), a crashing codec must not take the worker down, and a worker
+with several threads then still runs each pipeline alone. Pipelines that share work (the same clip
+tracked with the same params) compute it once: the cache's key locks make the second run wait and
+take the first run's result (its node reads ``cached``, "computed by another run meanwhile").
+
+The cache folder and the pipeline files must be on a file system every worker sees at the same
+path (``flock`` must work there: a local disk, or NFSv4). ``distributed`` is imported only here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from engine.errors import Problem, UserError
+
+DISTRIBUTED_MISSING = (
+    "cuegraph batch needs Dask distributed, which is not installed: "
+    "pip install 'cuegraph[batch]' (or pip install distributed)"
+)
+
+
+@dataclass
+class Outcome:
+    """How one pipeline of a batch ended: ``cuegraph run``'s exit status, report and messages."""
+
+    pipeline: str  # as the user gave it
+    exit: int  # 0 ok, 1 a node failed, 2 a user error, -1 the task itself failed
+    seconds: float
+    report: dict[str, Any] | None  # the run's --json report (None if it never wrote one)
+    messages: list[str]  # what the run printed on stderr: warnings, errors, tracebacks
+
+    @property
+    def ok(self) -> bool:
+        return self.exit == 0
+
+    def counts(self) -> dict[str, int]:
+        """Nodes per status (ran, cached, failed, skipped) in the run's report."""
+        counts: dict[str, int] = {}
+        for node in (self.report or {}).get("nodes", {}).values():
+            counts[node["status"]] = counts.get(node["status"], 0) + 1
+        return counts
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "pipeline": self.pipeline,
+            "ok": self.ok,
+            "exit": self.exit,
+            "seconds": round(self.seconds, 4),
+            "messages": self.messages,
+            "nodes": (self.report or {}).get("nodes", {}),
+        }
+
+
+def check_batch(graphs: dict[str, Any]) -> None:
+    """Refuse a batch whose pipelines would race on files: two writing one output, or one reading
+    what another writes. ``graphs`` maps each pipeline as given to its checked graph."""
+    problems: list[Problem] = []
+    writers: dict[Path, tuple[str, str]] = {}
+    for pipeline, graph in graphs.items():
+        for nid, rn in graph.nodes.items():
+            for name, path in rn.output_files.items():
+                first = writers.get(path)
+                if first is not None and first[0] != pipeline:
+                    problems.append(
+                        _file_problem(
+                            rn,
+                            name,
+                            f"node '{nid}': param '{name}': {path} is also written by node "
+                            f"'{first[1]}' of {first[0]}; a batch runs its pipelines at once: give "
+                            "each its own output file",
+                        )
+                    )
+                writers.setdefault(path, (pipeline, nid))
+    for pipeline, graph in graphs.items():
+        for nid, rn in graph.nodes.items():
+            for name, paths in rn.input_files.items():
+                for path in paths:
+                    writer = writers.get(path)
+                    if writer is not None and writer[0] != pipeline:
+                        problems.append(
+                            _file_problem(
+                                rn,
+                                name,
+                                f"node '{nid}': param '{name}': reads {path}, which node "
+                                f"'{writer[1]}' of {writer[0]} writes in the same batch; run "
+                                f"{writer[0]} first, then the batch without it",
+                            )
+                        )
+    if problems:
+        raise UserError(problems)
+
+
+def _file_problem(rn: Any, param: str, message: str) -> Problem:
+    origin = rn.origins.get(param)
+    if origin is not None and origin.flag is not None:
+        return Problem(None, f"--set {origin.flag}: {message}")
+    return Problem(origin.locate() if origin is not None else rn.spec.mark, message)
+
+
+def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
+    """Run ``cuegraph run PIPELINE --cache ROOT -q --json`` in a child process (a Dask task).
+
+    ``pipeline`` and ``cache_root`` are absolute; ``cwd`` is the batch's working directory (it
+    only matters for what the run prints). The child inherits this process' environment.
+    """
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="cuegraph-batch-") as tmp:
+        report_path = Path(tmp) / "report.json"
+        argv = [sys.executable, "-m", "engine.cli", "run", pipeline, "--cache", cache_root, "-q"]
+        proc = subprocess.run(
+            [*argv, "--json", str(report_path)],
+            cwd=cwd if os.path.isdir(cwd) else None,
+            capture_output=True,
+            text=True,
+        )
+        try:
+            report = json.loads(report_path.read_text())
+        except (OSError, ValueError):
+            report = None
+    return Outcome(
+        pipeline=pipeline,
+        exit=proc.returncode,
+        seconds=time.perf_counter() - start,
+        report=report,
+        messages=_messages(proc.stderr),
+    )
+
+
+def _messages(stderr: str) -> list[str]:
+    """What the run printed on stderr (warnings, errors, a crashing node's traceback), without its
+    "resume with" hint: that names the child's own flags; the batch prints its own."""
+    lines = stderr.rstrip().splitlines()
+    for i, line in enumerate(lines):
+        if line.startswith("everything else finished and is cached"):
+            return lines[:i]
+    return lines
+
+
+def run_batch(
+    pipelines: list[str],
+    cache_root: Path,
+    client: Any,
+    on_done: Callable[[Outcome], None] = lambda outcome: None,
+) -> list[Outcome]:
+    """Submit one task per pipeline to ``client`` (a ``distributed.Client``); returns the
+    outcomes in the order given, calling ``on_done`` as each finishes. A task that fails on the
+    worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
+    from distributed import as_completed
+
+    cwd = os.getcwd()
+    futures = {
+        client.submit(
+            run_pipeline_process,
+            str(Path(p).resolve()),
+            str(cache_root.resolve()),
+            cwd,
+            pure=False,
+        ): i
+        for i, p in enumerate(pipelines)
+    }
+    outcomes: dict[int, Outcome] = {}
+    for future in as_completed(futures):
+        i = futures[future]
+        try:
+            outcome = future.result()
+            outcome.pipeline = pipelines[i]
+        except Exception as exc:  # the task itself, not the pipeline, failed
+            outcome = Outcome(
+                pipelines[i],
+                -1,
+                0.0,
+                None,
+                [f"error: the task failed on its worker: {type(exc).__name__}: {exc}"],
+            )
+        outcomes[i] = outcome
+        on_done(outcome)
+    return [outcomes[i] for i in range(len(pipelines))]
+
+
+def local_client(workers: int) -> tuple[Any, Any]:
+    """A ``LocalCluster`` of ``workers`` single-threaded worker processes, and its client."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.CRITICAL,  # a worker's heartbeat racing the shutdown logs an ERROR
+    )
+    return cluster, Client(cluster)

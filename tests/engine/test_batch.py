@@ -1,0 +1,152 @@
+"""``cuegraph batch``: many pipelines at once on a local Dask cluster, sharing one cache."""
+
+from __future__ import annotations
+
+import json
+import os
+import textwrap
+from pathlib import Path
+
+from enginetest import HERE, REPO, run_cli
+
+# two shots that track the same clip the same way (the shared `slow` step) and then differ
+SHOT_A = """\
+nodes:
+  clip: {type: toy.const, params: {value: 2}}
+  slow: {type: toy.sleep, params: {seconds: 2.0}, inputs: {x: clip}}
+  save: {type: toy.write, params: {path: out/a.txt}, inputs: {x: slow}}
+"""
+SHOT_B = """\
+nodes:
+  clip: {type: toy.const, params: {value: 2}}
+  slow: {type: toy.sleep, params: {seconds: 2.0}, inputs: {x: clip}}
+  check: {type: toy.fail, params: {fail: true}, inputs: {x: slow}}
+  save: {type: toy.write, params: {path: out/b.txt}, inputs: {x: check}}
+"""
+SHOT_CRASH = """\
+nodes:
+  clip: {type: toy.const, params: {value: 3}}
+  bug: {type: toy.fail, params: {fail: false, crash: true}, inputs: {x: clip}}
+"""
+
+
+def write(folder: Path, name: str, text: str) -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_batch_computes_shared_work_once_and_keeps_failures_apart(tmp_path):
+    for name, text in (("a.yaml", SHOT_A), ("b.yaml", SHOT_B), ("crash.yaml", SHOT_CRASH)):
+        write(tmp_path, name, text)
+    proc = run_cli(
+        ["batch", "a.yaml", "b.yaml", "crash.yaml", "--workers", "2", "--json", "batch.json"],
+        tmp_path,
+        timeout=120,
+    )
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads((tmp_path / "batch.json").read_text())
+    runs = {r["pipeline"]: r for r in report["pipelines"]}
+    assert list(runs) == ["a.yaml", "b.yaml", "crash.yaml"]
+    assert [runs[p]["exit"] for p in runs] == [0, 1, 1]
+    assert not report["ok"]
+    # the two ran at once: the shared step ran in one, and the other waited for its result
+    slow = {
+        runs[p]["nodes"]["slow"]["status"]: runs[p]["nodes"]["slow"] for p in ("a.yaml", "b.yaml")
+    }
+    assert sorted(slow) == ["cached", "ran"]
+    assert slow["cached"]["reason"] == "computed by another run meanwhile"
+    assert runs["a.yaml"]["nodes"]["slow"]["key"] == runs["b.yaml"]["nodes"]["slow"]["key"]
+    # a failure stops only its own pipeline, and says which node and why
+    assert (tmp_path / "out" / "a.txt").read_text() == "2.0\n"
+    assert not (tmp_path / "out" / "b.txt").exists()
+    assert runs["b.yaml"]["nodes"]["check"]["status"] == "failed"
+    assert runs["b.yaml"]["nodes"]["save"]["status"] == "skipped"
+    assert "error: node `check` (toy.fail) failed: input 2.0 is not acceptable" in proc.stdout
+    assert "RuntimeError: boom" in proc.stdout  # a crashing node shows its traceback
+    assert not any("resume with" in line for r in runs.values() for line in r["messages"])
+    assert "2 of 3 pipelines failed: b.yaml, crash.yaml" in proc.stderr
+    assert "cuegraph run b.yaml" in proc.stderr
+    assert "heartbeat" not in proc.stderr  # the cluster's shutdown stays quiet
+
+    again = run_cli(
+        ["batch", "a.yaml", "b.yaml", "--workers", "2", "--json", "again.json"], tmp_path
+    )
+    assert again.returncode == 1
+    rerun = {
+        r["pipeline"]: r for r in json.loads((tmp_path / "again.json").read_text())["pipelines"]
+    }
+    assert {n["status"] for n in rerun["a.yaml"]["nodes"].values()} == {"cached"}
+    assert rerun["b.yaml"]["nodes"]["slow"]["status"] == "cached"
+    assert rerun["b.yaml"]["nodes"]["check"]["status"] == "failed"
+
+
+def test_batch_refuses_pipelines_that_race_on_files_before_running_any(tmp_path):
+    write(tmp_path, "a.yaml", SHOT_A)
+    write(tmp_path, "a_copy.yaml", SHOT_A)  # writes out/a.txt too
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "a.txt").write_text("from last week\n")
+    write(tmp_path, "reader.yaml", "nodes:\n  take: {type: toy.read, params: {path: out/a.txt}}\n")
+    write(tmp_path, "typo.yaml", "nodes:\n  clip: {type: toy.konst}\n")
+    proc = run_cli(
+        ["batch", "a.yaml", "a_copy.yaml", "./a.yaml", "reader.yaml", "typo.yaml"], tmp_path
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    assert "error: ./a.yaml: listed twice (as a.yaml)" in lines
+    assert any(
+        line.startswith("a_copy.yaml:4:42: error: node 'save': param 'path':")
+        and "also written by node 'save' of a.yaml" in line
+        for line in lines
+    ), proc.stderr
+    assert any(
+        line.startswith("reader.yaml:2:41: error: node 'take': param 'path':")
+        and "which node 'save' of a.yaml writes in the same batch" in line
+        for line in lines
+    ), proc.stderr
+    assert any(line.startswith("typo.yaml:2:16: error:") for line in lines), proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / ".cuegraph").exists()  # nothing ran, no cache made
+    assert (tmp_path / "out" / "a.txt").read_text() == "from last week\n"
+
+
+def test_batch_says_how_to_install_dask_when_it_is_missing(tmp_path):
+    shadow = tmp_path / "shadow" / "distributed"
+    shadow.mkdir(parents=True)
+    (shadow / "__init__.py").write_text("raise ImportError('not installed here')\n")
+    write(tmp_path, "a.yaml", SHOT_A)
+    path = os.pathsep.join([str(shadow.parent), str(HERE), str(REPO)])
+    proc = run_cli(["batch", "a.yaml"], tmp_path, PYTHONPATH=path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == (
+        "error: cuegraph batch needs Dask distributed, which is not installed: "
+        "pip install 'cuegraph[batch]' (or pip install distributed)"
+    )
+    assert not (tmp_path / ".cuegraph").exists()
+
+
+def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
+    import logging
+
+    from distributed import LocalCluster
+    from enginetest import subprocess_env
+
+    write(tmp_path, "a.yaml", SHOT_A.replace("seconds: 2.0", "seconds: 0.1"))
+    # the cluster's workers inherit this environment: the toy nodes, as a studio's workers would
+    # have cuegraph and its plugins installed
+    for name, value in subprocess_env().items():
+        monkeypatch.setenv(name, value)
+    with LocalCluster(
+        n_workers=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+    ) as cluster:
+        both = run_cli(
+            ["batch", "a.yaml", "--scheduler", cluster.scheduler_address, "--workers", "2"],
+            tmp_path,
+        )
+        proc = run_cli(["batch", "a.yaml", "--scheduler", cluster.scheduler_address], tmp_path)
+    assert both.returncode == 2
+    assert "--workers starts a local cluster" in both.stderr
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f"batch: 1 pipeline on the cluster at {cluster.scheduler_address}" in proc.stdout
+    assert (tmp_path / "out" / "a.txt").read_text() == "2.0\n"
+    assert (tmp_path / ".cuegraph" / "cache" / "keys").is_dir()
