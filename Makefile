@@ -30,6 +30,7 @@ bench: setup
 	$(BIN)/python bench/track.py
 	$(BIN)/python bench/render.py
 	$(BIN)/python bench/rerun.py
+	$(BIN)/python bench/batch.py
 
 clean:
 	rm -rf .cuegraph out bench/results

@@ -125,6 +125,7 @@ def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
         proc = subprocess.run(
             [*argv, "--json", str(report_path)],
             cwd=cwd if os.path.isdir(cwd) else None,
+            env=child_environment(),
             capture_output=True,
             text=True,
         )
@@ -139,6 +140,24 @@ def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
         report=report,
         messages=_messages(proc.stderr),
     )
+
+
+def child_environment() -> dict[str, str]:
+    """This worker's environment without what its nanny set for the worker process itself.
+
+    Dask's nanny spawns workers with ``distributed.nanny.pre-spawn-environ``: one BLAS thread and
+    ``MALLOC_TRIM_THRESHOLD_=65536``. Inherited by a pipeline run, that trim threshold hands freed
+    frame buffers back to the kernel on every frame: a 90-frame synthetic shot took 12.6 s with it
+    against 8.2 s without (4.2 s against 1.0 s in the kernel). A variable the user set to exactly the
+    nanny's value is dropped too; set it inside the pipeline's own environment if it matters.
+    """
+    import dask
+
+    env = dict(os.environ)
+    for name, value in (dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {}).items():
+        if env.get(name) == str(value):
+            del env[name]
+    return env
 
 
 def _messages(stderr: str) -> list[str]:

@@ -150,3 +150,18 @@ def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
     assert f"batch: 1 pipeline on the cluster at {cluster.scheduler_address}" in proc.stdout
     assert (tmp_path / "out" / "a.txt").read_text() == "2.0\n"
     assert (tmp_path / ".cuegraph" / "cache" / "keys").is_dir()
+
+
+def test_a_run_does_not_inherit_the_settings_dask_gives_its_own_workers(monkeypatch):
+    from engine.batch import child_environment
+
+    # as a nanny spawns a worker; MALLOC_TRIM_THRESHOLD_=65536 slows a shot by half (docs/engine.md)
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "1")
+    monkeypatch.setenv("OMP_NUM_THREADS", "4")  # the user's own value, not the nanny's
+    monkeypatch.setenv("CUEGRAPH_PRESETS", "/studio/presets")
+    env = child_environment()
+    assert "MALLOC_TRIM_THRESHOLD_" not in env
+    assert "OPENBLAS_NUM_THREADS" not in env
+    assert env["OMP_NUM_THREADS"] == "4"
+    assert env["CUEGRAPH_PRESETS"] == "/studio/presets"
