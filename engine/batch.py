@@ -21,7 +21,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,38 +71,35 @@ def check_batch(graphs: dict[str, Any]) -> None:
     what another writes. ``graphs`` maps each pipeline as given to its checked graph."""
     problems: list[Problem] = []
     writers: dict[Path, tuple[str, str]] = {}
-    for pipeline, graph in graphs.items():
-        for nid, rn in graph.nodes.items():
-            for name, path in rn.output_files.items():
-                first = writers.get(path)
-                if first is not None and first[0] != pipeline:
-                    problems.append(
-                        _file_problem(
-                            rn,
-                            name,
-                            f"node '{nid}': param '{name}': {path} is also written by node "
-                            f"'{first[1]}' of {first[0]}; a batch runs its pipelines at once: give "
-                            "each its own output file",
-                        )
-                    )
-                writers.setdefault(path, (pipeline, nid))
-    for pipeline, graph in graphs.items():
-        for nid, rn in graph.nodes.items():
-            for name, paths in rn.input_files.items():
-                for path in paths:
-                    writer = writers.get(path)
-                    if writer is not None and writer[0] != pipeline:
-                        problems.append(
-                            _file_problem(
-                                rn,
-                                name,
-                                f"node '{nid}': param '{name}': reads {path}, which node "
-                                f"'{writer[1]}' of {writer[0]} writes in the same batch; run "
-                                f"{writer[0]} first, then the batch without it",
-                            )
-                        )
+    for pipeline, nid, rn, name, path in _file_params(graphs, "output_files"):
+        first = writers.setdefault(path, (pipeline, nid))
+        if first[0] != pipeline:
+            message = (
+                f"node '{nid}': param '{name}': {path} is also written by node '{first[1]}' of "
+                f"{first[0]}; a batch runs its pipelines at once: give each its own output file"
+            )
+            problems.append(_file_problem(rn, name, message))
+    for pipeline, nid, rn, name, path in _file_params(graphs, "input_files"):
+        writer = writers.get(path)
+        if writer is not None and writer[0] != pipeline:
+            message = (
+                f"node '{nid}': param '{name}': reads {path}, which node '{writer[1]}' of "
+                f"{writer[0]} writes in the same batch; run {writer[0]} first, then the batch "
+                "without it"
+            )
+            problems.append(_file_problem(rn, name, message))
     if problems:
         raise UserError(problems)
+
+
+def _file_params(graphs: dict[str, Any], kind: str) -> Iterator[tuple[str, str, Any, str, Path]]:
+    """(pipeline, node id, node, param, path) of every ``kind`` file ("input_files" or
+    "output_files") of every node of every pipeline."""
+    for pipeline, graph in graphs.items():
+        for nid, rn in graph.nodes.items():
+            for name, value in getattr(rn, kind).items():
+                for path in value if isinstance(value, list) else [value]:
+                    yield pipeline, nid, rn, name, path
 
 
 def _file_problem(rn: Any, param: str, message: str) -> Problem:
