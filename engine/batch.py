@@ -172,12 +172,16 @@ def run_batch(
     cache_root: Path,
     client: Any,
     on_done: Callable[[Outcome], None] = lambda outcome: None,
+    on_wait: Callable[[int, int, float], None] | None = None,
+    interval: float = 60.0,
 ) -> list[Outcome]:
     """Submit one task per pipeline to ``client`` (a ``distributed.Client``); returns the
-    outcomes in the order given, calling ``on_done`` as each finishes. A task that fails on the
-    worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
-    from distributed import as_completed
+    outcomes in the order given, calling ``on_done`` as each finishes, and ``on_wait(finished,
+    total, seconds since the start)`` every ``interval`` s that none does. A task that fails on
+    the worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
+    from distributed import wait
 
+    start = time.perf_counter()
     cwd = os.getcwd()
     futures = {
         client.submit(
@@ -190,21 +194,24 @@ def run_batch(
         for i, p in enumerate(pipelines)
     }
     outcomes: dict[int, Outcome] = {}
-    for future in as_completed(futures):
-        i = futures[future]
+    pending = set(futures)
+    while pending:
         try:
-            outcome = future.result()
-            outcome.pipeline = pipelines[i]
-        except Exception as exc:  # the task itself, not the pipeline, failed
-            outcome = Outcome(
-                pipelines[i],
-                -1,
-                0.0,
-                None,
-                [f"error: the task failed on its worker: {type(exc).__name__}: {exc}"],
-            )
-        outcomes[i] = outcome
-        on_done(outcome)
+            finished, pending = wait(pending, timeout=interval, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            if on_wait is not None:
+                on_wait(len(outcomes), len(futures), time.perf_counter() - start)
+            continue
+        for future in sorted(finished, key=futures.__getitem__):
+            i = futures[future]
+            try:
+                outcome = future.result()
+                outcome.pipeline = pipelines[i]
+            except Exception as exc:  # the task itself, not the pipeline, failed
+                message = f"error: the task failed on its worker: {type(exc).__name__}: {exc}"
+                outcome = Outcome(pipelines[i], -1, 0.0, None, [message])
+            outcomes[i] = outcome
+            on_done(outcome)
     return [outcomes[i] for i in range(len(pipelines))]
 
 

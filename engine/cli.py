@@ -363,12 +363,18 @@ def cmd_batch(args: argparse.Namespace) -> int:
             print(f"    {line}")
         sys.stdout.flush()
 
+    def waiting(finished: int, total: int, seconds: float) -> None:
+        print(f"still running: {finished} of {total} pipelines finished ({seconds:.0f} s)")
+        sys.stdout.flush()
+
     if not args.quiet:
         count = f"{len(graphs)} pipeline{'s' if len(graphs) > 1 else ''}"
         print(f"batch: {count} on {where}, cache {default_root(args.cache)}")
         sys.stdout.flush()
     try:
-        outcomes = batch.run_batch(list(graphs), default_root(args.cache), client, show)
+        outcomes = batch.run_batch(
+            list(graphs), default_root(args.cache), client, show, None if args.quiet else waiting
+        )
     finally:
         client.close()
         if cluster is not None:

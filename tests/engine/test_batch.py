@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import textwrap
@@ -128,8 +129,10 @@ def test_batch_says_how_to_install_dask_when_it_is_missing(tmp_path):
 def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
     import logging
 
-    from distributed import LocalCluster
+    from distributed import Client, LocalCluster
     from enginetest import subprocess_env
+
+    from engine.batch import run_batch
 
     write(tmp_path, "a.yaml", SHOT_A.replace("seconds: 2.0", "seconds: 0.1"))
     # the cluster's workers inherit this environment: the toy nodes, as a studio's workers would
@@ -144,6 +147,25 @@ def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
             tmp_path,
         )
         proc = run_cli(["batch", "a.yaml", "--scheduler", cluster.scheduler_address], tmp_path)
+        # while a pipeline runs, the batch says every `interval` s that it still does
+        calls = []
+        client = Client(cluster)
+        try:
+            slow = write(tmp_path, "slow.yaml", SHOT_A.replace("a.txt", "slow.txt"))
+            outcome = run_batch(
+                [str(slow)],
+                tmp_path / "cache",
+                client,
+                on_wait=lambda *call: calls.append(call),
+                interval=0.5,
+            )
+        finally:
+            client.close()
+    assert outcome[0].ok, outcome[0].messages
+    assert len(calls) >= 2, calls  # a 2 s step, 0.5 s apart
+    assert all(done == 0 and total == 1 for done, total, _ in calls)
+    seconds = [call[2] for call in calls]
+    assert seconds[0] >= 0.5 and all(b - a >= 0.5 for a, b in itertools.pairwise(seconds))
     assert both.returncode == 2
     assert "--workers starts a local cluster" in both.stderr
     assert proc.returncode == 0, proc.stdout + proc.stderr
