@@ -74,7 +74,9 @@ def child(frames: int, clip_dir: Path, side_by_side: bool) -> dict:
         new, deformation, streaks = demo_cues(truth.doll, truth.pose, tmp)
         t0 = time.perf_counter()
         plate, _ = plate_from_polygons(video, forward_kinematics(truth.doll, truth.pose), 0)
-        sprites, _ = extract_sprites(video, truth.doll, truth.pose)
+        t_plate = time.perf_counter() - t0
+        # with the plate, as render.video extracts them itself: the sprites' wall matte is timed
+        sprites, _ = extract_sprites(video, truth.doll, truth.pose, plate=plate)
         t_prep = time.perf_counter() - t0
         rss_before = rss_mb()
         t0 = time.perf_counter()
@@ -99,6 +101,7 @@ def child(frames: int, clip_dir: Path, side_by_side: bool) -> dict:
         "frames": frames,
         "size": [w, h],
         "side_by_side": side_by_side,
+        "plate_s": round(t_plate, 3),
         "plate_and_sprites_s": round(t_prep, 3),
         "render_s": round(t_render, 3),
         "render_fps": round(frames / t_render, 1),
@@ -150,7 +153,8 @@ def main() -> None:
                     f"{r['composite_ms_per_frame']:.1f} ms/frame), "
                     f"ROI {100 * r['mean_roi_fraction']:.1f}% of frame, "
                     f"peak RSS {r['peak_rss_mb']:.0f} MB "
-                    f"(+{r['render_rss_growth_mb']:.1f} MB while rendering)"
+                    f"(+{r['render_rss_growth_mb']:.1f} MB while rendering); plate "
+                    f"{r['plate_s']:.2f} s, + sprites {r['plate_and_sprites_s']:.2f} s"
                 )
     plain = [r for r in runs if not r["side_by_side"]]
     growth = None
