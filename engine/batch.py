@@ -10,16 +10,13 @@ tracked with the same params) compute it once: the cache's key locks make the se
 take the first run's result (its node reads ``cached``, "computed by another run meanwhile").
 
 The cache folder and the pipeline files must be on a file system every worker sees at the same
-path (``flock`` must work there: a local disk, or NFSv4). ``distributed`` is imported only here.
+path (``flock`` must work there: a local disk, or NFSv4). ``distributed`` is imported only here
+and in ``engine/batch_worker.py`` (the worker side: the run in its child process).
 """
 
 from __future__ import annotations
 
-import json
 import os
-import subprocess
-import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -109,64 +106,6 @@ def _file_problem(rn: Any, param: str, message: str) -> Problem:
     return Problem(origin.locate() if origin is not None else rn.spec.mark, message)
 
 
-def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
-    """Run ``cuegraph run PIPELINE --cache ROOT -q --json`` in a child process (a Dask task).
-
-    ``pipeline`` and ``cache_root`` are absolute; ``cwd`` is the batch's working directory (it
-    only matters for what the run prints). The child inherits this process' environment.
-    """
-    start = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="cuegraph-batch-") as tmp:
-        report_path = Path(tmp) / "report.json"
-        argv = [sys.executable, "-m", "engine.cli", "run", pipeline, "--cache", cache_root, "-q"]
-        proc = subprocess.run(
-            [*argv, "--json", str(report_path)],
-            cwd=cwd if os.path.isdir(cwd) else None,
-            env=child_environment(),
-            capture_output=True,
-            text=True,
-        )
-        try:
-            report = json.loads(report_path.read_text())
-        except (OSError, ValueError):
-            report = None
-    return Outcome(
-        pipeline=pipeline,
-        exit=proc.returncode,
-        seconds=time.perf_counter() - start,
-        report=report,
-        messages=_messages(proc.stderr),
-    )
-
-
-def child_environment() -> dict[str, str]:
-    """This worker's environment without what its nanny set for the worker process itself.
-
-    Dask's nanny spawns workers with ``distributed.nanny.pre-spawn-environ``: one BLAS thread and
-    ``MALLOC_TRIM_THRESHOLD_=65536``. Inherited by a pipeline run, that trim threshold hands freed
-    frame buffers back to the kernel on every frame: a 90-frame synthetic shot took 12.6 s with it
-    against 8.2 s without (4.2 s against 1.0 s in the kernel). A variable the user set to exactly the
-    nanny's value is dropped too; set it inside the pipeline's own environment if it matters.
-    """
-    import dask
-
-    env = dict(os.environ)
-    for name, value in (dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {}).items():
-        if env.get(name) == str(value):
-            del env[name]
-    return env
-
-
-def _messages(stderr: str) -> list[str]:
-    """What the run printed on stderr (warnings, errors, a crashing node's traceback), without its
-    "resume with" hint: that names the child's own flags; the batch prints its own."""
-    lines = stderr.rstrip().splitlines()
-    for i, line in enumerate(lines):
-        if line.startswith("everything else finished and is cached"):
-            return lines[:i]
-    return lines
-
-
 def run_batch(
     pipelines: list[str],
     cache_root: Path,
@@ -180,6 +119,8 @@ def run_batch(
     total, seconds since the start)`` every ``interval`` s that none does. A task that fails on
     the worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
     from distributed import wait
+
+    from engine.batch_worker import run_pipeline_process
 
     start = time.perf_counter()
     cwd = os.getcwd()
@@ -216,10 +157,14 @@ def run_batch(
 
 
 def local_client(workers: int) -> tuple[Any, Any]:
-    """A ``LocalCluster`` of ``workers`` single-threaded worker processes, and its client."""
+    """A ``LocalCluster`` of ``workers`` single-threaded worker processes, and its client; the
+    workers leave Ctrl-C to the batch and stop their runs when the cluster closes
+    (``engine.batch_worker.LocalWorker``)."""
     import logging
 
     from distributed import Client, LocalCluster
+
+    from engine.batch_worker import LocalWorker
 
     cluster = LocalCluster(
         n_workers=workers,
@@ -228,4 +173,6 @@ def local_client(workers: int) -> tuple[Any, Any]:
         dashboard_address=None,
         silence_logs=logging.CRITICAL,  # a worker's heartbeat racing the shutdown logs an ERROR
     )
-    return cluster, Client(cluster)
+    client = Client(cluster)
+    client.register_plugin(LocalWorker())
+    return cluster, client

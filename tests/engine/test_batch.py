@@ -175,7 +175,7 @@ def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
 
 
 def test_a_run_does_not_inherit_the_settings_dask_gives_its_own_workers(monkeypatch):
-    from engine.batch import child_environment
+    from engine.batch_worker import child_environment
 
     # as a nanny spawns a worker; MALLOC_TRIM_THRESHOLD_=65536 slows a shot by half (docs/engine.md)
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
@@ -187,3 +187,41 @@ def test_a_run_does_not_inherit_the_settings_dask_gives_its_own_workers(monkeypa
     assert "OPENBLAS_NUM_THREADS" not in env
     assert env["OMP_NUM_THREADS"] == "4"
     assert env["CUEGRAPH_PRESETS"] == "/studio/presets"
+
+
+def test_ctrl_c_stops_the_batch_and_its_runs(tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    import psutil
+    from enginetest import PYTHON, subprocess_env
+
+    pipeline = write(tmp_path, "long.yaml", SHOT_A.replace("seconds: 2.0", "seconds: 60"))
+    batch = subprocess.Popen(
+        [PYTHON, "-m", "engine.cli", "batch", "long.yaml"],
+        cwd=tmp_path,
+        env=subprocess_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    keys = tmp_path / ".cuegraph" / "cache" / "keys"
+    deadline = time.monotonic() + 60
+    while not (keys.is_dir() and any(keys.rglob("*.json"))):  # `clip` done: `slow` is sleeping
+        assert batch.poll() is None and time.monotonic() < deadline, batch.communicate()
+        time.sleep(0.1)
+    runs = [
+        p for p in psutil.process_iter(["cmdline"]) if str(pipeline) in (p.info["cmdline"] or [])
+    ]
+    assert len(runs) == 1
+    os.killpg(batch.pid, signal.SIGINT)  # Ctrl-C: every process of the group gets it
+    stdout, stderr = batch.communicate(timeout=30)
+    assert batch.returncode == 130, stdout + stderr
+    assert stderr.strip().splitlines()[-1] == "interrupted"
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr
+    psutil.wait_procs(runs, timeout=10)
+    assert not runs[0].is_running()  # the run was stopped, not left to sleep on
+    assert not (tmp_path / "out" / "a.txt").exists()
+    assert len(list(keys.rglob("*.json"))) == 1  # the cut-off step left no record
