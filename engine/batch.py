@@ -150,7 +150,7 @@ def run_batch(
                 outcome.pipeline = pipelines[i]
             except Exception as exc:  # the task itself, not the pipeline, failed
                 message = f"error: the task failed on its worker: {type(exc).__name__}: {exc}"
-                outcome = Outcome(pipelines[i], -1, 0.0, None, [message])
+                outcome = Outcome(pipelines[i], -1, 0.0, None, message.splitlines())
             outcomes[i] = outcome
             on_done(outcome)
     return [outcomes[i] for i in range(len(pipelines))]
