@@ -113,8 +113,10 @@ def run_batch(
     on_done: Callable[[Outcome], None] = lambda outcome: None,
     on_wait: Callable[[int, int, float], None] | None = None,
     interval: float = 60.0,
+    sets: tuple[str, ...] = (),
 ) -> list[Outcome]:
-    """Submit one task per pipeline to ``client`` (a ``distributed.Client``); returns the
+    """Submit one task per pipeline to ``client`` (a ``distributed.Client``), each run with the
+    ``--set`` flags ``sets``; returns the
     outcomes in the order given, calling ``on_done`` as each finishes, and ``on_wait(finished,
     total, seconds since the start)`` every ``interval`` s that none does. A task that fails on
     the worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
@@ -130,6 +132,7 @@ def run_batch(
             str(Path(p).resolve()),
             str(cache_root.resolve()),
             cwd,
+            tuple(sets),
             pure=False,
         ): i
         for i, p in enumerate(pipelines)

@@ -23,8 +23,11 @@ _RUNNING: set[subprocess.Popen] = set()  # this worker's pipeline runs now going
 _RUNNING_LOCK = threading.Lock()
 
 
-def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
-    """Run ``cuegraph run PIPELINE --cache ROOT -q --json`` in a child process (a Dask task).
+def run_pipeline_process(
+    pipeline: str, cache_root: str, cwd: str, sets: tuple[str, ...] = ()
+) -> Outcome:
+    """Run ``cuegraph run PIPELINE --cache ROOT [--set S]... -q --json`` in a child process (a
+    Dask task).
 
     ``pipeline`` and ``cache_root`` are absolute; ``cwd`` is the batch's working directory (it
     only matters for what the run prints). The child inherits this process' environment, less
@@ -34,6 +37,7 @@ def run_pipeline_process(pipeline: str, cache_root: str, cwd: str) -> Outcome:
     with tempfile.TemporaryDirectory(prefix="cuegraph-batch-") as tmp:
         report_path = Path(tmp) / "report.json"
         argv = [sys.executable, "-m", "engine.cli", "run", pipeline, "--cache", cache_root, "-q"]
+        argv += [arg for flag in sets for arg in ("--set", flag)]
         proc = subprocess.Popen(
             [*argv, "--json", str(report_path)],
             cwd=cwd if os.path.isdir(cwd) else None,

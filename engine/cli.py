@@ -314,9 +314,16 @@ def _load_batch(args: argparse.Namespace) -> dict[str, Any]:
             continue
         seen[resolved] = pipeline
         try:
-            graphs[pipeline] = load_graph(pipeline, _registry(), types=_types(), display=pipeline)
+            graphs[pipeline] = load_graph(
+                pipeline, _registry(), overrides=args.set or (), types=_types(), display=pipeline
+            )
         except UserError as exc:
-            problems.extend(exc.problems)
+            problems.extend(  # a --set problem has no line to point at: name the pipeline
+                Problem(None, f"{pipeline}: {p.message}")
+                if p.mark is None and pipeline not in p.message
+                else p
+                for p in exc.problems
+            )
     try:
         batch.check_batch(graphs)
     except UserError as exc:
@@ -373,7 +380,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
         sys.stdout.flush()
     try:
         outcomes = batch.run_batch(
-            list(graphs), default_root(args.cache), client, show, None if args.quiet else waiting
+            list(graphs),
+            default_root(args.cache),
+            client,
+            show,
+            None if args.quiet else waiting,
+            sets=tuple(args.set or ()),
         )
     finally:
         client.close()
@@ -404,9 +416,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
     if not ok:
         failed = [o.pipeline for o in outcomes if not o.ok]
         _err(f"error: {len(failed)} of {len(outcomes)} pipelines failed: {', '.join(failed)}")
-        cache_flag = f" --cache {args.cache}" if args.cache else ""
+        import shlex
+
+        flags = "".join(f" --set {shlex.quote(flag)}" for flag in args.set or ())
+        flags += f" --cache {shlex.quote(args.cache)}" if args.cache else ""
         _err("everything else finished and is cached; after fixing, run the batch again")
-        _err(f"(cached work is reused), or one pipeline: cuegraph run {failed[0]}{cache_flag}")
+        _err(f"(cached work is reused), or one pipeline: cuegraph run {failed[0]}{flags}")
         return 1
     return 0
 
@@ -661,6 +676,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("batch", help="run many pipelines at once on Dask, sharing the cache")
     p.add_argument("pipelines", nargs="+", metavar="PIPELINE", help="pipeline YAML files")
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="NODE.PARAM=VALUE",
+        help="override a param in every pipeline (each must have NODE)",
+    )
     p.add_argument(
         "--scheduler", metavar="ADDRESS", help="a running Dask scheduler (default: a local cluster)"
     )

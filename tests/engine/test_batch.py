@@ -225,3 +225,32 @@ def test_ctrl_c_stops_the_batch_and_its_runs(tmp_path):
     assert not runs[0].is_running()  # the run was stopped, not left to sleep on
     assert not (tmp_path / "out" / "a.txt").exists()
     assert len(list(keys.rglob("*.json"))) == 1  # the cut-off step left no record
+
+
+def test_batch_set_overrides_a_param_in_every_pipeline(tmp_path):
+    quick = SHOT_A.replace("seconds: 2.0", "seconds: 0.1")
+    write(tmp_path, "a.yaml", quick)
+    write(tmp_path, "b.yaml", quick.replace("a.txt", "b.txt"))
+    write(tmp_path, "still.yaml", "nodes:\n  clip: {type: toy.const, params: {value: 1}}\n")
+    # every pipeline must have the node; the message names the pipeline that does not
+    proc = run_cli(
+        ["batch", "a.yaml", "still.yaml", "--set", "clip.value=-1", "--set", "slow.seconds=x"],
+        tmp_path,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    assert "error: --set slow.seconds=x: no node 'slow' in still.yaml" in lines, proc.stderr
+    assert any(
+        line.startswith("error: a.yaml: --set slow.seconds=x: param 'seconds':") for line in lines
+    ), proc.stderr
+    assert not (tmp_path / ".cuegraph").exists()
+
+    proc = run_cli(
+        ["batch", "a.yaml", "b.yaml", "--set", "clip.value=5", "--json", "r.json"], tmp_path
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (tmp_path / "out" / "a.txt").read_text() == "5.0\n"
+    assert (tmp_path / "out" / "b.txt").read_text() == "5.0\n"
+    runs = json.loads((tmp_path / "r.json").read_text())["pipelines"]
+    # the same const with the same override in both: computed once
+    assert sorted(r["nodes"]["clip"]["status"] for r in runs) == ["cached", "ran"]
