@@ -213,7 +213,9 @@ def test_ctrl_c_stops_the_batch_and_its_runs(tmp_path):
         assert batch.poll() is None and time.monotonic() < deadline, batch.communicate()
         time.sleep(0.1)
     runs = [
-        p for p in psutil.process_iter(["cmdline"]) if str(pipeline) in (p.info["cmdline"] or [])
+        p
+        for p in psutil.process_iter(["cmdline"])
+        if str(pipeline.resolve()) in (p.info["cmdline"] or [])
     ]
     assert len(runs) == 1
     os.killpg(batch.pid, signal.SIGINT)  # Ctrl-C: every process of the group gets it
