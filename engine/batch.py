@@ -173,7 +173,7 @@ def local_client(workers: int) -> tuple[Any, Any]:
         n_workers=workers,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # loopback, any free port: no clash with a cluster on 8787
         silence_logs=logging.CRITICAL,  # a worker's heartbeat racing the shutdown logs an ERROR
     )
     client = Client(cluster)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
+import socket
 import textwrap
 from pathlib import Path
 
@@ -40,11 +42,15 @@ def write(folder: Path, name: str, text: str) -> Path:
 def test_batch_computes_shared_work_once_and_keeps_failures_apart(tmp_path):
     for name, text in (("a.yaml", SHOT_A), ("b.yaml", SHOT_B), ("crash.yaml", SHOT_CRASH)):
         write(tmp_path, name, text)
-    proc = run_cli(
-        ["batch", "a.yaml", "b.yaml", "crash.yaml", "--workers", "2", "--json", "batch.json"],
-        tmp_path,
-        timeout=120,
-    )
+    with socket.socket() as dashboard:  # another Dask scheduler's default HTTP port, if free
+        with contextlib.suppress(OSError):
+            dashboard.bind(("127.0.0.1", 8787))
+            dashboard.listen()
+        proc = run_cli(
+            ["batch", "a.yaml", "b.yaml", "crash.yaml", "--workers", "2", "--json", "batch.json"],
+            tmp_path,
+            timeout=120,
+        )
     assert proc.returncode == 1, proc.stderr
     report = json.loads((tmp_path / "batch.json").read_text())
     runs = {r["pipeline"]: r for r in report["pipelines"]}
@@ -69,6 +75,7 @@ def test_batch_computes_shared_work_once_and_keeps_failures_apart(tmp_path):
     assert "2 of 3 pipelines failed: b.yaml, crash.yaml" in proc.stderr
     assert "cuegraph run b.yaml" in proc.stderr
     assert "heartbeat" not in proc.stderr  # the cluster's shutdown stays quiet
+    assert "already in use" not in proc.stderr  # its HTTP server takes any free loopback port
 
     again = run_cli(
         ["batch", "a.yaml", "b.yaml", "--workers", "2", "--json", "again.json"], tmp_path
@@ -140,7 +147,7 @@ def test_batch_runs_on_a_cluster_someone_else_started(tmp_path, monkeypatch):
     for name, value in subprocess_env().items():
         monkeypatch.setenv(name, value)
     with LocalCluster(
-        n_workers=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+        n_workers=1, processes=True, dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL
     ) as cluster:
         both = run_cli(
             ["batch", "a.yaml", "--scheduler", cluster.scheduler_address, "--workers", "2"],
