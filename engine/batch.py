@@ -116,10 +116,10 @@ def run_batch(
     sets: tuple[str, ...] = (),
 ) -> list[Outcome]:
     """Submit one task per pipeline to ``client`` (a ``distributed.Client``), each run with the
-    ``--set`` flags ``sets``; returns the
-    outcomes in the order given, calling ``on_done`` as each finishes, and ``on_wait(finished,
-    total, seconds since the start)`` every ``interval`` s that none does. A task that fails on
-    the worker (a worker killed, cuegraph not installed there) becomes an outcome with exit -1."""
+    ``--set`` flags ``sets``; returns the outcomes in the order given. Calls ``on_done`` as each
+    finishes, and ``on_wait(finished, total, seconds since the start)`` every ``interval`` s that
+    none does. A task that fails on the worker (a worker killed, a worker whose Python lacks
+    cuegraph) becomes an outcome with exit -1."""
     from distributed import wait
 
     from engine.batch_worker import run_pipeline_process
