@@ -1,8 +1,9 @@
 """The ``cuegraph`` command.
 
-Exit status: 0 ok; 1 a node failed (or ``cache verify`` found damage); 2 a user error in the
-pipeline, a preset or the flags (reported as ``file:line:column: error: cause``, before any node
-runs and without touching the cache; ``--debug`` adds the traceback).
+Exit status: 0 ok; 1 a node failed (``batch``: a pipeline failed; ``cache verify``: damage found);
+2 a user error in the pipeline, a preset or the flags (reported as ``file:line:column: error:
+cause``, before any node runs and without touching the cache; ``--debug`` adds the traceback);
+130 interrupted.
 
 Node types come from the entry points of group ``cuegraph.nodes`` (``builtin = nodes:register_all``)
 plus ``$CUEGRAPH_PLUGINS`` (comma-separated ``module:function``, called after the entry points;
