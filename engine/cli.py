@@ -196,14 +196,18 @@ def _print_output_files(files: list[str]) -> None:
     sys.stdout.flush()
 
 
+def _write_json(path: str, data: dict[str, Any]) -> None:
+    from engine.fsutil import atomic_write_json
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, data, fsync=False)
+
+
 def _write_report(
     path: str, pipeline: str, ok: bool, seconds: float, nodes: dict[str, Any]
 ) -> None:
-    from engine.fsutil import atomic_write_json
-
     report = {"pipeline": pipeline, "ok": ok, "seconds": round(seconds, 4), "nodes": nodes}
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(path, report, fsync=False)
+    _write_json(path, report)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -360,6 +364,7 @@ def cmd_batch(args: argparse.Namespace) -> int:
         cluster, client = batch.local_client(workers)
         where = f"{workers} local worker{'s' if workers > 1 else ''}"
     width = max(len(p) for p in graphs)
+    cache_root = default_root(args.cache)
 
     def show(outcome: batch.Outcome) -> None:
         if args.quiet and outcome.ok:
@@ -377,12 +382,12 @@ def cmd_batch(args: argparse.Namespace) -> int:
 
     if not args.quiet:
         count = f"{len(graphs)} pipeline{'s' if len(graphs) > 1 else ''}"
-        print(f"batch: {count} on {where}, cache {default_root(args.cache)}")
+        print(f"batch: {count} on {where}, cache {cache_root}")
         sys.stdout.flush()
     try:
         outcomes = batch.run_batch(
             list(graphs),
-            default_root(args.cache),
+            cache_root,
             client,
             show,
             None if args.quiet else waiting,
@@ -405,15 +410,8 @@ def cmd_batch(args: argparse.Namespace) -> int:
             ]
         )
     if args.json:
-        from engine.fsutil import atomic_write_json
-
-        report = {
-            "ok": ok,
-            "seconds": round(seconds, 4),
-            "pipelines": [o.to_json() for o in outcomes],
-        }
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(args.json, report, fsync=False)
+        pipelines = [o.to_json() for o in outcomes]
+        _write_json(args.json, {"ok": ok, "seconds": round(seconds, 4), "pipelines": pipelines})
     if not ok:
         failed = [o.pipeline for o in outcomes if not o.ok]
         _err(f"error: {len(failed)} of {len(outcomes)} pipelines failed: {', '.join(failed)}")
@@ -649,6 +647,10 @@ def _run_flags(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--force", action="append", metavar="NODE", help="re-run NODE even if cached")
     p.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="parallel branches")
+    _cache_flag(p)
+
+
+def _cache_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--cache", metavar="DIR", help="cache folder (default $CUEGRAPH_CACHE or .cuegraph/cache)"
     )
@@ -692,9 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="local worker processes (default: one per core, at most one per pipeline)",
     )
-    p.add_argument(
-        "--cache", metavar="DIR", help="cache folder (default $CUEGRAPH_CACHE or .cuegraph/cache)"
-    )
+    _cache_flag(p)
     p.add_argument("--json", metavar="REPORT", help="write every run's report as one JSON file")
     p.add_argument("--quiet", "-q", action="store_true", help="print only failed pipelines")
     p.set_defaults(func=cmd_batch)
