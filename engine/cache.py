@@ -413,12 +413,14 @@ class FileHasher:
 
     def _file(self, path: str, st: os.stat_result) -> str:
         stamp = [st.st_size, st.st_mtime_ns, st.st_ino]
-        note_file(path, stamp)
+        seen = time.time()
         memo = self._load()
         entry = memo.get(path)
         if entry is not None and entry[:3] == stamp:
+            note_file(path, stamp, entry[3], seen)
             return entry[3]
         digest = hash_file(path)
+        note_file(path, stamp, digest, seen)
         if time.time() - st.st_mtime_ns / 1e9 > RACY_SECONDS:
             self._new[path] = [*stamp, digest]
             memo[path] = self._new[path]

@@ -19,9 +19,13 @@ The next ``cuegraph run`` with the same pipeline, ``--set`` flags and ``--until`
 ``--force``/``--from``) checks those stamps; if all match, every key would come out the same and
 every entry still exists, so it prints the all-cached summary (and report) and stops. Any
 mismatch falls back to the normal path, which rewrites the memo. The memo is written only when no
-recorded file was modified during the run or within the filesystem's timestamp granularity of
-being read ("racy" stamps, as in git's index), so a stamp match implies the same content under
-the same assumption the input-file hash memo already makes.
+recorded file was modified during the run, so a stamp match implies the same content under the
+same assumption the input-file hash memo already makes. A file read within the filesystem's
+timestamp granularity of being written ("racy", as in git's index: a later write in the same tick
+could keep its stamp) is vouched for only if the run hashed it (input and output files): then
+the memo waits out that granularity (50 ms) and hashes it again, and a file that still has the
+stamp and the digest the run used can no longer change without a new stamp. So the run that
+wrote an output file (a render) writes the memo too, and the next no-op takes the fast path.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ from typing import Any
 
 VERSION = 1
 ENV_VARS = ("CUEGRAPH_PRESETS", "CUEGRAPH_PLUGINS", "CUEGRAPH_NO_ENTRY_POINTS", "PYTHONPATH")
+SETTLE_MAX_S = 0.2  # longest wait for racy stamps (whole-second filesystems: no memo instead)
 PROCESS_START = time.time()
 START_SYS_PATH = list(sys.path)  # as the process started (plugins may extend sys.path later)
 
@@ -54,17 +59,24 @@ def _granularity(mtime_ns: int) -> float:
 
 
 class Watch:
-    """Files (with the stamp and time they were read) and absent paths a run depended on."""
+    """Files (with the stamp and time they were read, and the content digest where the run
+    hashed them) and absent paths a run depended on."""
 
     def __init__(self) -> None:
-        self.files: dict[str, tuple[list[int], float]] = {}
+        self.files: dict[str, tuple[list[int], float, str | None]] = {}
         self.absent: set[str] = set()
 
-    def file(self, path: str | os.PathLike[str], stamp: list[int] | None = None) -> None:
+    def file(
+        self,
+        path: str | os.PathLike[str],
+        stamp: list[int] | None = None,
+        digest: str | None = None,
+        seen: float | None = None,
+    ) -> None:
         path = os.path.abspath(path)
         stamp = stamp if stamp is not None else _stamp(path)
         if stamp is not None:  # the latest observation wins (an output file rewritten by a run)
-            self.files[path] = (stamp, time.time())
+            self.files[path] = (stamp, time.time() if seen is None else seen, digest)
 
     def missing(self, path: str | os.PathLike[str]) -> None:
         self.absent.add(os.path.abspath(path))
@@ -73,9 +85,16 @@ class Watch:
 CURRENT: Watch | None = None
 
 
-def note_file(path: str | os.PathLike[str], stamp: list[int] | None = None) -> None:
+def note_file(
+    path: str | os.PathLike[str],
+    stamp: list[int] | None = None,
+    digest: str | None = None,
+    seen: float | None = None,
+) -> None:
+    """Record that the run read ``path`` (at ``seen``, with ``stamp``; ``digest`` of its bytes,
+    ``engine.types.hash_file``, where it hashed them)."""
     if CURRENT is not None:
-        CURRENT.file(path, stamp)
+        CURRENT.file(path, stamp, digest, seen)
 
 
 def note_absent(path: str | os.PathLike[str]) -> None:
@@ -180,9 +199,14 @@ def write_memo(
             keys[n["key"]] = os.stat(cache_root / "keys" / n["key"][:2] / f"{n['key']}.json").st_ino
         except OSError:
             return False
-    for path, (stamp, seen) in watch.files.items():
-        if _stamp(path) != stamp or stamp[1] / 1e9 >= seen - _granularity(stamp[1]):
+    racy: list[tuple[str, list[int], str]] = []
+    for path, (stamp, seen, digest) in watch.files.items():
+        if _stamp(path) != stamp:
             return False
+        if stamp[1] / 1e9 >= seen - _granularity(stamp[1]):
+            if digest is None:
+                return False
+            racy.append((path, stamp, digest))
         files[path] = stamp
     for path, stamp in code_files.items():
         if _stamp(path) != stamp or stamp[1] / 1e9 >= PROCESS_START - _granularity(stamp[1]):
@@ -195,6 +219,8 @@ def write_memo(
         if path not in output_files and stamp[1] / 1e9 >= PROCESS_START - _granularity(stamp[1]):
             return False  # edited while we ran (or racy): do not vouch for it
         files.setdefault(path, stamp)
+    if racy and not _settled(racy):
+        return False
     data = {
         "version": VERSION,
         "created": now,
@@ -211,6 +237,23 @@ def write_memo(
     memo.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(memo, data, fsync=False)
     return True
+
+
+def _settled(racy: list[tuple[str, list[int], str]]) -> bool:
+    """True if each (path, stamp, digest) read within its timestamp granularity of being written
+    still has that stamp and digest once the granularity has passed: a write from then on gets a
+    new mtime. False (at once) where that would mean waiting over ``SETTLE_MAX_S``."""
+    from engine.types import hash_file
+
+    wait = max(s[1] / 1e9 + _granularity(s[1]) for _, s, _ in racy) - time.time()
+    if wait > SETTLE_MAX_S:
+        return False
+    if wait > 0:
+        time.sleep(wait + 0.005)
+    for path, stamp, digest in racy:
+        if _stamp(path) != stamp or hash_file(path) != digest:
+            return False
+    return all(_stamp(path) == stamp for path, stamp, _ in racy)  # none written while hashed
 
 
 def forget(memo: Path) -> None:

@@ -55,7 +55,8 @@ def test_second_noop_uses_the_memo_and_reports_the_same_keys(fast, tmp_path):
     rc, st, used = fast()
     assert rc == 0 and ran(st) == {"text", "n", "s", "w"} and not used
     keys_slow = json.loads((tmp_path / "r.json").read_text())["nodes"]
-    rc, st, used = fast()  # w's output file was written during the first run: re-checked slowly
+    # w's output file was hashed right after it was written ("racy"): the first run waited out
+    # the timestamp granularity, hashed it again and wrote the memo all the same
     rc, st, used = fast()
     assert rc == 0 and used and set(st.values()) == {"cached"}
     keys_fast = json.loads((tmp_path / "r.json").read_text())["nodes"]
@@ -153,3 +154,34 @@ def test_until_has_its_own_memo(fast):
     assert not used and set(st) == {"text", "n"}
     rc, st, used = fast("--until", "n")
     assert used and set(st) == {"text", "n"} and set(st.values()) == {"cached"}
+
+
+def test_a_racy_file_rewritten_under_the_same_stamp_gets_no_memo(tmp_path):
+    """A file hashed within its timestamp granularity of being written, then rewritten in the
+    same tick (same size, mtime and inode): its stamp cannot vouch for it, and the re-hash after
+    the granularity catches the new bytes."""
+    from engine import fastpath
+    from engine.types import hash_file
+
+    out = tmp_path / "out.txt"
+    out.write_text("abc")
+    st = os.stat(out)
+    stamp = [st.st_size, st.st_mtime_ns, st.st_ino]
+    watch = fastpath.Watch()
+    watch.file(out, stamp, hash_file(out), seen=time.time())
+    memo = tmp_path / "memo.json"
+    assert fastpath.write_memo(memo, tmp_path, watch, {}, [str(out)], {})  # same bytes: vouched
+    memo.unlink()
+    out.write_text("xyz")
+    os.utime(out, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert fastpath._stamp(str(out)) == stamp
+    assert not fastpath.write_memo(memo, tmp_path, watch, {}, [str(out)], {})
+    assert not memo.exists()
+    read = tmp_path / "read.txt"  # read but not hashed (a pipeline file): nothing to re-check
+    read.write_text("abc")
+    other = fastpath.Watch()
+    other.file(read)
+    assert not fastpath.write_memo(memo, tmp_path, other, {}, [], {})
+    time.sleep(0.06)
+    other.file(read)  # read again once the granularity has passed: its stamp vouches for it
+    assert fastpath.write_memo(memo, tmp_path, other, {}, [], {})
