@@ -218,7 +218,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if use_memo:
         data = fastpath.try_noop(memo)
         if data is not None:
-            nodes = data["nodes"]
+            nodes = {nid: data["nodes"][nid] for nid in data["order"]}
             seconds = time.perf_counter() - start
             if not args.quiet:
                 _summary([(nid, "cached", 0.0, "") for nid in nodes])

@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-VERSION = 1
+VERSION = 2
 ENV_VARS = ("CUEGRAPH_PRESETS", "CUEGRAPH_PLUGINS", "CUEGRAPH_NO_ENTRY_POINTS", "PYTHONPATH")
 SETTLE_MAX_S = 0.2  # longest wait for racy stamps (whole-second filesystems: no memo instead)
 PROCESS_START = time.time()
@@ -156,6 +156,8 @@ def try_noop(memo: Path) -> dict[str, Any] | None:
     try:
         if data.get("version") != VERSION or data.get("context") != _context():
             return None
+        if sorted(data["order"]) != sorted(data["nodes"]):
+            return None
         for path, stamp in data["files"]:
             if _stamp(path) != stamp:
                 return None
@@ -231,6 +233,7 @@ def write_memo(
         "keys": keys,
         "objects": sorted({h for n in nodes.values() for h in n.get("outputs", {}).values()}),
         "nodes": nodes,
+        "order": list(nodes),  # the run's order of nodes (the file's keys are sorted)
     }
     from engine.fsutil import atomic_write_json
 

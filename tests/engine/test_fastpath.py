@@ -185,3 +185,21 @@ def test_a_racy_file_rewritten_under_the_same_stamp_gets_no_memo(tmp_path):
     time.sleep(0.06)
     other.file(read)  # read again once the granularity has passed: its stamp vouches for it
     assert fastpath.write_memo(memo, tmp_path, other, {}, [], {})
+
+
+def test_the_fast_path_lists_the_nodes_in_the_runs_order(fast, cli_main, capsys, monkeypatch):
+    """The all-cached summary lists the nodes as the full path does (the pipeline's order: text,
+    n, s, w), not in the memo file's sorted order."""
+
+    def listed() -> list[str]:
+        time.sleep(0.06)
+        assert cli_main("run", "p.yaml") == 0
+        out = capsys.readouterr().out
+        return [line.split()[0] for line in out.splitlines() if line.split()[1:2] == ["cached"]]
+
+    fast()
+    monkeypatch.setenv("CUEGRAPH_NO_FASTPATH", "1")
+    with_full_path = listed()
+    monkeypatch.delenv("CUEGRAPH_NO_FASTPATH")
+    assert fast()[2]
+    assert with_full_path == listed() == ["text", "n", "s", "w"]
