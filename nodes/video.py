@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff"}
+SMPTE170M, MPEG_RANGE = 6, 1  # AVColorSpace/primaries/transfer BT.601 (525), AVColorRange 16-235
 
 
 @dataclass
@@ -101,10 +102,16 @@ def probe(path: Path) -> tuple[float, int, int, int]:
 
 
 class VideoWriter:
-    """H.264 (yuv420p) MP4 writer; frames BGR uint8. Use as a context manager.
+    """H.264 (yuv420p, BT.601 limited range, tagged so) MP4 writer; frames BGR uint8. Use as a
+    context manager.
 
     Sizes are padded to even numbers (yuv420p needs them). ``crf`` 0..51, lower is better.
+    BGR -> YUV goes through swscale with accurate rounding and area-averaged chroma: its default,
+    as PyAV calls it, truncates, and wrote a grey 40 as (38, 41, 38), darker and
+    greener (docs/render.md "Colour").
     """
+
+    exact_colours = True  # False: swscale's default conversion (nodes.synth.CameraWriter says why)
 
     def __init__(self, path: Path, fps: float, width: int, height: int, crf: int = 18) -> None:
         import av
@@ -117,6 +124,9 @@ class VideoWriter:
         self._stream.width = width + width % 2
         self._stream.height = height + height % 2
         self._stream.pix_fmt = "yuv420p"
+        context = self._stream.codec_context
+        context.colorspace = context.color_primaries = context.color_trc = SMPTE170M
+        context.color_range = MPEG_RANGE
         self._stream.options = {"crf": str(crf), "preset": "veryfast"}
         self._stream.thread_count = 2
         self.frames_written = 0
@@ -132,6 +142,11 @@ class VideoWriter:
         if self.width % 2 or self.height % 2:
             frame = np.pad(frame, ((0, self.height % 2), (0, self.width % 2), (0, 0)), mode="edge")
         vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")
+        if self.exact_colours:
+            from av.video.reformatter import Interpolation as Flag
+
+            # area averaging of each 2x2 chroma block, rounded
+            vf = vf.reformat(format="yuv420p", interpolation=Flag.AREA | Flag.ACCURATE_RND)
         for packet in self._stream.encode(vf):
             self._container.mux(packet)
         self.frames_written += 1

@@ -174,6 +174,56 @@ def test_real_clip_counts_decoded_frames(shared_data: Path) -> None:
     assert abs(video.fps - 29.758) < 0.01
 
 
+def decoded_as_players_do(path: Path) -> np.ndarray:
+    """Every frame of ``path``, BGR, converted by swscale with accurate rounding and full chroma
+    interpolation (as players convert; the reader's own conversion is swscale's fast one)."""
+    import av
+    from av.video.reformatter import Interpolation as Flag
+
+    exact = Flag.BICUBIC | Flag.ACCURATE_RND | Flag.FULL_CHR_H_INT | Flag.FULL_CHR_H_INP
+    with av.open(str(path)) as container:
+        return np.stack(
+            [
+                f.to_ndarray(format="bgr24", interpolation=exact)
+                for f in container.decode(container.streams.video[0])
+            ]
+        )
+
+
+def test_writer_keeps_the_colours(tmp_path: Path) -> None:
+    """What VideoWriter writes holds flat colours within 1 grey level, and greys stay grey
+    (swscale's default conversion wrote a grey 40 as (38, 41, 38): darker, greener). The file
+    says how to read it: BT.601 (SMPTE 170M), limited range."""
+    import av
+
+    colours = [(40, 40, 40), (75, 100, 130), (200, 210, 220), (10, 200, 90)]
+    path = tmp_path / "flat.mp4"
+    with VideoWriter(path, 24, W, H, crf=12) as writer:
+        for colour in colours:
+            writer.write(np.full((H, W, 3), colour, np.uint8))
+    for colour, frame in zip(colours, decoded_as_players_do(path), strict=True):
+        got = frame[8:-8, 8:-8].reshape(-1, 3).mean(0)
+        assert np.abs(got - colour).max() <= 1.0, (colour, got.round(1))
+    with av.open(str(path)) as container:
+        first = next(container.decode(container.streams.video[0]))
+    assert (first.colorspace, first.color_range) == (6, 1)  # SMPTE170M, MPEG
+
+
+def test_rewriting_a_real_clip_keeps_its_colours(shared_data: Path, tmp_path: Path) -> None:
+    """Frames of a real clip, written again: the file differs from them by under 0.3 grey
+    levels per channel on average (measured -0.05, 0.21, -0.24 in B, G, R; with swscale's
+    default conversion -1.31, -0.16, -1.04), 0.69 mean absolute (1.13)."""
+    source, _ = read_video(shared_data / "pendulum_globe" / "film1_vga.mp4", start=300, stop=330)
+    frames = np.stack(list(source.frames()))
+    path = tmp_path / "again.mp4"
+    with VideoWriter(path, source.fps, source.width, source.height) as writer:
+        for frame in frames:
+            writer.write(frame)
+    change = decoded_as_players_do(path).astype(int) - frames
+    assert np.abs(change.reshape(-1, 3).mean(0)).max() <= 0.3, change.reshape(-1, 3).mean(0)
+    assert np.abs(change).mean() <= 0.8, np.abs(change).mean()
+
+
 @pytest.mark.parametrize(
     "make, message",
     [
