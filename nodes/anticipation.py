@@ -134,16 +134,14 @@ class Window:
 
 def derivatives(theta: np.ndarray, fps: float, window: int) -> tuple[np.ndarray, ...]:
     """theta', theta'', theta''' per second by a cubic Savitzky-Golay fit over ``window`` frames."""
-    from scipy.signal import savgol_filter
+    from nodes.savgol import savgol_filter
 
     n = len(theta)
     window = min(window, n if n % 2 else n - 1)
     if window < 5:
         raise ValueError(f"signal of {n} frames is too short for derivatives (need 5)")
     dt = 1.0 / fps
-    return tuple(
-        savgol_filter(theta, window, 3, deriv=k, delta=dt, mode="interp") for k in (1, 2, 3)
-    )
+    return tuple(savgol_filter(theta, window, 3, deriv=k, delta=dt) for k in (1, 2, 3))
 
 
 def acceleration_windows(accel: np.ndarray, threshold: float, min_frames: int) -> list[tuple]:

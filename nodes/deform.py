@@ -34,14 +34,14 @@ from nodes.types import Deformation
 
 def savgol_derivative(values: np.ndarray, fps: float, window: int, deriv: int) -> np.ndarray:
     """d^deriv/dt^deriv of values (T, ...) along axis 0 by Savitzky-Golay (cubic), per second."""
-    from scipy.signal import savgol_filter
+    from nodes.savgol import savgol_filter
 
     n = values.shape[0]
     window = min(window if window % 2 else window + 1, n if n % 2 else n - 1)
     order = min(3, window - 1)
     if window < 3 or deriv > order:
         return np.zeros_like(values, dtype=np.float64)
-    return savgol_filter(values, window, order, deriv=deriv, delta=1.0 / fps, axis=0, mode="interp")
+    return savgol_filter(values, window, order, deriv=deriv, delta=1.0 / fps)
 
 
 def world_angles(doll: Doll, pose: PoseTrajectory) -> dict[str, np.ndarray]:
