@@ -40,10 +40,14 @@ nodes:
       path: ../out/bvh-wave/arms.png
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: wave},
              params: {parts: [forearm_R, forearm_L]}}
+  # plate and sprites as their own nodes: cached while the cues are tuned
+  plate:    {type: background.plate, inputs: {video: clip.video, doll: doll.doll, pose: doll.pose}}
+  sprites:  {type: sprites.extract,
+             inputs: {video: clip.video, doll: doll.doll, pose: doll.pose, plate: plate}}
   render:
     type: render.video
     inputs: {video: clip.video, doll: doll.doll, pose: wave, source_pose: doll.pose,
-             streaks: streaks}
+             streaks: streaks, plate: plate, sprites: sprites}
     params:
       path: ../out/bvh-wave/wave.mp4
       side_by_side: ../out/bvh-wave/wave-side-by-side.mp4

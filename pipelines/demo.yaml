@@ -17,10 +17,15 @@ nodes:
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: snap.pose}}
   plot:     {type: plot.pose, inputs: {pose: doll.pose, after: snap.pose, events: snap.events},
              params: {path: ../out/demo/anticipation.png}}
+  # the clean plate and the parts' textures as their own nodes: cached while a cue is tuned
+  # (render.video computes them itself when they are not wired, on every re-render)
+  plate:    {type: background.plate, inputs: {video: clip.video, doll: doll.doll, pose: doll.pose}}
+  sprites:  {type: sprites.extract,
+             inputs: {video: clip.video, doll: doll.doll, pose: doll.pose, plate: plate}}
   render:
     type: render.video
     inputs: {video: clip.video, doll: doll.doll, pose: snap.pose, source_pose: doll.pose,
-             deformation: bend, streaks: streaks}
+             deformation: bend, streaks: streaks, plate: plate, sprites: sprites}
     params:
       path: ../out/demo/demo.mp4
       side_by_side: ../out/demo/demo-side-by-side.mp4

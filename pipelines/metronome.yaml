@@ -30,9 +30,13 @@ nodes:
   plot:     {type: plot.pose, inputs: {pose: doll.pose, after: windup.pose, events: windup.events},
              params: {columns: [bob.theta], title: "pendulum_bauble, cue.anticipation preset windup",
                       path: ../out/metronome/anticipation.png}}
+  # plate and sprites as their own nodes: cached while the cue is tuned
+  plate:    {type: background.plate, inputs: {video: clip, doll: doll.doll, pose: doll.pose}}
+  sprites:  {type: sprites.extract, inputs: {video: clip, doll: doll.doll, pose: doll.pose, plate: plate}}
   render:
     type: render.video
-    inputs: {video: clip, doll: doll.doll, pose: windup.pose, source_pose: doll.pose}
+    inputs: {video: clip, doll: doll.doll, pose: windup.pose, source_pose: doll.pose,
+             plate: plate, sprites: sprites}
     params:
       path: ../out/metronome/metronome.mp4
       side_by_side: ../out/metronome/metronome-side-by-side.mp4

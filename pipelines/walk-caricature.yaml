@@ -41,9 +41,15 @@ nodes:
       columns: [thigh_near.theta, shin_near.theta, foot_near.theta, thigh_far.theta, upper_arm.theta]
       title: "synthetic walker, cue.exaggerate preset monty-python"
       path: ../out/cues/walk-walker-monty-python.png
+  # plate and sprites as their own nodes: cached while the caricature is tuned
+  walker_plate:   {type: background.plate,
+                   inputs: {video: walker.video, doll: walker.doll, pose: walker.pose}}
+  walker_sprites: {type: sprites.extract, inputs: {video: walker.video, doll: walker.doll,
+                                                   pose: walker.pose, plate: walker_plate}}
   walker_render:
     type: render.video
-    inputs: {video: walker.video, doll: walker.doll, pose: walker_monty, source_pose: walker.pose}
+    inputs: {video: walker.video, doll: walker.doll, pose: walker_monty, source_pose: walker.pose,
+             plate: walker_plate, sprites: walker_sprites}
     params:
       path: ../out/walk-caricature/walker-monty-python.mp4
       side_by_side: ../out/walk-caricature/walker-side-by-side.mp4

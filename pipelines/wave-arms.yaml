@@ -52,9 +52,13 @@ nodes:
       path: ../out/wave-arms/arms.png
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: doll.pose},
              params: {parts: [forearm_R, forearm_L]}}
+  # plate and sprites as their own nodes: cached while the streaks are tuned
+  plate:    {type: background.plate, inputs: {video: clip, doll: doll.doll, pose: doll.pose}}
+  sprites:  {type: sprites.extract, inputs: {video: clip, doll: doll.doll, pose: doll.pose, plate: plate}}
   render:
     type: render.video
-    inputs: {video: clip, doll: doll.doll, pose: doll.pose, source_pose: doll.pose, streaks: streaks}
+    inputs: {video: clip, doll: doll.doll, pose: doll.pose, source_pose: doll.pose, streaks: streaks,
+             plate: plate, sprites: sprites}
     params:
       path: ../out/wave-arms/streaks.mp4
       side_by_side: ../out/wave-arms/streaks-side-by-side.mp4
