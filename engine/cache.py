@@ -586,7 +586,14 @@ def gc(
     store fits. With only ``max_size``, LRU eviction until the store fits. Kept keys are never
     evicted (even over the cap).
     """
-    result = {"evicted": 0, "objects_removed": 0, "bytes_freed": 0, "leftovers": 0, "bytes": 0}
+    result = {
+        "evicted": 0,
+        "objects_removed": 0,
+        "bytes_freed": 0,
+        "leftovers": 0,
+        "bytes": 0,
+        "memos_removed": 0,
+    }
     if not cache.root.is_dir():
         return result
     with cache.session(exclusive=True):
@@ -632,4 +639,23 @@ def gc(
                     total -= sizes[h]
                     remove_object(h)
         result["bytes"] = sum(sizes.values())
+        result["memos_removed"] = drop_stale_memos(cache)
     return result
+
+
+def drop_stale_memos(cache: Cache) -> int:
+    """Remove the no-op memos (``noop/*.json``, engine/fastpath.py) that name an entry no longer
+    in the cache, or cannot be read: they can never answer again. Returns how many."""
+    folder = cache.root / "noop"
+    removed = 0
+    for memo in folder.glob("*.json") if folder.is_dir() else ():
+        try:
+            keys = json.loads(memo.read_bytes())["keys"]
+            stale = any(not cache.key_file(key).exists() for key in keys)
+        except (OSError, ValueError, KeyError, TypeError):
+            stale = True
+        if stale:
+            with contextlib.suppress(FileNotFoundError):
+                memo.unlink()
+            removed += 1
+    return removed

@@ -534,8 +534,8 @@ def cmd_cache(args: argparse.Namespace) -> int:
         result = cache_mod.gc(cache, keep, max_size, log=print)
         print(
             f"evicted {result['evicted']} entries, removed {result['objects_removed']} objects "
-            f"({cache_mod.human_size(result['bytes_freed'])}) and {result['leftovers']} temp "
-            "leftovers; "
+            f"({cache_mod.human_size(result['bytes_freed'])}), {result['leftovers']} temp "
+            f"leftovers and {result['memos_removed']} stale no-op memos; "
             f"{cache_mod.human_size(result['bytes'])} remain"
         )
         return 0

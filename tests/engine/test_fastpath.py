@@ -203,3 +203,20 @@ def test_the_fast_path_lists_the_nodes_in_the_runs_order(fast, cli_main, capsys,
     monkeypatch.delenv("CUEGRAPH_NO_FASTPATH")
     assert fast()[2]
     assert with_full_path == listed() == ["text", "n", "s", "w"]
+
+
+def test_gc_drops_the_memos_of_evicted_entries(fast, cli_main, tmp_path, capsys):
+    """A memo naming an entry gc evicted can never answer again: gc removes it, and keeps the
+    memos whose entries all stay."""
+    fast()
+    other = PIPE.replace("preset: fast", "params: {factor: 7}").replace("out/w.txt", "out/q.txt")
+    (tmp_path / "q.yaml").write_text(other)
+    time.sleep(0.06)
+    assert cli_main("run", "q.yaml") == 0
+    noop = tmp_path / ".cuegraph" / "cache" / "noop"
+    assert len(list(noop.glob("*.json"))) == 2
+    (noop / "broken.json").write_text("{")  # unreadable: removed too
+    assert cli_main("cache", "gc", "--keep", "p.yaml") == 0  # q's own entries are evicted
+    assert "2 stale no-op memos" in capsys.readouterr().out
+    assert len(list(noop.glob("*.json"))) == 1
+    assert fast()[2]  # p's memo still answers
