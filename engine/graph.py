@@ -256,33 +256,47 @@ def resolve_params(
         updates[name] = (
             [str(p) for p in resolved] if isinstance(value, list | tuple) else str(resolved[0])
         )
+        listed = isinstance(value, list | tuple)
         if role == "input":
             for i, p in enumerate(resolved):
                 if not p.exists():
-                    origin = origins.get(name)
-                    rest = (i,) if isinstance(value, list | tuple) else ()
-                    shown = values[i]
-                    if origin is not None and origin.flag is not None:
-                        problems.append(
-                            Problem(None, f"--set {origin.flag}: missing input file {shown} ({p})")
-                        )
-                    else:
-                        mark = origin.locate(rest) if origin is not None else node.mark
-                        problems.append(
-                            Problem(
-                                mark,
-                                f"node '{node.id}': param '{name}': missing input file {shown} "
-                                f"({p})",
-                            )
-                        )
+                    what = f"missing input file {values[i]} ({p})"
+                    problems.append(
+                        _path_problem(node, name, origins, (i,) if listed else (), what)
+                    )
                     bad = True
             input_files[name] = resolved
         else:
-            output_files[name] = resolved[0]
+            out = resolved[0]
+            what = _output_path_problem(str(values[0]), out)
+            if what is not None:
+                problems.append(_path_problem(node, name, origins, (), what))
+                bad = True
+            output_files[name] = out
     if bad:
         return None
     run_params = validated.model_copy(update=updates) if updates else validated
     return run_params, display, origins, input_files, output_files
+
+
+def _path_problem(node, name: str, origins: dict, rest: tuple, what: str) -> Problem:
+    """A path param's problem, placed where its value came from (a ``--set`` flag, or the
+    document's mark of the value, item ``rest`` of a list)."""
+    origin = origins.get(name)
+    if origin is not None and origin.flag is not None:
+        return Problem(None, f"--set {origin.flag}: {what}")
+    mark = origin.locate(rest) if origin is not None else node.mark
+    return Problem(mark, f"node '{node.id}': param '{name}': {what}")
+
+
+def _output_path_problem(shown: str, out: Path) -> str | None:
+    """Why ``out`` cannot be written as a file (it is a folder, or lies under a file), or None."""
+    blocker = next((a for a in [out, *out.parents] if a.exists()), None)
+    if blocker == out and out.is_dir():
+        return f"output {shown} is a folder ({out})"
+    if blocker is not None and blocker != out and not blocker.is_dir():
+        return f"output {shown} cannot be made: {blocker} is a file, not a folder"
+    return None
 
 
 def build_graph(

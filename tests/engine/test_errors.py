@@ -204,6 +204,39 @@ def test_missing_input_file(cli_main, capsys, tmp_path):
     )
 
 
+def test_output_path_that_cannot_be_a_file(cli_main, capsys, tmp_path):
+    """An output that is a folder, or under a file, is refused before anything runs (it used to
+    fail at the end, when the node's finished file was renamed into place)."""
+    (tmp_path / "out" / "shot").mkdir(parents=True)
+    (tmp_path / "out" / "sheet.png").write_text("not a folder")
+    text = (
+        "nodes:\n  a: {type: toy.const}\n"
+        "  w: {type: toy.write, inputs: {x: a}, params: {path: out/shot}}\n"
+    )
+    check(cli_main, capsys, tmp_path, text, at(text, "out/shot"), "output out/shot is a folder")
+    text = text.replace("out/shot", "out/sheet.png/w.txt")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        at(text, "out/sheet.png"),
+        "output out/sheet.png/w.txt cannot be made",
+        "sheet.png is a file, not a folder",
+    )
+    text = text.replace("out/sheet.png/w.txt", "out/w.txt")
+    check(
+        cli_main,
+        capsys,
+        tmp_path,
+        text,
+        None,
+        "--set w.path=out/shot: output out/shot is a folder",
+        args=("--set", "w.path=out/shot"),
+    )
+    assert (tmp_path / "out" / "sheet.png").read_text() == "not a folder"
+
+
 def test_bad_node_id_and_unknown_keys(cli_main, capsys, tmp_path):
     text = "pipelin: x\nnodes:\n  a.b: {type: toy.const}\n  c: {type: toy.const, param: {}}\n"
     err = check(
