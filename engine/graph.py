@@ -247,16 +247,20 @@ def resolve_params(
     output_files: dict[str, Path] = {}
     for name, role in roles.items():
         value = getattr(validated, name)
-        if value is None:
-            continue
+        if value is None or (role == "output" and value == ""):
+            continue  # no file (an empty output path is how several nodes say so)
         values = value if isinstance(value, list | tuple) else [value]
+        listed = isinstance(value, list | tuple)
+        if role == "input" and "" in values:
+            # it would resolve to the pipeline's own folder and hash all of it
+            i = values.index("")
+            problems.append(_path_problem(node, name, origins, (i,) if listed else (), "empty path"))
+            bad = True
+            continue
         resolved = [
             Path(os.path.normpath(spec.base_dir / os.path.expanduser(str(v)))) for v in values
         ]
-        updates[name] = (
-            [str(p) for p in resolved] if isinstance(value, list | tuple) else str(resolved[0])
-        )
-        listed = isinstance(value, list | tuple)
+        updates[name] = [str(p) for p in resolved] if listed else str(resolved[0])
         if role == "input":
             for i, p in enumerate(resolved):
                 if not p.exists():

@@ -237,6 +237,23 @@ def test_output_path_that_cannot_be_a_file(cli_main, capsys, tmp_path):
     assert (tmp_path / "out" / "sheet.png").read_text() == "not a folder"
 
 
+def test_empty_paths(cli_main, capsys, tmp_path):
+    """An empty output path means no file (plot.pose, plot.tracks and futurist.still default to
+    it): the node runs. Before, it resolved to the pipeline's folder and the node failed writing
+    its PNG there. An empty input path is an error: it would hash the whole folder."""
+    (tmp_path / "p.yaml").write_text(
+        "nodes:\n  a: {type: toy.const}\n  w: {type: toy.write, inputs: {x: a}, params: {path: ''}}\n"
+    )
+    assert cli_main("run", "p.yaml", "--json", "r.json") == 0, capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".cuegraph", "p.yaml", "r.json"]
+    text = "nodes:\n  r: {type: toy.read, params: {path: ''}}\n"
+    (tmp_path / "p.yaml").write_text(text)
+    assert cli_main("run", "p.yaml") == 2
+    err = capsys.readouterr().err
+    where = at(text, "''")
+    assert f"p.yaml:{where}: error: node 'r': param 'path': empty path" in err, err
+
+
 def test_bad_node_id_and_unknown_keys(cli_main, capsys, tmp_path):
     text = "pipelin: x\nnodes:\n  a.b: {type: toy.const}\n  c: {type: toy.const, param: {}}\n"
     err = check(

@@ -220,7 +220,9 @@ def register(registry: Registry | None = None, types: TypeRegistry | None = None
         registry=registry,
     )
     def write(ctx, params, x):
-        """Write the number to a user-facing file."""
+        """Write the number to a user-facing file (none for an empty path)."""
+        if not params.path:
+            return {"out": x}
         with atomic_output(params.path) as tmp:
             Path(tmp).write_text(f"{x}\n")
         return {"out": x}
