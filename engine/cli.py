@@ -442,7 +442,7 @@ def cmd_nodes(args: argparse.Namespace) -> int:
             print(f"{type_id} v{nt.version}  ({ins or '-'}) -> ({outs or '-'})")
             if nt.description:
                 print(f"    {nt.description}")
-            roles = nt.path_params()
+            roles = nt.path_roles()
             for name, info in nt.params.model_fields.items():
                 if info.is_required():
                     default = "required"
@@ -455,7 +455,10 @@ def cmd_nodes(args: argparse.Namespace) -> int:
                     default = f"= {info.default!r}"
                 extra = info.json_schema_extra if isinstance(info.json_schema_extra, dict) else {}
                 unit = f" [{extra['unit']}]" if extra.get("unit") else ""
-                role = f" ({roles[name]} path)" if name in roles else ""
+                role = ""
+                if name in roles:
+                    ends = " or ".join(roles[name].suffixes)
+                    role = f" ({roles[name].role} path{', ' + ends if ends else ''})"
                 desc = f"  {info.description}" if info.description else ""
                 print(f"    {name} {default}{unit}{role}{desc}")
     for e in errors:

@@ -240,12 +240,13 @@ def resolve_params(
                 problems.append(Problem(mark, f"node '{node.id}': param '{where}': {msg}{got}"))
         return None
     # paths: resolve against the pipeline file; InputFile must exist
-    roles = node_type.path_params()
+    roles = node_type.path_roles()
     display = validated.model_dump(mode="json")
     updates: dict[str, Any] = {}
     input_files: dict[str, list[Path]] = {}
     output_files: dict[str, Path] = {}
-    for name, role in roles.items():
+    for name, path_role in roles.items():
+        role = path_role.role
         value = getattr(validated, name)
         if value is None or (role == "output" and value == ""):
             continue  # no file (an empty output path is how several nodes say so)
@@ -254,7 +255,9 @@ def resolve_params(
         if role == "input" and "" in values:
             # it would resolve to the pipeline's own folder and hash all of it
             i = values.index("")
-            problems.append(_path_problem(node, name, origins, (i,) if listed else (), "empty path"))
+            problems.append(
+                _path_problem(node, name, origins, (i,) if listed else (), "empty path")
+            )
             bad = True
             continue
         resolved = [
@@ -272,7 +275,7 @@ def resolve_params(
             input_files[name] = resolved
         else:
             out = resolved[0]
-            what = _output_path_problem(str(values[0]), out)
+            what = _output_path_problem(str(values[0]), out, path_role.suffixes)
             if what is not None:
                 problems.append(_path_problem(node, name, origins, (), what))
                 bad = True
@@ -293,8 +296,12 @@ def _path_problem(node, name: str, origins: dict, rest: tuple, what: str) -> Pro
     return Problem(mark, f"node '{node.id}': param '{name}': {what}")
 
 
-def _output_path_problem(shown: str, out: Path) -> str | None:
-    """Why ``out`` cannot be written as a file (it is a folder, or lies under a file), or None."""
+def _output_path_problem(shown: str, out: Path, suffixes: tuple[str, ...]) -> str | None:
+    """Why ``out`` cannot be written as a file (its name does not end in one of ``suffixes``, the
+    formats the node writes; it is a folder, or lies under a file), or None."""
+    if suffixes and out.suffix.lower() not in suffixes:
+        ending = f"'{out.suffix}'" if out.suffix else "no ending"
+        return f"output {shown} has {ending}; this param writes {' or '.join(suffixes)}"
     blocker = next((a for a in [out, *out.parents] if a.exists()), None)
     if blocker == out and out.is_dir():
         return f"output {shown} is a folder ({out})"

@@ -31,15 +31,19 @@ from pydantic import BaseModel
 
 
 class PathRole:
-    """Marker in ``Annotated[str, PathRole("input")]``: how the engine treats a path param."""
+    """Marker in ``Annotated[str, PathRole("input")]``: how the engine treats a path param.
 
-    def __init__(self, role: str) -> None:
+    ``suffixes`` (lower case, with the dot): the only file name endings the node handles; the
+    graph check refuses others (a node that writes MP4 given ``shot.avi``)."""
+
+    def __init__(self, role: str, suffixes: tuple[str, ...] = ()) -> None:
         if role not in ("input", "output"):
             raise ValueError(role)
         self.role = role
+        self.suffixes = tuple(s.lower() for s in suffixes)
 
     def __repr__(self) -> str:
-        return f"PathRole({self.role!r})"
+        return f"PathRole({self.role!r}, {self.suffixes!r})"
 
 
 InputFile = Annotated[str, PathRole("input")]
@@ -50,6 +54,11 @@ InputDir = Annotated[str, PathRole("input")]
 OutputFile = Annotated[str, PathRole("output")]
 """A file the node writes outside the cache (a user-facing MP4/PNG): resolved, never overwritten
 half-way (write to a temp file beside it, then rename)."""
+
+
+def output_file(*suffixes: str) -> Any:
+    """An OutputFile whose name must end in one of ``suffixes`` (".png"): the format it writes."""
+    return Annotated[str, PathRole("output", suffixes)]
 
 
 class RunContext(Protocol):
@@ -85,9 +94,9 @@ class NodeType:
     module: str = ""
     code_hash: str = field(default="", compare=False)
 
-    def path_params(self) -> dict[str, str]:
-        """Param name -> 'input' | 'output' for every path-valued param."""
-        roles: dict[str, str] = {}
+    def path_roles(self) -> dict[str, PathRole]:
+        """Param name -> its PathRole, for every path-valued param."""
+        roles: dict[str, PathRole] = {}
         for name, info in self.params.model_fields.items():
             role = _path_role(info.metadata) or _path_role_in(info.annotation)
             if role is not None:
@@ -95,14 +104,14 @@ class NodeType:
         return roles
 
 
-def _path_role(metadata: Any) -> str | None:
+def _path_role(metadata: Any) -> PathRole | None:
     for meta in metadata or ():
         if isinstance(meta, PathRole):
-            return meta.role
+            return meta
     return None
 
 
-def _path_role_in(annotation: Any) -> str | None:
+def _path_role_in(annotation: Any) -> PathRole | None:
     """PathRole anywhere inside an annotation (``InputFile | None``, ``list[InputFile]``)."""
     import typing
 

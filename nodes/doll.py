@@ -39,9 +39,10 @@ import networkx as nx
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.registry import NodeError, OutputFile, node
+from engine.registry import NodeError, node
 from nodes.depth_cues import MIN_VOTE_MARGIN, depth_graph
 from nodes.doll_fit import fit_pose
+from nodes.file_kinds import JsonFile
 from nodes.geometry import overlap_area, polygon_area, polygon_centroid
 from nodes.kinematics import Doll, Part, PoseTrajectory, forward_kinematics
 from nodes.pivots import tracked_frames
@@ -587,7 +588,7 @@ def run_doll_build(ctx, params: DollParams, tracks: PartTracks, pivots: PivotGra
 class DollSaveParams(BaseModel):
     """Parameters of doll.save."""
 
-    path: OutputFile = Field(
+    path: JsonFile = Field(
         "doll.json",
         description="where to write the doll JSON (DESIGN.md exchange format)",
         json_schema_extra={"unit": ""},

@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.registry import NodeError, OutputFile, node
+from engine.registry import NodeError, node
+from nodes.file_kinds import PngFile
 from nodes.kinematics import Doll, PoseTrajectory, forward_kinematics, limb_parts
 from nodes.png import write_png
 from nodes.types import Events, Image
@@ -216,7 +217,7 @@ def figure_polygons(doll: Doll, pose: PoseTrajectory, travel: float = 1.0) -> di
 
 
 class FuturistParams(BaseModel):
-    path: OutputFile = Field(
+    path: PngFile = Field(
         "",
         description="PNG file to write (empty: only the Image artifact)",
         json_schema_extra={"unit": "path"},

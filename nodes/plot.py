@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.registry import NodeError, OutputFile, node
+from engine.registry import NodeError, node
+from nodes.file_kinds import PngFile
 from nodes.png import write_png
 
 
@@ -34,7 +35,7 @@ class PlotParams(BaseModel):
     degrees: bool = Field(
         True, description="show angle columns in degrees", json_schema_extra={"unit": ""}
     )
-    path: OutputFile = Field(
+    path: PngFile = Field(
         "",
         description="also write the PNG here (empty = only the Image output)",
         json_schema_extra={"unit": ""},

@@ -14,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, Field
 
-from engine.registry import NodeError, OutputFile, node
+from engine.registry import NodeError, node
+from nodes.file_kinds import PngFile
 from nodes.png import write_png
 from nodes.render import contact_sheet
 from nodes.transforms import apply_transforms
@@ -49,7 +50,7 @@ class TrackPlotParams(BaseModel):
     tile_width_px: int = Field(
         320, ge=64, le=4000, description="width of a tile", json_schema_extra={"unit": "px"}
     )
-    path: OutputFile = Field(
+    path: PngFile = Field(
         "",
         description="also write the PNG here (empty = only the Image output)",
         json_schema_extra={"unit": ""},

@@ -20,6 +20,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from engine.registry import InputFile, NodeError, OutputFile, node
+from nodes.file_kinds import JsonFile
 from nodes.kinematics import Doll, Part, PoseTrajectory, rotation
 
 
@@ -250,7 +251,7 @@ class PoseSaveParams(BaseModel):
     format: Literal["auto", "csv", "json", "bvh"] = Field(
         "auto", description="format (auto: by extension)", json_schema_extra={"unit": ""}
     )
-    doll_path: OutputFile | None = Field(
+    doll_path: JsonFile | None = Field(
         None,
         description="doll JSON (exchange format) to write when a doll is connected; "
         "default <stem>.doll.json beside path",

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from engine.registry import OutputFile
+from nodes.file_kinds import Mp4File, PngFile
 
 
 class RenderParams(BaseModel):
-    path: OutputFile | None = Field(
+    path: Mp4File | None = Field(
         None,
         description="where to write the rendered MP4 (H.264, yuv420p); none: cache only",
         json_schema_extra={"unit": "path"},
     )
-    side_by_side: OutputFile | None = Field(
+    side_by_side: Mp4File | None = Field(
         None,
         description="also write original | rendered side by side to this MP4",
         json_schema_extra={"unit": "path"},
     )
-    contact_sheet: OutputFile | None = Field(
+    contact_sheet: PngFile | None = Field(
         None,
         description="also write a PNG grid of evenly spaced rendered frames",
         json_schema_extra={"unit": "path"},

@@ -52,3 +52,26 @@ def test_pipeline_plans(path: Path, tmp_path: Path, shared_data: Path):
     assert not (tmp_path / "cache" / "objects").exists() or not any(
         (tmp_path / "cache" / "objects").iterdir()
     )
+
+
+def test_an_output_named_for_another_format_is_refused(tmp_path: Path):
+    """render.video writes MP4 and PNG: given shot.avi and sheet.jpg it used to write them under
+    those names all the same. Now the check names both, with file:line:col, before any work."""
+    text = (REPO / "pipelines" / "demo.yaml").read_text()
+    text = text.replace("../out/demo/demo.mp4", "shot.avi").replace("demo-contact.png", "s.JPG")
+    (tmp_path / "p.yaml").write_text(text)
+    out = subprocess.run(
+        [*CLI, "run", "p.yaml", "--cache", "cache"], capture_output=True, text=True, cwd=tmp_path
+    )
+    assert out.returncode == 2, out.stderr
+    lines = text.splitlines()
+    row = next(i for i, line in enumerate(lines) if "shot.avi" in line)
+    col = lines[row].index("shot.avi") + 1
+    assert (
+        f"p.yaml:{row + 1}:{col}: error: node 'render': param 'path': output shot.avi has '.avi';"
+        " this param writes .mp4"
+    ) in out.stderr, out.stderr
+    assert "param 'contact_sheet': output ../out/demo/s.JPG has '.JPG'; this param writes .png" in (
+        out.stderr
+    )
+    assert "Traceback" not in out.stderr and not (tmp_path / "cache").exists()
