@@ -11,6 +11,7 @@ names no ``preset`` (a preset may supply them).
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from engine.registry import REGISTRY, NodeType, Registry
@@ -27,7 +28,22 @@ def params_schema(node_type: NodeType) -> dict[str, Any]:
         return {"type": "object", "description": f"(no JSON Schema: {type(exc).__name__}: {exc})"}
     if node_type.params.model_config.get("extra") != "allow":
         schema.setdefault("additionalProperties", False)
+    for name, role in node_type.path_roles().items():
+        prop = schema.get("properties", {}).get(name)
+        if role.suffixes and isinstance(prop, dict):
+            for branch in prop.get("anyOf", [prop]):  # ``Mp4File | None``: the string branch
+                if branch.get("type") == "string":
+                    branch["pattern"] = suffix_pattern(role.suffixes)
     return schema
+
+
+def suffix_pattern(suffixes: tuple[str, ...]) -> str:
+    """A JSON Schema (ECMA) pattern: empty, or ending in one of ``suffixes`` in any case."""
+    alternatives = [
+        "".join(f"[{c.lower()}{c.upper()}]" if c.isalpha() else re.escape(c) for c in suffix)
+        for suffix in suffixes
+    ]
+    return f"^$|({'|'.join(alternatives)})$"
 
 
 def _rewrite_refs(value: Any, prefix: str) -> Any:

@@ -75,3 +75,16 @@ def test_an_output_named_for_another_format_is_refused(tmp_path: Path):
         out.stderr
     )
     assert "Traceback" not in out.stderr and not (tmp_path / "cache").exists()
+
+
+def test_schema_knows_what_each_output_writes(schema: dict):
+    """Editors flag an output named for another format (the schema's pattern), in any case."""
+    pipeline = yaml.safe_load((REPO / "pipelines" / "demo.yaml").read_text())
+    params = pipeline["nodes"]["render"]["params"]
+    for good in ("a.mp4", "A.MP4", "out/x.Mp4"):
+        params["path"] = good
+        jsonschema.validate(pipeline, schema)
+    for bad in ("a.avi", "a.mp4.txt", "a"):
+        params["path"] = bad
+        with pytest.raises(jsonschema.ValidationError, match="does not match"):
+            jsonschema.validate(pipeline, schema)
