@@ -238,13 +238,17 @@ def cmd_run(args: argparse.Namespace) -> int:
             return 0
     fastpath.CURRENT = watch = fastpath.Watch()
 
+    from engine import codehash
     from engine.scheduler import Executor, Progress, resume_command
+
+    codehash.use_scan_memo(cache.root / "codescan.json")
 
     graph = _load_graph(args)
     options = _options(args)
     progress = Progress(quiet=args.quiet)
     executor = Executor(graph, cache, _registry(), _types(), options, progress, args.debug)
     states = executor.run()
+    codehash.save_scan_memo()
     seconds = time.perf_counter() - start
     ok = all(s.status in ("ran", "cached") for s in states.values())
     if ok:

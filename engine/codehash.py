@@ -9,35 +9,44 @@ not added implicitly (``nodes/__init__.py`` imports every node module in ``regis
 count only when a name is imported from the package itself (``from nodes import helper_function``).
 
 Hashes are cached per process and per file (mtime_ns, size), so a pipeline of 200 nodes from 10
-modules reads and parses each module once.
+modules reads and parses each module once. ``use_scan_memo`` keeps the scans (the source's sha256
+and its imports, by (size, mtime_ns, inode)) across processes too: parsing the demo's 13 node
+modules and the helpers they import took ~0.5 s of every run, which a cue change re-pays.
 """
 
 from __future__ import annotations
 
 import ast
 import hashlib
+import json
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 
+RACY_SECONDS = 2.0  # a file modified this recently is not memoised (timestamp granularity)
+Imports = list[tuple[str, tuple[str, ...]]]
 _lock = threading.Lock()
-_imports_cache: dict[
-    str, tuple[tuple[int, int, int], bytes, list[tuple[str, tuple[str, ...]]]]
-] = {}
+_imports_cache: dict[str, tuple[tuple[int, int, int], bytes, Imports]] = {}
 _hash_cache: dict[str, str] = {}
+_scan_memo: dict[str, list] = {}  # path -> [size, mtime_ns, inode, sha256 hex, imports]
+_scan_new: dict[str, list] = {}
+_scan_path: Path | None = None
 
 
-def _read(path: str) -> tuple[bytes, list[tuple[str, tuple[str, ...]]]]:
-    """Source bytes and raw imports ``(absolute module name or relative spec, names)`` of a file."""
-    st = os.stat(path)
-    stamp = (st.st_size, st.st_mtime_ns, st.st_ino)
-    cached = _imports_cache.get(path)
-    if cached is not None and cached[0] == stamp:
-        return cached[1], cached[2]
+def _scan(path: str, stamp: tuple[int, int, int]) -> tuple[bytes, Imports]:
+    """sha256 of a file's bytes and its raw imports ``(absolute module name or relative spec,
+    names)``: from the scan memo if its stamp matches, else read and parsed."""
+    entry = _scan_memo.get(path)
+    if entry is not None and tuple(entry[:3]) == stamp:
+        try:
+            return bytes.fromhex(entry[3]), [(spec, tuple(names)) for spec, names in entry[4]]
+        except (TypeError, ValueError, IndexError):
+            pass  # a damaged entry: scan again
     with open(path, "rb") as fh:
         source = fh.read()
-    imports: list[tuple[str, tuple[str, ...]]] = []
+    imports: Imports = []
     try:
         tree = ast.parse(source, filename=path)
     except SyntaxError:
@@ -50,8 +59,61 @@ def _read(path: str) -> tuple[bytes, list[tuple[str, tuple[str, ...]]]]:
             elif isinstance(item, ast.ImportFrom):
                 names = tuple(alias.name for alias in item.names)
                 imports.append(("." * item.level + (item.module or ""), names))
-    _imports_cache[path] = (stamp, source, imports)
-    return source, imports
+    digest = hashlib.sha256(source).digest()
+    if _scan_path is not None and time.time() - stamp[1] / 1e9 > RACY_SECONDS:
+        _scan_new[path] = _scan_memo[path] = [*stamp, digest.hex(), imports]
+    return digest, imports
+
+
+def _read(path: str) -> tuple[bytes, Imports]:
+    """sha256 of a file's bytes and its raw imports (see ``_scan``); cached per process."""
+    st = os.stat(path)
+    stamp = (st.st_size, st.st_mtime_ns, st.st_ino)
+    cached = _imports_cache.get(path)
+    if cached is not None and cached[0] == stamp:
+        return cached[1], cached[2]
+    digest, imports = _scan(path, stamp)
+    _imports_cache[path] = (stamp, digest, imports)
+    return digest, imports
+
+
+def use_scan_memo(path: str | os.PathLike[str]) -> None:
+    """Read and keep source scans in the JSON file ``path`` (written by ``save_scan_memo``)."""
+    global _scan_path
+    try:
+        with open(path, "rb") as fh:
+            data = json.loads(fh.read())
+    except (OSError, ValueError):
+        data = {}
+    with _lock:
+        _scan_path = Path(path)
+        _scan_memo.clear()
+        _scan_memo.update(data if isinstance(data, dict) else {})
+
+
+def save_scan_memo() -> None:
+    """Merge this process's new scans into the memo file (atomically; files gone are dropped),
+    and stop using it."""
+    global _scan_path
+    from engine.fsutil import atomic_write_json
+
+    with _lock:
+        path, _scan_path = _scan_path, None
+        _scan_memo.clear()
+        if path is None or not _scan_new or not path.parent.is_dir():
+            _scan_new.clear()
+            return
+        try:
+            with open(path, "rb") as fh:
+                current = json.loads(fh.read())
+        except (OSError, ValueError):
+            current = {}
+        current = current if isinstance(current, dict) else {}
+        current.update(_scan_new)
+        _scan_new.clear()
+        atomic_write_json(
+            path, {p: e for p, e in current.items() if os.path.exists(p)}, fsync=False
+        )
 
 
 def _module_file(root: Path, top: str, module: str) -> str | None:
@@ -147,7 +209,7 @@ def source_files(module: str) -> list[str]:
         if file in seen:
             continue
         seen.add(file)
-        _source, imports = _read(file)
+        _digest, imports = _read(file)
         for spec, names in imports:
             for dep in _resolve(name, file, spec, names, root, top):
                 if dep not in seen:
@@ -166,9 +228,9 @@ def code_hash(module: str) -> str:
         if not files:
             digest.update(f"<no source: {module}>".encode())
         for file in files:
-            source, _ = _read(file)
+            file_digest, _ = _read(file)
             digest.update(os.path.basename(file).encode() + b"\0")
-            digest.update(hashlib.sha256(source).digest())
+            digest.update(file_digest)
         value = digest.hexdigest()
         _hash_cache[module] = value
         return value

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import sys
 import textwrap
@@ -169,6 +170,50 @@ def test_code_change_in_module_or_shared_helper_reruns(ws, tmp_path, monkeypatch
     )
     codehash.clear_cache()
     assert ws.ran() == {"twice"}
+
+
+def test_source_scans_are_kept_across_runs(tmp_path, monkeypatch):
+    """With the scan memo a later process hashes a node module without parsing its sources; a
+    file edited since (a new stamp) is parsed again, and the hash follows the edit."""
+    import ast
+
+    code_root = tmp_path / "code"
+    code_root.mkdir()
+    pkg = _toy_package(code_root, "def twice(x):\n    return 2 * x\n")
+    old = time.time() - 10  # older than the 2 s in which a file's stamp cannot vouch for it
+    for f in pkg.iterdir():
+        os.utime(f, (old, old))
+    monkeypatch.syspath_prepend(str(code_root))
+    for name in [m for m in sys.modules if m.startswith("toypkg")]:
+        monkeypatch.delitem(sys.modules, name)
+    import toypkg.mynode  # noqa: F401
+
+    memo = tmp_path / "codescan.json"
+    codehash.clear_cache()
+    codehash.use_scan_memo(memo)
+    first = codehash.code_hash("toypkg.mynode")
+    codehash.save_scan_memo()
+    assert len(json.loads(memo.read_text())) == 3  # mynode, helper, other
+
+    parsed: list[str] = []
+    real_parse = ast.parse
+    monkeypatch.setattr(
+        ast,
+        "parse",
+        lambda src, filename="", **k: parsed.append(filename) or real_parse(src, filename, **k),
+    )
+    codehash.clear_cache()  # as a new process
+    codehash.use_scan_memo(memo)
+    assert codehash.code_hash("toypkg.mynode") == first and parsed == []
+    codehash.save_scan_memo()
+
+    (pkg / "helper.py").write_text("def twice(x):\n    return x + x\n")
+    codehash.clear_cache()
+    codehash.use_scan_memo(memo)
+    assert codehash.code_hash("toypkg.mynode") != first
+    assert [os.path.basename(f) for f in parsed] == ["helper.py"]
+    codehash.save_scan_memo()
+    codehash.clear_cache()
 
 
 def test_never_run_and_forced_reasons(ws):
