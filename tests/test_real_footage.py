@@ -261,6 +261,29 @@ def test_pendulum_world_pivot_above_frame(
     assert centroid_rms <= 0.01 * edge["radius_px"], f"FK centroid off by {centroid_rms:.1f} px"
 
 
+def test_globe_ghosts_pipeline_chain(shared_data: Path) -> None:
+    """pipelines/globe-ghosts.yaml's recovery, with its own track.parts settings: the rough outline
+    through snake.fit, 600 frames from frame 122. The issue's bounds for the real pendulums: one
+    world pivot above the frame, the bob's distance to it within 3%. Measured 25 Dec: pivot
+    (283.0, -163.8) px from the arc, radius 288 px, spread 0.16%, lost 0 of 600 (from the polygon
+    drawn along the bob, the test above: (282, -173), radius 297 px, 1.4%)."""
+    import yaml
+
+    pipeline = yaml.safe_load(
+        (Path(__file__).parents[1] / "pipelines/globe-ghosts.yaml").read_text()
+    )
+    track = pipeline["nodes"]["track"]["params"]
+    _video, _, tracks, graph = recover(
+        shared_data, "pendulum_globe", "pendulum_globe/film1_vga.mp4", 600, **track
+    )
+    edge = world_edge(graph)
+    assert edge["accepted"], "; ".join(graph.messages)
+    pivot = np.asarray(edge["pivot"], float)
+    assert int(tracks.lost["bob"].sum()) <= 0.05 * len(tracks)
+    assert pivot[1] < 0 and edge["source"] == "arc", (pivot, edge["why"])
+    assert pivot_distance_spread(tracks, pivot) <= 0.03
+
+
 def red_centroids(video) -> np.ndarray:
     """(T, 2) image px: per frame, the centroid of the bauble's red pixels (``red_mask``)."""
     centres = []
