@@ -17,6 +17,7 @@ modules and the helpers they import took ~0.5 s of every run, which a cue change
 from __future__ import annotations
 
 import ast
+import contextlib
 import hashlib
 import json
 import os
@@ -111,9 +112,10 @@ def save_scan_memo() -> None:
         current = current if isinstance(current, dict) else {}
         current.update(_scan_new)
         _scan_new.clear()
-        atomic_write_json(
-            path, {p: e for p, e in current.items() if os.path.exists(p)}, fsync=False
-        )
+        with contextlib.suppress(OSError):  # a memo only: a read-only cache goes without
+            atomic_write_json(
+                path, {p: e for p, e in current.items() if os.path.exists(p)}, fsync=False
+            )
 
 
 def _module_file(root: Path, top: str, module: str) -> str | None:
