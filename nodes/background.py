@@ -267,15 +267,18 @@ def texel_disagreement(
     world: dict[str, tuple[np.ndarray, np.ndarray]],
     plans: dict[str, dict],
     seen: dict[str, dict[int, np.ndarray]],
-) -> dict[str, dict[int, float]]:
+) -> tuple[dict[str, dict[int, float]], dict[str, dict[int, np.ndarray]]]:
     """Per part, per candidate pose row: the median |grey - grey on rows[0]| (grey levels) of the
     part's texels visible on both (``seen``), sampled into its sprite frame by the pose
-    (``world``); NaN where they share under half the part. One streamed pass over the clip."""
+    (``world``); NaN where they share under half the part. Also, per part and row, the frame's
+    BGR texels in the sprite frame (bicubic: what a sprite is made of), so that the chosen rows
+    need no second decode. One streamed pass over the clip."""
     import cv2
 
     wanted = {start_frame + int(r): int(r) for r in rows}
     first: dict[str, np.ndarray] = {}
     out: dict[str, dict[int, float]] = {name: {} for name in plans}
+    colour: dict[str, dict[int, np.ndarray]] = {name: {} for name in plans}
     lo, hi = min(wanted), max(wanted) + 1
     for i, frame in enumerate(video.frames(lo, hi), start=lo):
         if i not in wanted:
@@ -284,9 +287,17 @@ def texel_disagreement(
         grey = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY).astype(np.float32)
         for name, plan in plans.items():
             R, t = world[name]
+            M = sprite_to_image(R[r], t[r], plan["origin"])
+            colour[name][r] = cv2.warpAffine(
+                frame,
+                M,
+                plan["size"],
+                flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
             texels = cv2.warpAffine(
                 grey,
-                sprite_to_image(R[r], t[r], plan["origin"]),
+                M,
                 plan["size"],
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                 borderMode=cv2.BORDER_REPLICATE,
@@ -298,7 +309,7 @@ def texel_disagreement(
                 out[name][r] = float("nan")
             else:
                 out[name][r] = float(np.median(np.abs(texels - first[name])[both]))
-    return out
+    return out, colour
 
 
 def extract_sprites(
@@ -355,7 +366,7 @@ def extract_sprites(
             visible[int(r)] = ok
         seen[part.name] = visible
         plans[part.name] = {"size": (sw, sh), "origin": origin, "inside": inside}
-    disagreement = texel_disagreement(video, pose.start_frame, rows, world, plans, seen)
+    disagreement, colour = texel_disagreement(video, pose.start_frame, rows, world, plans, seen)
     for part in doll.parts:
         plan, visible = plans[part.name], seen[part.name]
         sw, sh = plan["size"]
@@ -384,6 +395,8 @@ def extract_sprites(
             chosen.append(best)
             have |= visible[best]
         plan["chosen"] = chosen
+        plan["texels"] = {r: colour[part.name][r] for r in chosen}
+        del colour[part.name]  # the rows not chosen: free them as we go
         plan["visible"] = {r: visible[r] for r in chosen}
         plan["matte_rows"] = []
         if matte_frames > 0:
@@ -391,7 +404,7 @@ def extract_sprites(
             plan["matte_rows"] = [int(r) for r in rows[::step][:matte_frames]]
             plan["visible"].update({r: visible[r] for r in plan["matte_rows"]})
 
-    needed = sorted({r for p in plans.values() for r in p["chosen"] + p["matte_rows"]})
+    needed = sorted({r for p in plans.values() for r in p["matte_rows"]})  # whole frames
     frames = (
         dict(zip(needed, sample_frames(video, needed, pose.start_frame), strict=True))
         if needed
@@ -413,9 +426,7 @@ def extract_sprites(
         for r in plan["chosen"]:
             M = sprite_to_image(R[r], t[r], origin)
             flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
-            warped = cv2.warpAffine(
-                frames[r], M, (sw, sh), flags=flags, borderMode=cv2.BORDER_REPLICATE
-            )
+            warped = plan["texels"][r]
             take = plan["visible"][r] & ~have
             texture[take] = warped[take]
             if plate is not None:
