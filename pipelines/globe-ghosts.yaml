@@ -23,8 +23,9 @@ nodes:
   tracked:  {type: plot.tracks, inputs: {video: clip, tracks: track, pivots: pivots,
                                          contours: outline},
              params: {path: ../out/globe-ghosts/tracks.png}}
-  ghosts:   {type: cue.ghosts, inputs: {doll: doll.doll, pose: doll.pose},
-             params: {mode: silhouette, spacing: 3, count: 4, opacity: 0.45, min_speed: 40}}
+  # preset onion-skin: pale fading silhouettes (motion-arcs: white strokes along the trailing
+  # edge; `cuegraph presets list` shows them all)
+  ghosts:   {type: cue.ghosts, preset: onion-skin, inputs: {doll: doll.doll, pose: doll.pose}}
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: doll.pose}}
   plate:    {type: background.plate, inputs: {video: clip, doll: doll.doll, pose: doll.pose}}
   sprites:  {type: sprites.extract, inputs: {video: clip, doll: doll.doll, pose: doll.pose, plate: plate}}

@@ -88,3 +88,28 @@ def test_schema_knows_what_each_output_writes(schema: dict):
         params["path"] = bad
         with pytest.raises(jsonschema.ValidationError, match="does not match"):
             jsonschema.validate(pipeline, schema)
+
+
+SHIPPED_PRESETS = sorted((REPO / "pipelines" / "presets").glob("*/*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED_PRESETS, ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_shipped_preset_validates(path: Path, capsys):
+    """Every shipped preset loads (with what it extends) and its values pass its node's params
+    model, as `cuegraph presets show` checks them."""
+    from engine import cli
+
+    assert cli.main(["presets", "show", f"{path.parent.name}/{path.stem}"]) == 0
+    assert "params:" in capsys.readouterr().out
+
+
+def test_a_bad_preset_value_is_refused(tmp_path: Path, capsys):
+    """The check above can fail: a preset beside a pipeline with a value its model refuses."""
+    from engine import cli
+
+    (tmp_path / "presets" / "cue.ghosts").mkdir(parents=True)
+    (tmp_path / "presets" / "cue.ghosts" / "bad.yaml").write_text("params: {mode: sparkle}\n")
+    (tmp_path / "p.yaml").write_text("nodes: {}\n")
+    args = ["presets", "show", "cue.ghosts/bad", "--pipeline", str(tmp_path / "p.yaml")]
+    assert cli.main(args) == 2
+    assert "bad.yaml:1:16: error: param 'mode'" in capsys.readouterr().err
