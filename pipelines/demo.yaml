@@ -13,7 +13,7 @@ nodes:
                                          contours: clip.contours},
              params: {path: ../out/demo/tracks.png}}
   snap:     {type: cue.anticipation, preset: snappy, inputs: {pose: doll.pose}}
-  bend:     {type: cue.deform, params: {bend_gain: 0.01, max_bend: 0.2}, inputs: {doll: doll.doll, pose: snap.pose}}
+  bend:     {type: cue.deform, preset: rubbery, inputs: {doll: doll.doll, pose: snap.pose}}
   streaks:  {type: cue.streaks, inputs: {doll: doll.doll, pose: snap.pose}}
   plot:     {type: plot.pose, inputs: {pose: doll.pose, after: snap.pose, events: snap.events},
              params: {path: ../out/demo/anticipation.png}}
