@@ -32,11 +32,18 @@ from pathlib import Path
 from typing import Any
 
 from engine.fastpath import note_file
-from engine.fsutil import TMP_PREFIX, atomic_write_json, flocked, fsync_dir, fsync_tree
+from engine.fsutil import (
+    RACY_SECONDS,
+    TMP_PREFIX,
+    atomic_write_json,
+    flocked,
+    fsync_dir,
+    fsync_tree,
+    merge_json_memo,
+)
 from engine.types import hash_directory, hash_file
 
 LAYOUT_VERSION = 1
-RACY_SECONDS = 2.0  # files modified this recently are re-hashed next time (mtime granularity)
 
 
 def default_root(explicit: str | os.PathLike[str] | None = None) -> Path:
@@ -463,18 +470,8 @@ class FileHasher:
             return
         self.cache.ensure()
         with flocked(self.cache.locks / "memo.lock"):
-            try:
-                with open(self.path, "rb") as fh:
-                    current = json.loads(fh.read())
-                if not isinstance(current, dict):
-                    current = {}
-            except (OSError, ValueError):
-                current = {}
-            current.update(self._new)
             # forget files that no longer exist, so the memo does not grow forever
-            if len(current) > 2000:
-                current = {p: e for p, e in current.items() if os.path.exists(p)}
-            atomic_write_json(self.path, current, fsync=False)
+            merge_json_memo(self.path, self._new, prune_over=2000)
         self._new = {}
 
 

@@ -26,7 +26,8 @@ import threading
 import time
 from pathlib import Path
 
-RACY_SECONDS = 2.0  # a file modified this recently is not memoised (timestamp granularity)
+from engine.fsutil import RACY_SECONDS, merge_json_memo
+
 Imports = list[tuple[str, tuple[str, ...]]]
 _lock = threading.Lock()
 _imports_cache: dict[str, tuple[tuple[int, int, int], bytes, Imports]] = {}
@@ -96,26 +97,15 @@ def save_scan_memo() -> None:
     """Merge this process's new scans into the memo file (atomically; files gone are dropped),
     and stop using it."""
     global _scan_path
-    from engine.fsutil import atomic_write_json
-
     with _lock:
         path, _scan_path = _scan_path, None
         _scan_memo.clear()
         if path is None or not _scan_new or not path.parent.is_dir():
             _scan_new.clear()
             return
-        try:
-            with open(path, "rb") as fh:
-                current = json.loads(fh.read())
-        except (OSError, ValueError):
-            current = {}
-        current = current if isinstance(current, dict) else {}
-        current.update(_scan_new)
-        _scan_new.clear()
         with contextlib.suppress(OSError):  # a memo only: a read-only cache goes without
-            atomic_write_json(
-                path, {p: e for p, e in current.items() if os.path.exists(p)}, fsync=False
-            )
+            merge_json_memo(path, _scan_new)
+        _scan_new.clear()
 
 
 def _module_file(root: Path, top: str, module: str) -> str | None:

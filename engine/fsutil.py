@@ -144,6 +144,25 @@ def atomic_write_json(
     atomic_write_bytes(path, data, fsync=fsync, dir_fsync=dir_fsync)
 
 
+RACY_SECONDS = 2.0  # a file modified this recently cannot vouch for its content by its stamp
+
+
+def merge_json_memo(path: str | os.PathLike[str], new: dict[str, Any], prune_over: int = 0) -> None:
+    """Merge ``new`` into the JSON object in ``path`` (missing or unreadable: empty) and write it
+    atomically; with more than ``prune_over`` entries, drop those whose key, a file path, no longer
+    exists. Callers hold whatever lock they need."""
+    try:
+        with open(path, "rb") as fh:
+            current = json.loads(fh.read())
+    except (OSError, ValueError):
+        current = {}
+    current = current if isinstance(current, dict) else {}
+    current.update(new)
+    if len(current) > prune_over:
+        current = {p: e for p, e in current.items() if os.path.exists(p)}
+    atomic_write_json(path, current, fsync=False)
+
+
 def canonical_json(value: Any) -> str:
     """JSON with sorted keys and no whitespace: the form hashed into cache keys."""
     return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, default=str)

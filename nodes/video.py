@@ -130,6 +130,10 @@ class VideoWriter:
         self._stream.options = {"crf": str(crf), "preset": "veryfast"}
         self._stream.thread_count = 2
         self.frames_written = 0
+        # area averaging of each 2x2 chroma block, rounded (None: swscale's default)
+        from av.video.reformatter import Interpolation as Flag
+
+        self._conversion = Flag.AREA | Flag.ACCURATE_RND if self.exact_colours else None
 
     def write(self, frame: np.ndarray) -> None:
         import av
@@ -142,11 +146,8 @@ class VideoWriter:
         if self.width % 2 or self.height % 2:
             frame = np.pad(frame, ((0, self.height % 2), (0, self.width % 2), (0, 0)), mode="edge")
         vf = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="bgr24")
-        if self.exact_colours:
-            from av.video.reformatter import Interpolation as Flag
-
-            # area averaging of each 2x2 chroma block, rounded
-            vf = vf.reformat(format="yuv420p", interpolation=Flag.AREA | Flag.ACCURATE_RND)
+        if self._conversion is not None:
+            vf = vf.reformat(format="yuv420p", interpolation=self._conversion)
         for packet in self._stream.encode(vf):
             self._container.mux(packet)
         self.frames_written += 1
